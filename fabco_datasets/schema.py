@@ -1,0 +1,58 @@
+"""The LeRobot v3.0 feature schema of FABCO datasets, and the sidecar that travels with them.
+
+Two kinds of dataset:
+
+- *robot data* (``ROBOT_FEATURES``): the robot tracking random reference trajectories, with
+  the commanded twist as ``action``; used to train the dynamics models.
+- *demonstrations* (``DEMO_FEATURES``): poses of the demonstration interface, labelled with
+  IDM actions, feasibility, training weights and the haptic signal.
+
+LeRobot adds its five default columns (``timestamp``, ``frame_index``, ``episode_index``,
+``index``, ``task_index``) to both. Per-episode facts that LeRobot has no column for live in
+the sidecar ``meta/fabco.json`` (see ``SIDECAR_PATH``).
+
+``observation.environment_state`` is the task's target position in the world frame (m): the
+mouth of the goal vial (peg insertion) or the centre of the drawn circle (circle tracing).
+It is constant within a task; it exists because lerobot's ACT needs an image or an
+environment state beside ``observation.state``.
+"""
+
+from __future__ import annotations
+
+POSE_NAMES = ["x", "y", "z", "roll", "pitch", "yaw"]
+TWIST_NAMES = ["vx", "vy", "vz", "wx", "wy", "wz"]
+TARGET_NAMES = ["target_x", "target_y", "target_z"]
+
+SIDECAR_PATH = "meta/fabco.json"
+SIDECAR_FORMAT_VERSION = 1
+
+
+def _vec(names: list[str]) -> dict:
+    return {"dtype": "float32", "shape": (len(names),), "names": list(names)}
+
+
+def _scalar() -> dict:
+    return {"dtype": "float32", "shape": (1,), "names": None}
+
+
+ROBOT_FEATURES: dict[str, dict] = {
+    "observation.state": _vec(POSE_NAMES),
+    "observation.environment_state": _vec(TARGET_NAMES),
+    "action": _vec(TWIST_NAMES),
+}
+"""Robot data: pose (m, rad), task target (m), commanded twist (m/s, rad/s)."""
+
+DEMO_FEATURES: dict[str, dict] = {
+    "observation.state": _vec(POSE_NAMES),
+    "observation.environment_state": _vec(TARGET_NAMES),
+    "action": _vec(TWIST_NAMES),
+    "feasibility": _scalar(),
+    "feasibility.pose": _vec(POSE_NAMES),
+    "weight": _scalar(),
+    "haptic.pwm": _scalar(),
+}
+"""Demonstrations: pose, task target, IDM action, f_t in [0, 1], f_{t,d} in [0, 1] (6),
+training weight w_t in {0, 1}, haptic PWM duty s_PWM in [0, 1]."""
+
+LABEL_COLUMNS = ("action", "feasibility", "feasibility.pose", "weight", "haptic.pwm")
+"""Columns that FABCO labelling adds to demonstration poses."""

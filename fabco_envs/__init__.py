@@ -1,0 +1,39 @@
+"""Gymnasium + MuJoCo environments of the FABCO tasks, with a robot that has real limits.
+
+``import fabco_envs`` registers ``fabco/PegInsertion-v0`` and ``fabco/CircleTracing-v0``;
+``gymnasium.make("fabco_envs:fabco/PegInsertion-v0")`` imports it on demand.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from fabco_envs.circle_tracing import CircleTracingEnv
+from fabco_envs.peg_insertion import PegInsertionEnv
+from fabco_envs.robot import RobotLimits
+from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy, random_reference
+
+PEG_INSERTION_ID = "fabco/PegInsertion-v0"
+CIRCLE_TRACING_ID = "fabco/CircleTracing-v0"
+ENV_IDS = (PEG_INSERTION_ID, CIRCLE_TRACING_ID)
+ENV_CLASSES = {PEG_INSERTION_ID: PegInsertionEnv, CIRCLE_TRACING_ID: CircleTracingEnv}
+
+for _env_id, _entry, _steps in (
+    (PEG_INSERTION_ID, "fabco_envs.peg_insertion:PegInsertionEnv", 300),
+    (CIRCLE_TRACING_ID, "fabco_envs.circle_tracing:CircleTracingEnv", 600),
+):
+    if _env_id not in registry:
+        register(id=_env_id, entry_point=_entry, max_episode_steps=_steps)
+
+__all__ = [
+    "CIRCLE_TRACING_ID",
+    "ENV_CLASSES",
+    "ENV_IDS",
+    "PEG_INSERTION_ID",
+    "CircleTracingEnv",
+    "PegInsertionEnv",
+    "ReferenceTrajectory",
+    "RobotLimits",
+    "TrackingPolicy",
+    "random_reference",
+]

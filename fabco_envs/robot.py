@@ -1,0 +1,178 @@
+"""The simulated robot: its limits, and how a commanded twist becomes joint-rate commands.
+
+The robot carries the peg; its tool-centre point (TCP) is the peg tip. Its pose is
+``[x, y, z, roll, pitch, yaw]`` (m, rad) with the Euler angles of scipy's
+``Rotation.as_euler("xyz")`` (extrinsic x-y-z: ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``).
+An action is a target twist ``[vx, vy, vz, wx, wy, wz]`` (m/s, rad/s; the angular velocity in
+the world frame). The robot does not do exactly what it is told:
+
+1. the command is rate limited each control step (:func:`limit_twist`): the norm of the
+   linear and of the angular velocity is capped at the speed limits, and the change of each
+   per step at ``acceleration limit * dt``;
+2. a first-order lag with time constant ``lag`` (s) lies between command and motion (MuJoCo
+   ``filter`` actuator dynamics);
+3. velocity servos with force/torque limits drive six joints (three slides, three hinges), so
+   contacts stop the peg instead of being dragged through, and joint ranges keep the TCP in
+   the reachable box.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+Box3 = tuple[tuple[float, float, float], tuple[float, float, float]]
+
+
+@dataclass(frozen=True)
+class RobotLimits:
+    """Speed, acceleration and workspace limits of the robot (SI units).
+
+    Attributes:
+        max_linear_speed: cap on ``|v|`` (m/s).
+        max_angular_speed: cap on ``|w|`` (rad/s).
+        max_linear_accel: cap on ``|dv/dt|`` (m/s^2).
+        max_angular_accel: cap on ``|dw/dt|`` (rad/s^2).
+        lag: time constant of the first-order lag from command to motion (s).
+        reach_margin: the reachable box is the task workspace grown by this much on every
+            side (m); used when ``reachable_box`` is None.
+        reachable_box: explicit ``((xmin, ymin, zmin), (xmax, ymax, zmax))`` of TCP positions
+            the robot can reach (m), overriding ``reach_margin``.
+        max_force: force limit of the linear joint servos (N).
+        max_torque: torque limit of the angular joint servos (N m).
+    """
+
+    max_linear_speed: float = 0.25
+    max_angular_speed: float = 1.0
+    max_linear_accel: float = 1.0
+    max_angular_accel: float = 4.0
+    lag: float = 0.05
+    reach_margin: float = 0.02
+    reachable_box: Box3 | None = None
+    max_force: float = 20.0
+    max_torque: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in (
+            "max_linear_speed",
+            "max_angular_speed",
+            "max_linear_accel",
+            "max_angular_accel",
+            "lag",
+            "max_force",
+            "max_torque",
+        ):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"RobotLimits.{name} must be a positive number, got {value!r}")
+        if not np.isfinite(self.reach_margin) or self.reach_margin < 0:
+            raise ValueError(f"RobotLimits.reach_margin must be >= 0, got {self.reach_margin!r}")
+        if self.reachable_box is not None:
+            low, high = (np.asarray(b, dtype=float) for b in self.reachable_box)
+            if low.shape != (3,) or high.shape != (3,) or not np.all(low < high):
+                raise ValueError(
+                    "RobotLimits.reachable_box must be ((xmin, ymin, zmin), (xmax, ymax, zmax))"
+                    f" with min < max, got {self.reachable_box!r}"
+                )
+            object.__setattr__(
+                self, "reachable_box", (tuple(map(float, low)), tuple(map(float, high)))
+            )
+
+    def reach(self, workspace_low: np.ndarray, workspace_high: np.ndarray) -> np.ndarray:
+        """The reachable box for a task workspace, as a (2, 3) array ``[low, high]`` (m)."""
+        if self.reachable_box is not None:
+            return np.array(self.reachable_box, dtype=float)
+        margin = self.reach_margin
+        return np.array([np.asarray(workspace_low) - margin, np.asarray(workspace_high) + margin])
+
+    def to_dict(self) -> dict:
+        """JSON-serialisable form (for model configs and dataset sidecars)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> RobotLimits:
+        """Inverse of :meth:`to_dict`."""
+        values = dict(values)
+        if values.get("reachable_box") is not None:
+            values["reachable_box"] = tuple(tuple(b) for b in values["reachable_box"])
+        return cls(**values)
+
+
+def _clip_norm(vector: list[float], limit: float) -> list[float]:
+    norm = math.sqrt(sum(x * x for x in vector))
+    return vector if norm <= limit else [x * (limit / norm) for x in vector]
+
+
+def limit_twist(
+    command: np.ndarray, previous: np.ndarray, limits: RobotLimits, dt: float
+) -> np.ndarray:
+    """Rate-limit a commanded twist: speed caps on the norms, then acceleration caps.
+
+    Args:
+        command: the requested twist (6,), m/s and rad/s.
+        previous: the twist the limiter passed on the previous step (6,).
+        limits: the robot's limits.
+        dt: control period (s).
+
+    Returns:
+        The twist passed to the robot (6,). Its linear and angular norms never exceed the speed
+        limits (the result lies between ``previous`` and the capped command), and it differs
+        from ``previous`` by at most ``accel * dt`` in each part.
+    """
+    # Plain floats: this runs every control step, and numpy's per-call cost on 3-vectors
+    # would dominate the env's step time.
+    cmd, prev = command.tolist(), previous.tolist()
+    out = []
+    for part, speed, accel in (
+        (slice(0, 3), limits.max_linear_speed, limits.max_linear_accel),
+        (slice(3, 6), limits.max_angular_speed, limits.max_angular_accel),
+    ):
+        target = _clip_norm(cmd[part], speed)
+        change = _clip_norm([t - q for t, q in zip(target, prev[part], strict=True)], accel * dt)
+        out.extend(q + d for q, d in zip(prev[part], change, strict=True))
+    return np.array(out)
+
+
+def euler_rate_matrix(euler: np.ndarray) -> np.ndarray:
+    """Matrix ``E`` with ``w = E @ [roll_rate, pitch_rate, yaw_rate]`` for extrinsic xyz Euler.
+
+    ``R = Rz(yaw) Ry(pitch) Rx(roll)`` gives ``w = Rz Ry e_x roll' + Rz e_y pitch' + e_z yaw'``
+    (world-frame angular velocity). ``E`` is singular at ``pitch = +-pi/2``; the pitch joint's
+    range keeps the robot away from there.
+    """
+    _, pitch, yaw = euler
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    return np.array(
+        [
+            [cy * cp, -sy, 0.0],
+            [sy * cp, cy, 0.0],
+            [-sp, 0.0, 1.0],
+        ]
+    )
+
+
+def angular_velocity_to_euler_rates(euler: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """Euler-angle rates (roll', pitch', yaw') in rad/s for a world angular velocity ``omega``.
+
+    The closed-form inverse of :func:`euler_rate_matrix`:
+    ``roll' = (cy wx + sy wy) / cp``, ``pitch' = -sy wx + cy wy``, ``yaw' = wz + sp roll'``.
+    """
+    _, pitch, yaw = euler.tolist()
+    wx, wy, wz = omega.tolist()
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    roll_rate = (cy * wx + sy * wy) / math.cos(pitch)
+    return np.array([roll_rate, -sy * wx + cy * wy, wz + math.sin(pitch) * roll_rate])
+
+
+def euler_rates_to_angular_velocity(euler: np.ndarray, rates: np.ndarray) -> np.ndarray:
+    """World angular velocity (rad/s) for Euler-angle rates ``rates`` (roll', pitch', yaw')."""
+    return euler_rate_matrix(euler) @ rates
+
+
+def wrap_angle(angle: np.ndarray) -> np.ndarray:
+    """Wrap angles (rad) to (-pi, pi]."""
+    wrapped = np.remainder(np.asarray(angle) + np.pi, 2 * np.pi) - np.pi
+    return np.where(wrapped == -np.pi, np.pi, wrapped)

@@ -1,0 +1,379 @@
+"""The MuJoCo scene and robot shared by both FABCO tasks (a Gymnasium ``MujocoEnv``).
+
+A task env runs in one of two modes:
+
+- ``mode="robot"`` (default): the action is a target twist (m/s, rad/s) executed by the
+  simulated robot with its speed, acceleration and reach limits (:mod:`fabco_envs.robot`);
+- ``mode="demonstration"``: the action is the pose of the hand-held interface at the next
+  step (m, rad); the peg is placed there kinematically, with no robot limits, and the same
+  observation and task checks are applied. This is how demonstrations are performed.
+
+Subclasses describe a task: its scene file, workspace, initial pose, target and the rules
+that decide success and failure (``_update_task``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import error, spaces
+from gymnasium.envs.mujoco import MujocoEnv
+
+from fabco_envs.robot import RobotLimits, angular_velocity_to_euler_rates, limit_twist, wrap_angle
+
+ASSETS = Path(__file__).parent / "assets"
+OBS_TYPES = ("pose", "environment_state_agent_pos", "pixels_agent_pos")
+MODES = ("robot", "demonstration")
+ACTION_BOUND_FACTOR = 4.0
+"""The twist action space is this many times the robot's speed limits; the robot saturates."""
+OBSERVATION_MARGIN = 0.5
+"""Positions in the observation space reach this far (m) beyond the workspace."""
+CHECKS_PER_STEP = 5
+"""Workspace and contact checks per control step (every 10 ms at the default rates)."""
+
+
+def _wrap(angle: float) -> float:
+    """Wrap one angle (rad) to (-pi, pi] (scalar form of :func:`fabco_envs.robot.wrap_angle`)."""
+    wrapped = math.remainder(angle, 2 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+# Joint order in the scene: x, y, z, yaw, pitch, roll (see assets/robot.xml).
+_POSE_FROM_QPOS = np.array([0, 1, 2, 5, 4, 3])
+
+
+class FabcoTaskEnv(MujocoEnv, ABC):
+    """Base class of the FABCO task envs; see :class:`PegInsertionEnv` for the full contract."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    scene_file: str
+    workspace_low: np.ndarray
+    workspace_high: np.ndarray
+    initial_pose: np.ndarray
+    target: np.ndarray
+    task_id: str
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        obs_type: str = "pose",
+        mode: str = "robot",
+        robot_limits: RobotLimits | None = None,
+        reset_noise_scale: float = 0.002,
+        width: int = 320,
+        height: int = 240,
+        camera_name: str = "front",
+    ) -> None:
+        if obs_type not in OBS_TYPES:
+            raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
+        if render_mode == "human" and not (
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        ):
+            raise RuntimeError(
+                "render_mode='human' needs a display, and none is set (DISPLAY is empty). "
+                "To render headless, set MUJOCO_GL=egl and use render_mode='rgb_array'."
+            )
+        if reset_noise_scale < 0:
+            raise ValueError(f"reset_noise_scale must be >= 0, got {reset_noise_scale!r}")
+        self.obs_type = obs_type
+        self.mode = mode
+        self.robot_limits = robot_limits if robot_limits is not None else RobotLimits()
+        self.reset_noise_scale = reset_noise_scale
+        self.reach = self.robot_limits.reach(self.workspace_low, self.workspace_high)
+        self._workspace_bounds = (self.workspace_low.tolist(), self.workspace_high.tolist())
+        self._pose = np.array(self.initial_pose, dtype=float)
+        self._image_size = (height, width)
+
+        super().__init__(
+            str(ASSETS / self.scene_file),
+            frame_skip=25,
+            observation_space=None,
+            render_mode=render_mode,
+            width=width,
+            height=height,
+            camera_name=camera_name,
+        )
+        self._configure_robot()
+        self._obstacle_geoms = self._geom_ids(self.obstacle_geom_names())
+        self._pixels_renderer: mujoco.Renderer | None = None
+        self.observation_space = self._make_observation_space()
+        self.action_space = self._make_action_space()
+        self._needs_reset = True
+        self._command = np.zeros(6)
+
+    # ----------------------------------------------------------------- set-up
+    def _configure_robot(self) -> None:
+        """Write the robot's limits into the compiled model."""
+        limits, model = self.robot_limits, self.model
+        for axis, name in enumerate("xyz"):
+            model.jnt_range[model.joint(name).id] = self.reach[:, axis]
+        for name in ("vx", "vy", "vz"):
+            model.actuator_forcerange[model.actuator(name).id] = (
+                -limits.max_force,
+                limits.max_force,
+            )
+        for name in ("yaw_rate", "pitch_rate", "roll_rate"):
+            model.actuator_forcerange[model.actuator(name).id] = (
+                -limits.max_torque,
+                limits.max_torque,
+            )
+        model.actuator_dynprm[:, 0] = limits.lag
+
+    def _geom_ids(self, names: tuple[str, ...]) -> np.ndarray:
+        return np.array([self.model.geom(n).id for n in names], dtype=int)
+
+    def obstacle_geom_names(self) -> tuple[str, ...]:
+        """Geoms the peg must not touch (none by default)."""
+        return ()
+
+    def _make_observation_space(self) -> spaces.Space:
+        low = np.concatenate([self.workspace_low - OBSERVATION_MARGIN, [-np.pi] * 3])
+        high = np.concatenate([self.workspace_high + OBSERVATION_MARGIN, [np.pi] * 3])
+        pose = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+        if self.obs_type == "pose":
+            return pose
+        target = spaces.Box(
+            (self.workspace_low - OBSERVATION_MARGIN).astype(np.float32),
+            (self.workspace_high + OBSERVATION_MARGIN).astype(np.float32),
+            dtype=np.float32,
+        )
+        parts: dict[str, spaces.Space] = {"agent_pos": pose, "environment_state": target}
+        if self.obs_type == "pixels_agent_pos":
+            h, w = self._image_size
+            parts["pixels"] = spaces.Dict(
+                {self.camera_name: spaces.Box(0, 255, (h, w, 3), dtype=np.uint8)}
+            )
+        return spaces.Dict(parts)
+
+    def _make_action_space(self) -> spaces.Box:
+        if self.mode == "demonstration":
+            space = self.observation_space
+            return space if isinstance(space, spaces.Box) else space["agent_pos"]
+        lim = self.robot_limits
+        bound = ACTION_BOUND_FACTOR * np.array(
+            [lim.max_linear_speed] * 3 + [lim.max_angular_speed] * 3, dtype=np.float32
+        )
+        return spaces.Box(-bound, bound, dtype=np.float32)
+
+    # ----------------------------------------------------------------- state
+    @property
+    def pose(self) -> np.ndarray:
+        """The TCP (peg tip) pose ``[x, y, z, roll, pitch, yaw]`` (m, rad), float64 (6,)."""
+        return self._pose.copy()
+
+    def _read_pose(self) -> None:
+        x, y, z, yaw, pitch, roll = self.data.qpos.tolist()
+        self._pose = np.array([x, y, z, _wrap(roll), pitch, _wrap(yaw)])
+
+    def _set_pose(self, pose: np.ndarray, velocity: np.ndarray | None = None) -> None:
+        qpos = np.empty(6)
+        qpos[_POSE_FROM_QPOS] = pose
+        qvel = np.zeros(6)
+        if velocity is not None:
+            qvel[_POSE_FROM_QPOS] = velocity
+        self.data.qpos[:] = qpos
+        self.data.qvel[:] = qvel
+        self._read_pose()
+
+    def _observation(self) -> np.ndarray | dict[str, Any]:
+        pose = self._pose.astype(np.float32)
+        if self.obs_type == "pose":
+            return pose
+        obs: dict[str, Any] = {
+            "agent_pos": pose,
+            "environment_state": self.target.astype(np.float32),
+        }
+        if self.obs_type == "pixels_agent_pos":
+            if self._pixels_renderer is None:
+                h, w = self._image_size
+                self._pixels_renderer = mujoco.Renderer(self.model, h, w)
+            self._pixels_renderer.update_scene(self.data, camera=self.camera_name)
+            obs["pixels"] = {self.camera_name: self._pixels_renderer.render().copy()}
+        return obs
+
+    def outside_workspace(self, position: Sequence[float]) -> bool:
+        """Whether a TCP position (3,) in m lies outside the task workspace.
+
+        The workspace floor is the table top: a tip pressed onto the table (soft-contact
+        penetration, motion-capture noise) is not outside.
+        """
+        low, high = self._workspace_bounds
+        return bool(
+            position[0] < low[0]
+            or position[1] < low[1]
+            or position[0] > high[0]
+            or position[1] > high[1]
+            or position[2] > high[2]
+        )
+
+    def _touching_obstacle(self) -> bool:
+        ncon = self.data.ncon
+        if ncon == 0 or self._obstacle_geoms.size == 0:
+            return False
+        geoms = self.data.contact.geom[:ncon]
+        return bool(np.isin(geoms, self._obstacle_geoms).any())
+
+    # ----------------------------------------------------------------- gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset the scene; ``options`` may hold ``initial_pose`` (6,) and task options."""
+        options = dict(options or {})
+        unknown = set(options) - self.reset_option_names()
+        if unknown:
+            raise ValueError(
+                f"unknown reset option(s) {sorted(unknown)}; "
+                f"known: {sorted(self.reset_option_names())}"
+            )
+        pose = self._initial_pose_from(options.get("initial_pose"))
+        gym.Env.reset(self, seed=seed)
+        mujoco.mj_resetData(self.model, self.data)
+        if options.get("initial_pose") is None and self.reset_noise_scale > 0:
+            pose = pose + self.np_random.uniform(-1, 1, 6) * self.reset_noise_scale
+        self._set_pose(pose)
+        mujoco.mj_forward(self.model, self.data)
+        self._command = np.zeros(6)
+        self._violated = self.outside_workspace(pose[:3])
+        self._contact = self._touching_obstacle()
+        self._reset_task(options)
+        self._needs_reset = False
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), self._info(success=False)
+
+    def reset_option_names(self) -> set[str]:
+        """Names ``reset(options=...)`` accepts."""
+        return {"initial_pose"}
+
+    def _initial_pose_from(self, value: Any) -> np.ndarray:
+        if value is None:
+            return np.array(self.initial_pose, dtype=float)
+        pose = np.asarray(value, dtype=float)
+        if pose.shape != (6,) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"options['initial_pose'] must be 6 finite numbers, got {value!r}")
+        low, high = self.reach
+        outside = [
+            f"{name}={pose[i]:.3f} not in [{low[i]:.3f}, {high[i]:.3f}]"
+            for i, name in enumerate("xyz")
+            if not low[i] <= pose[i] <= high[i]
+        ]
+        if outside:
+            raise ValueError(
+                "options['initial_pose'] is outside the robot's reachable box: "
+                + ", ".join(outside)
+            )
+        return pose
+
+    def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Advance one control step (dt = 0.05 s); see the task class for the rules."""
+        if self._needs_reset:
+            raise error.ResetNeeded("Cannot call env.step() before calling env.reset()")
+        action = self._checked_action(action)
+        if self.mode == "robot":
+            self._robot_step(action)
+        else:
+            self._demonstration_step(action)
+        success, terminated = self._update_task()
+        if self.render_mode == "human":
+            self.render()
+        reward = 1.0 if success else 0.0
+        return self._observation(), reward, terminated, False, self._info(success)
+
+    def _checked_action(self, action: np.ndarray) -> np.ndarray:
+        array = np.asarray(action, dtype=np.float64)
+        if array.shape != (6,):
+            raise ValueError(f"action must have shape (6,), got {array.shape}")
+        if not math.isfinite(array.sum()):
+            bad = np.flatnonzero(~np.isfinite(array))
+            names = self._action_names()
+            entries = ", ".join(f"{names[i]}={array[i]}" for i in bad)
+            raise ValueError(f"action has non-finite entries: {entries}")
+        if self.mode == "demonstration":
+            space = self.action_space
+            outside = np.flatnonzero((array < space.low) | (array > space.high))
+            if outside.size:
+                names = self._action_names()
+                entries = ", ".join(f"{names[i]}={array[i]:.3f}" for i in outside)
+                raise ValueError(f"interface pose is outside the observation volume: {entries}")
+            return array
+        return np.clip(array, self.action_space.low, self.action_space.high)
+
+    def _action_names(self) -> list[str]:
+        if self.mode == "demonstration":
+            return ["x", "y", "z", "roll", "pitch", "yaw"]
+        return ["vx", "vy", "vz", "wx", "wy", "wz"]
+
+    def _robot_step(self, twist: np.ndarray) -> None:
+        self._command = limit_twist(twist, self._command, self.robot_limits, self.dt)
+        rates = angular_velocity_to_euler_rates(self._pose[3:], self._command[3:])
+        self.data.ctrl[:3] = self._command[:3]
+        self.data.ctrl[3:] = rates[::-1]  # actuators: yaw, pitch, roll rates
+        substeps = self.frame_skip // CHECKS_PER_STEP
+        model, data = self.model, self.data
+        for _ in range(CHECKS_PER_STEP):
+            mujoco.mj_step(model, data, nstep=substeps)
+            self._violated = self._violated or self.outside_workspace(data.qpos[:3].tolist())
+            self._contact = self._contact or self._touching_obstacle()
+        self._read_pose()
+
+    def _demonstration_step(self, pose: np.ndarray) -> None:
+        delta = pose - self._pose
+        delta[3:] = wrap_angle(delta[3:])
+        self._set_pose(pose, velocity=delta / self.dt)
+        self.data.time += self.dt
+        mujoco.mj_forward(self.model, self.data)
+        self._violated |= self.outside_workspace(pose[:3])
+        self._contact |= self._touching_obstacle()
+
+    # ----------------------------------------------------------------- task hooks
+    def _reset_task(self, options: dict[str, Any]) -> None:
+        """Reset task progress; ``options`` are the validated reset options."""
+
+    @abstractmethod
+    def _update_task(self) -> tuple[bool, bool]:
+        """Update task progress after a step; return ``(success, terminated)``."""
+
+    def _task_info(self) -> dict[str, Any]:
+        return {}
+
+    def _info(self, success: bool) -> dict[str, Any]:
+        return {
+            "is_success": bool(success),
+            "workspace_violation": bool(self._violated),
+            **self._task_info(),
+        }
+
+    # ----------------------------------------------------------------- rendering
+    def render(self) -> np.ndarray | None:
+        """Render with the ``render_mode`` given at construction."""
+        try:
+            return super().render()
+        except Exception as exc:
+            if os.environ.get("MUJOCO_GL") in ("egl", "osmesa"):
+                raise
+            raise RuntimeError(
+                f"MuJoCo rendering failed ({exc}). Without a display, set MUJOCO_GL=egl "
+                "before importing mujoco and use render_mode='rgb_array'."
+            ) from exc
+
+    def close(self) -> None:
+        """Release rendering contexts."""
+        if self._pixels_renderer is not None:
+            self._pixels_renderer.close()
+            self._pixels_renderer = None
+        super().close()
