@@ -1,0 +1,105 @@
+"""Temporal ensembling of action chunks, paper Eq. (temporal_ensemble) (pure numpy).
+
+At every step the policy predicts a chunk ``[a_{t|t}, ..., a_{t+k-1|t}]``. The executed action
+is the weighted mean of the k predictions that cover step t,
+
+    a_t = sum_j w_j a_{t|t-j} / sum_j w_j,    j = 0 .. k-1,
+
+where j is the *age* of the prediction: j = 0 is the chunk predicted at this very step, j = k-1
+the oldest one still covering it. The paper writes the same sum with i = j + 1 (its w_1 goes
+with the most recent prediction) and weights [8, 7, ..., 1] for k = 8.
+"""
+
+from __future__ import annotations
+
+import operator
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["DEFAULT_CHUNK_LENGTH", "TemporalEnsembler", "ensemble_weights"]
+
+DEFAULT_CHUNK_LENGTH = 8
+"""Chunk length k (paper, Learning)."""
+
+
+def _check_positive_int(value: int, name: str) -> int:
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    try:
+        as_int = operator.index(value)
+    except TypeError:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}") from None
+    if as_int < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    return as_int
+
+
+def ensemble_weights(
+    k: int = DEFAULT_CHUNK_LENGTH, newest_first: bool = True
+) -> NDArray[np.float64]:
+    """Linear ensembling weights indexed by prediction age, shape (k,).
+
+    ``w[j]`` weighs the prediction made j steps ago (j = 0: the newest).
+    ``newest_first=True`` (the paper): ``w = [k, k-1, ..., 1]``, the newest weighs most.
+    ``newest_first=False`` (LeRobot/ACT's order): ``w = [1, 2, ..., k]``, the oldest weighs
+    most.
+    """
+    k = _check_positive_int(k, "k")
+    ages = np.arange(k, dtype=np.float64)
+    return k - ages if newest_first else ages + 1.0
+
+
+class TemporalEnsembler:
+    """Online temporal ensembling for a chunk length ``k`` and ``action_dim``.
+
+    Call :meth:`update` once per control step with the chunk (k, action_dim) just predicted;
+    it returns the action to execute now. Element j of a chunk predicted at step s is the
+    prediction for step s + j, and it is executed at age j, so it always gets weight
+    ``ensemble_weights(k, newest_first)[j]``.
+
+    During the first k-1 steps after :meth:`reset`, only t + 1 < k predictions cover step t
+    (ages 0..t); the mean is taken over those, renormalised by their weight sum. (LeRobot's
+    ACT ensembler instead hands out weights by arrival order, so its first k-1 steps differ.)
+
+    Cost per call is O(k * action_dim): each chunk is added, pre-weighted, into a ring of
+    per-step running sums of shape (k, action_dim) that is read and cleared one slot per step.
+    """
+
+    def __init__(
+        self, k: int = DEFAULT_CHUNK_LENGTH, action_dim: int = 6, newest_first: bool = True
+    ) -> None:
+        self.k = _check_positive_int(k, "k")
+        self.action_dim = _check_positive_int(action_dim, "action_dim")
+        self.newest_first = newest_first
+        self.weights = ensemble_weights(self.k, newest_first)
+        self._weights_col = self.weights[:, None]
+        # _slots[h] maps chunk element j to the ring slot of step (now + j) when now is slot h.
+        self._slots = (np.arange(self.k)[:, None] + np.arange(self.k)[None, :]) % self.k
+        self._sums = np.zeros((self.k, self.action_dim))
+        self._weight_sums = np.zeros(self.k)
+        self._head = 0
+
+    def reset(self) -> None:
+        """Forget all pending predictions (call at the start of every episode)."""
+        self._sums.fill(0.0)
+        self._weight_sums.fill(0.0)
+        self._head = 0
+
+    def update(self, chunk: ArrayLike) -> NDArray[np.float64]:
+        """Add the chunk predicted now, shape (k, action_dim); return the action to execute,
+        shape (action_dim,), float64."""
+        chunk = np.asarray(chunk, dtype=np.float64)
+        if chunk.shape != (self.k, self.action_dim):
+            raise ValueError(
+                f"chunk: expected shape ({self.k}, {self.action_dim}), got {chunk.shape}"
+            )
+        head = self._head
+        slots = self._slots[head]
+        self._sums[slots] += self._weights_col * chunk
+        self._weight_sums[slots] += self.weights
+        action = self._sums[head] / self._weight_sums[head]
+        self._sums[head] = 0.0
+        self._weight_sums[head] = 0.0
+        self._head = (head + 1) % self.k
+        return action
