@@ -1,0 +1,238 @@
+"""Feasibility-aware policy learning (FPL): chunked, weighted L1 behaviour cloning.
+
+Paper Eq. (policy1): J = Σ_t ‖w_t ⊙ (ã_t^ch − π(s_t))‖₁ with ã_t^ch = [ã_t … ã_{t+k-1}] the IDM
+actions of the next k steps and w_t = [w_t … w_{t+k-1}] their training weights
+(:func:`fabco_policies.feasibility.training_weights`). Chunk steps past the end of an episode
+are masked out (weight 0), never padded with made-up actions, so every step t of an episode is
+a training input (the paper sums t = 1 … T−k only). The BCO baseline (``fpl=False``) is the
+same trainer with every weight 1.
+
+Units: states (poses) in m/rad, actions (twists) in m/s, rad/s. The loss is computed on
+normalised actions (``(a − mean) / std`` per component, statistics from the training data).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from tqdm.auto import tqdm
+
+from fabco_policies.policy import ChunkingPolicy
+
+STD_FLOOR = 1e-3
+"""Smallest normalisation std (m, rad, m/s, rad/s): a constant component is not blown up."""
+
+
+def make_chunks(
+    states: np.ndarray, actions: np.ndarray, weights: np.ndarray, k: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Build the chunked training set of one episode.
+
+    Args:
+        states: (T, S) states s_t.
+        actions: (T, A) estimated actions ã_t.
+        weights: (T,) training weights w_t (>= 0).
+        k: chunk length.
+
+    Returns:
+        inputs (T, S) = states; targets (T, k, A) with ``targets[t, i] = actions[t + i]``;
+        mask (T, k) with ``mask[t, i] = weights[t + i]``. Where t + i >= T the target is 0 and
+        the mask is 0, so it never counts.
+    """
+    states = np.asarray(states, dtype=np.float32)
+    actions = np.asarray(actions, dtype=np.float32)
+    weights = np.asarray(weights, dtype=np.float32)
+    if k < 1:
+        raise ValueError(f"k must be >= 1, got {k}")
+    if states.ndim != 2 or actions.ndim != 2 or weights.ndim != 1:
+        raise ValueError("states must be (T, S), actions (T, A) and weights (T,)")
+    T = states.shape[0]
+    if actions.shape[0] != T or weights.shape[0] != T:
+        raise ValueError(
+            f"length mismatch: states {T}, actions {actions.shape[0]}, weights {weights.shape[0]}"
+        )
+    if not (np.all(np.isfinite(states)) and np.all(np.isfinite(actions))):
+        raise ValueError("states and actions must be finite")
+    if not np.all(np.isfinite(weights)) or np.any(weights < 0):
+        raise ValueError("weights must be finite and >= 0")
+
+    targets = np.zeros((T, k, actions.shape[1]), dtype=np.float32)
+    mask = np.zeros((T, k), dtype=np.float32)
+    for i in range(min(k, T)):
+        targets[: T - i, i] = actions[i:]
+        mask[: T - i, i] = weights[i:]
+    return states.copy(), targets, mask
+
+
+def _weighted_stats(x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted mean and std over rows of x (N, D) with weights w (N,); std floored."""
+    w = w.astype(np.float64) / w.sum()
+    mean = w @ x
+    std = np.sqrt(w @ (x - mean) ** 2)
+    return mean.astype(np.float32), np.maximum(std, STD_FLOOR).astype(np.float32)
+
+
+def train_policy(
+    episodes: list[dict[str, np.ndarray]],
+    *,
+    k: int = 8,
+    fpl: bool = True,
+    epochs: int = 150,
+    batch_size: int = 256,
+    lr: float = 1e-3,
+    hidden: int = 256,
+    newest_first: bool = True,
+    seed: int = 0,
+    progress: bool = True,
+    task: str | None = None,
+    fps: float = 20.0,
+    robot_limits: dict[str, Any] | None = None,
+) -> tuple[ChunkingPolicy, dict[str, Any]]:
+    """Train a :class:`ChunkingPolicy` with the feasibility-weighted chunked L1 loss.
+
+    Args:
+        episodes: one dict per demonstration with ``states`` (T, S) in m/rad, ``actions``
+            (T, A) in m/s, rad/s and ``weights`` (T,) (w_t; may be absent when ``fpl=False``).
+        k: chunk length.
+        fpl: feasibility-aware policy learning; ``False`` = BCO / no FPL, all weights 1
+            (steps past an episode's end stay masked).
+        epochs, batch_size, lr: Adam with a cosine-decayed learning rate. The defaults give
+            about 3.5k steps for 30 demonstrations of 200 steps (20-30 s on one CPU core);
+            longer training lowered the training loss but not the error on held-out demos.
+        hidden, newest_first, task, fps, robot_limits: stored in the policy's config.
+        seed: seeds the initial weights and the batch order (a private ``torch.Generator``
+            and a forked global RNG, so the caller's RNG state is left untouched); same seed,
+            same data, same thread count -> bitwise the same parameters.
+        progress: show a tqdm bar over the epochs.
+
+    Loss per batch: Σ mask·|ã − π(s)| / (Σ mask · A), in normalised action units (the mean
+    absolute error over the weighted entries). Normalisation statistics come from the steps
+    with w_t > 0 (weighted by w_t) when ``fpl``, from every step otherwise.
+
+    Returns:
+        the trained policy (eval mode, on CPU) and a history dict: ``loss`` (per-epoch mean
+        loss), ``n_samples`` (training inputs with any weight), ``n_weighted_steps``,
+        ``train_time_s``.
+
+    Raises:
+        ValueError: no episodes, inconsistent shapes, or (with ``fpl``) all weights zero.
+    """
+    if not episodes:
+        raise ValueError("no episodes to train on")
+    if epochs < 1 or batch_size < 1 or not lr > 0:
+        raise ValueError("epochs and batch_size must be >= 1 and lr > 0")
+
+    inputs, targets, masks, step_actions, step_w = [], [], [], [], []
+    for n, ep in enumerate(episodes):
+        states, actions = ep["states"], ep["actions"]
+        if fpl:
+            if "weights" not in ep:
+                raise ValueError(f"episode {n} has no 'weights' (needed with fpl=True)")
+            w = np.asarray(ep["weights"], dtype=np.float32)
+        else:
+            w = np.ones(len(states), dtype=np.float32)
+        x, y, m = make_chunks(states, actions, w, k)
+        inputs.append(x)
+        targets.append(y)
+        masks.append(m)
+        step_actions.append(np.asarray(actions, dtype=np.float32))
+        step_w.append(w)
+    if len({x.shape[1] for x in inputs}) != 1 or len({y.shape[2] for y in targets}) != 1:
+        raise ValueError("all episodes must share the state and action sizes")
+
+    w_all = np.concatenate(step_w)
+    if not w_all.sum() > 0:
+        raise ValueError(
+            "no feasible steps to learn from: every training weight is zero "
+            "(all demonstrations were rejected by feasibility-aware policy learning)"
+        )
+    x_all = np.concatenate(inputs)
+    s_mean, s_std = _weighted_stats(x_all, w_all)
+    a_mean, a_std = _weighted_stats(np.concatenate(step_actions), w_all)
+    y_all = np.concatenate(targets)
+    m_all = np.concatenate(masks)
+    keep = m_all.sum(axis=1) > 0  # inputs whose whole chunk is masked add nothing
+    x_t = torch.from_numpy((x_all[keep] - s_mean) / s_std)
+    y_t = torch.from_numpy((y_all[keep] - a_mean) / a_std)
+    m_t = torch.from_numpy(m_all[keep])
+    n_samples, state_dim = x_t.shape
+    action_dim = y_t.shape[2]
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        policy = ChunkingPolicy(
+            state_dim=state_dim,
+            action_dim=action_dim,
+            k=k,
+            hidden=hidden,
+            newest_first=newest_first,
+            fps=fps,
+            task=task,
+            robot_limits=robot_limits,
+        )
+    policy.set_normalization(s_mean, s_std, a_mean, a_std)
+    gen = torch.Generator().manual_seed(seed)
+    optimiser = torch.optim.Adam(policy.parameters(), lr=lr)
+    steps_per_epoch = -(-n_samples // batch_size)
+    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, epochs * steps_per_epoch)
+
+    history: dict[str, Any] = {
+        "loss": [],
+        "n_samples": int(n_samples),
+        "n_weighted_steps": int(np.count_nonzero(w_all)),
+    }
+    start = time.perf_counter()
+    policy.train()
+    bar = tqdm(range(epochs), desc="policy", unit="epoch", disable=not progress)
+    for _ in bar:
+        order = torch.randperm(n_samples, generator=gen)
+        loss_sum = torch.zeros(())
+        weight_sum = torch.zeros(())
+        for b in range(steps_per_epoch):
+            idx = order[b * batch_size : (b + 1) * batch_size]
+            m = m_t[idx]
+            err = (policy(x_t[idx]) - y_t[idx]).abs().sum(dim=-1)  # (B, k) L1 over A
+            weighted = (err * m).sum()
+            denom = m.sum() * action_dim
+            loss = weighted / denom
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            optimiser.step()
+            scheduler.step()
+            loss_sum += weighted.detach()
+            weight_sum += denom
+        epoch_loss = float(loss_sum / weight_sum)
+        history["loss"].append(epoch_loss)
+        bar.set_postfix(loss=f"{epoch_loss:.4f}")
+    history["train_time_s"] = time.perf_counter() - start
+    policy.eval()
+    policy.reset()
+    return policy, history
+
+
+def plot_loss_curve(history: dict[str, Any], path: str | Path) -> Path:
+    """Save the per-epoch training loss of ``history`` (from :func:`train_policy`) as a PNG."""
+    loss = np.asarray(history["loss"], dtype=float)
+    if loss.size == 0:
+        raise ValueError("history has no loss values")
+    fig = Figure(figsize=(6, 4), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.plot(np.arange(1, loss.size + 1), loss)
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("weighted L1 loss (normalised actions)")
+    if np.all(loss > 0):
+        ax.set_yscale("log")
+    ax.set_title("policy training loss")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, format="png")
+    return path

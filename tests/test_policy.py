@@ -1,0 +1,188 @@
+"""Chunking policy, its training set, trainer, Hub round trip and run-time ensembling."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from fabco_policies.policy import ChunkingPolicy
+from fabco_policies.policy_training import make_chunks, plot_loss_curve, train_policy
+
+torch.set_num_threads(1)
+
+SMALL = {"hidden": 32, "batch_size": 64, "progress": False}
+
+
+def _linear_episodes(n: int = 4, T: int = 40, seed: int = 0) -> list[dict[str, np.ndarray]]:
+    """Trajectories s_{t+1} = s_t + dt·a_t, a_t = A s_t: every chunk step is linear in s_t."""
+    rng = np.random.default_rng(seed)
+    B = 0.5 * np.random.default_rng(123).normal(size=(6, 6))
+    A = B - B.T - 0.5 * np.eye(6)  # rotation plus decay: stays bounded
+    episodes = []
+    for _ in range(n):
+        states = np.empty((T, 6))
+        states[0] = rng.uniform(-1.0, 1.0, size=6)
+        for t in range(T - 1):
+            states[t + 1] = states[t] + 0.05 * (A @ states[t])
+        episodes.append({"states": states, "actions": states @ A.T, "weights": np.ones(T)})
+    return episodes
+
+
+def _state_dicts_equal(a: torch.nn.Module, b: torch.nn.Module) -> bool:
+    sa, sb = a.state_dict(), b.state_dict()
+    return sa.keys() == sb.keys() and all(torch.equal(sa[key], sb[key]) for key in sa)
+
+
+def test_make_chunks_masks_past_episode_end() -> None:
+    states = np.arange(6, dtype=float).reshape(3, 2)
+    actions = np.array([[1.0], [2.0], [3.0]])
+    weights = np.array([1.0, 0.5, 1.0])
+    inputs, targets, mask = make_chunks(states, actions, weights, k=4)
+    np.testing.assert_array_equal(inputs, states)
+    np.testing.assert_array_equal(targets[..., 0], [[1, 2, 3, 0], [2, 3, 0, 0], [3, 0, 0, 0]])
+    # mask[t, i] = w_{t+i}: the weights multiply the mask; past the end it is 0.
+    np.testing.assert_array_equal(mask, [[1, 0.5, 1, 0], [0.5, 1, 0, 0], [1, 0, 0, 0]])
+    assert targets.shape == (3, 4, 1) and mask.shape == (3, 4)
+
+
+def test_make_chunks_rejects_bad_input() -> None:
+    s, a = np.zeros((5, 6)), np.zeros((5, 6))
+    with pytest.raises(ValueError, match="length mismatch"):
+        make_chunks(s, a, np.ones(4), k=8)
+    with pytest.raises(ValueError, match=">= 0"):
+        make_chunks(s, a, -np.ones(5), k=8)
+    with pytest.raises(ValueError, match="k must be"):
+        make_chunks(s, a, np.ones(5), k=0)
+
+
+def test_all_zero_weights_raise_before_training() -> None:
+    episodes = _linear_episodes(n=2, T=10)
+    for ep in episodes:
+        ep["weights"] = np.zeros(10)
+    with pytest.raises(ValueError, match="no feasible steps to learn from"):
+        train_policy(episodes, epochs=1, **SMALL)
+
+
+def test_fpl_false_ignores_weights() -> None:
+    episodes = _linear_episodes(n=2, T=20)
+    zero = [dict(ep, weights=np.zeros(20)) for ep in episodes]
+    random = [dict(ep, weights=np.random.default_rng(1).random(20)) for ep in episodes]
+    unweighted = [{"states": ep["states"], "actions": ep["actions"]} for ep in episodes]
+    runs = [train_policy(eps, fpl=False, epochs=3, **SMALL) for eps in (zero, random, unweighted)]
+    assert _state_dicts_equal(runs[0][0], runs[1][0])
+    assert _state_dicts_equal(runs[0][0], runs[2][0])
+    with_fpl, _ = train_policy(random, fpl=True, epochs=3, **SMALL)
+    assert not _state_dicts_equal(with_fpl, runs[1][0])
+
+
+def test_fpl_ignores_zero_weight_episode() -> None:
+    good = _linear_episodes(n=3, T=40)
+    # The same states with made-up actions, rejected by their zero weights.
+    bad = [
+        {"states": ep["states"], "actions": np.full((40, 6), 5.0), "weights": np.zeros(40)}
+        for ep in good
+    ]
+    policy, history = train_policy(good + bad, epochs=60, lr=3e-3, **SMALL)
+    assert history["n_weighted_steps"] == 120
+    actions = np.concatenate([ep["actions"] for ep in good])
+    # Normalisation statistics come from the weighted steps only.
+    np.testing.assert_allclose(policy.action_mean.numpy(), actions.mean(axis=0), atol=1e-5)
+    states = np.concatenate([ep["states"] for ep in good])
+    err = np.abs(policy.predict_chunk(states)[:, 0] - actions).mean()
+    assert err < 0.1 * np.abs(5.0 - actions).mean()
+
+
+def test_tiny_policy_learns_linear_mapping() -> None:
+    episodes = _linear_episodes(n=4, T=50)
+    policy, history = train_policy(episodes, k=4, epochs=80, lr=3e-3, **SMALL)
+    assert len(history["loss"]) == 80
+    assert history["loss"][-1] < 0.1 * history["loss"][0]
+    ep = episodes[0]
+    chunk = policy.predict_chunk(ep["states"])  # (T, k, A)
+    assert chunk.shape == (50, 4, 6)
+    scale = np.abs(ep["actions"]).mean()
+    assert np.abs(chunk[:, 0] - ep["actions"]).mean() < 0.1 * scale
+    assert np.abs(chunk[:-1, 1] - ep["actions"][1:]).mean() < 0.1 * scale
+
+
+def test_same_seed_same_parameters_and_global_rng_untouched() -> None:
+    episodes = _linear_episodes(n=2, T=20)
+    rng_state = torch.get_rng_state()
+    a, _ = train_policy(episodes, epochs=3, seed=7, **SMALL)
+    assert torch.equal(torch.get_rng_state(), rng_state)
+    b, _ = train_policy(episodes, epochs=3, seed=7, **SMALL)
+    c, _ = train_policy(episodes, epochs=3, seed=8, **SMALL)
+    assert _state_dicts_equal(a, b)
+    assert not _state_dicts_equal(a, c)
+
+
+def test_save_load_round_trip(tmp_path) -> None:
+    limits = {"max_linear_speed": 0.25, "max_angular_speed": 1.0, "reach_margin": [0.02] * 3}
+    policy, _ = train_policy(
+        _linear_episodes(n=2, T=20),
+        epochs=2,
+        task="fabco/PegInsertion-v0",
+        fps=20.0,
+        robot_limits=limits,
+        **SMALL,
+    )
+    policy.save_pretrained(tmp_path)
+    files = {p.name for p in tmp_path.iterdir()}
+    assert {"model.safetensors", "config.json"} <= files
+    assert not any(name.endswith((".bin", ".pt", ".pth", ".pkl", ".pickle")) for name in files)
+    assert json.loads((tmp_path / "config.json").read_text()) == policy.config
+
+    loaded = ChunkingPolicy.from_pretrained(tmp_path)
+    assert loaded.config == policy.config
+    assert loaded.config["robot_limits"] == limits and loaded.k == 8 and loaded.hidden == 32
+    assert _state_dicts_equal(loaded, policy)  # weights and normalisation buffers
+    states = np.random.default_rng(0).normal(size=(10, 6))
+    np.testing.assert_array_equal(loaded.predict_chunk(states), policy.predict_chunk(states))
+    for s in states:
+        np.testing.assert_array_equal(loaded.select_action(s), policy.select_action(s))
+
+
+def test_robot_limits_must_be_json() -> None:
+    with pytest.raises(TypeError, match="JSON"):
+        ChunkingPolicy(robot_limits={"speed": np.float32(0.25)})
+
+
+def test_select_action_of_constant_chunk_is_that_constant() -> None:
+    policy = ChunkingPolicy(hidden=16).eval()
+    last = policy.net[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.zero_()
+    const = np.array([0.1, -0.2, 0.05, 0.0, 0.3, -1.0])
+    policy.set_normalization(np.zeros(6), np.ones(6), const, np.full(6, 2.0))
+    policy.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        np.testing.assert_allclose(policy.select_action(rng.normal(size=6)), const, atol=1e-6)
+
+
+def test_reset_clears_the_ensembler() -> None:
+    torch.manual_seed(0)
+    policy = ChunkingPolicy(hidden=16).eval()
+    states = np.random.default_rng(0).normal(size=(5, 6))
+    first = policy.select_action(states[0])
+    # Right after a reset only the newest prediction covers the step: its first element.
+    np.testing.assert_allclose(first, policy.predict_chunk(states[0])[0], rtol=1e-5, atol=1e-6)
+    for s in states[1:]:
+        policy.select_action(s)
+    assert not np.allclose(policy.select_action(states[0]), first)
+    policy.reset()
+    np.testing.assert_allclose(policy.select_action(states[0]), first, rtol=1e-6, atol=1e-7)
+
+
+def test_select_action_rejects_wrong_shape() -> None:
+    with pytest.raises(ValueError, match="shape"):
+        ChunkingPolicy(hidden=8).select_action(np.zeros(5))
+
+
+def test_plot_loss_curve(tmp_path) -> None:
+    path = plot_loss_curve({"loss": [1.0, 0.5, 0.2]}, tmp_path / "plots" / "loss.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
