@@ -2,8 +2,8 @@
 
 Robot data for the dynamics models comes from the robot tracking random references
 (:func:`random_reference`): waypoints sampled in (and a little beyond) the workspace,
-joined by a clamped cubic spline, with segment speeds drawn from slow to twice the robot's
-speed limit, so that saturation is in the data.
+joined by a shape-preserving (PCHIP) spline, with segment speeds drawn from slow to twice
+the robot's speed limit, so that saturation is in the data.
 """
 
 from __future__ import annotations
@@ -156,8 +156,8 @@ def random_reference(
         limits: the robot's limits; segment speeds are drawn relative to them.
         start_pose: first waypoint (6,); a random pose if None.
         n_waypoints: waypoints after the start.
-        speed_factor_range: each segment's speed is ``factor * limit`` with ``factor`` drawn
-            log-uniformly in this range (default 0.1x to 2x: slow to beyond the limits).
+        speed_factor_range: each segment's mean speed is ``factor * limit`` with ``factor``
+            drawn uniformly in this range (default 0.1x to 2x: slow to beyond the limits).
         overshoot: waypoints are drawn in the workspace grown by this much (m), so some lie
             past the robot's reach and the data show it stopping there.
         max_angle: roll, pitch and yaw are drawn uniformly in ``[-max_angle, max_angle]``.
@@ -172,14 +172,16 @@ def random_reference(
 
     first = np.asarray(start_pose, dtype=float) if start_pose is not None else draw_pose()
     waypoints = np.array([first] + [draw_pose() for _ in range(n_waypoints)])
-    factors = np.exp(rng.uniform(*np.log(speed_factor_range), n_waypoints))
+    # Uniform factors: the robot spends time ~1/factor in a segment, so about half the time
+    # is below half the limit and a tenth beyond 1.5x (log-uniform factors leave ~2% there).
+    factors = rng.uniform(*speed_factor_range, n_waypoints)
     steps = np.diff(waypoints, axis=0)
     distance = np.linalg.norm(steps[:, :3], axis=1)
     rotation = np.abs(wrap_angle(steps[:, 3:])).max(axis=1)
-    # 1.5: a clamped spline's peak speed is ~1.5x its mean speed over a segment.
-    durations = 1.5 * np.maximum(
+    durations = np.maximum(
         distance / (factors * limits.max_linear_speed),
         rotation / (factors * limits.max_angular_speed),
     )
     durations = np.maximum(durations, 0.1)
-    return ReferenceTrajectory(np.concatenate([[0.0], np.cumsum(durations)]), waypoints)
+    # PCHIP: with segment durations that differ by 20x, a cubic spline would overshoot wildly.
+    return ReferenceTrajectory(np.concatenate([[0.0], np.cumsum(durations)]), waypoints, "pchip")

@@ -20,13 +20,13 @@ def test_same_seed_same_reference() -> None:
 
 def test_reference_speeds_span_slow_to_beyond_the_limit() -> None:
     limit = RobotLimits().max_linear_speed
-    peaks = []
+    speeds = []
     for seed in range(30):
-        reference = random_reference(LOW, HIGH, np.random.default_rng(seed))
-        poses = reference.sample(20)
-        peaks.append(np.linalg.norm(np.diff(poses[:, :3], axis=0), axis=1).max() * 20)
-    assert min(peaks) < 0.5 * limit
-    assert max(peaks) > 1.5 * limit
+        poses = random_reference(LOW, HIGH, np.random.default_rng(seed)).sample(20)
+        speeds.append(np.linalg.norm(np.diff(poses[:, :3], axis=0), axis=1) * 20)
+    speeds = np.concatenate(speeds)
+    assert np.mean(speeds < 0.5 * limit) > 0.3
+    assert np.mean(speeds > 1.5 * limit) > 0.05
 
 
 def test_waypoints_stay_near_the_workspace_and_above_the_table() -> None:
