@@ -1,0 +1,419 @@
+"""Push FABCO datasets to, and pull them from, the Hugging Face Hub (or any Hub-compatible server).
+
+Remote layout: the one ``LeRobotDataset.push_to_hub`` (lerobot 0.6) leaves — the dataset
+folder on branch ``main``, a dataset card ``README.md``, and the tag ``v3.0``
+(``lerobot``'s ``CODEBASE_VERSION``) on that commit, which is the revision LeRobot loads — with
+the sidecar ``meta/fabco.json`` among the files. Plain ``LeRobotDataset(repo_id)`` therefore
+loads a pushed FABCO dataset; lerobot's own Hub calls use the default endpoint, so for a Hub
+other than huggingface.co set ``HF_ENDPOINT`` in the environment before Python starts.
+
+Why ``push_dataset`` performs those steps itself rather than calling
+``LeRobotDataset.push_to_hub``: lerobot's method builds ``HfApi()`` without an endpoint (so it
+talks to ``huggingface_hub.constants.ENDPOINT``, fixed from ``HF_ENDPOINT`` when
+``huggingface_hub`` is imported, and cannot be pointed anywhere else at call time), and it pushes
+its card with ``DatasetCard.push_to_hub``, whose validation posts to a hard-coded
+``https://huggingface.co/api/validate-yaml``. It has no option to skip the card, so against a
+self-hosted Hub, a test server or no internet it fails at the card step, after the data commit.
+Here everything goes through one ``HfApi(endpoint=...)``: the data, the sidecar and our card
+travel in a single commit (``create_commit`` validates the card's YAML against that same
+endpoint), then the ``v3.0`` tag is moved to it. One commit also means a failure never leaves
+data without its card.
+
+Hub commits are atomic, so a push interrupted mid-commit leaves the remote at its previous
+commit; ``push_dataset`` retries transient failures (connection errors, HTTP 5xx) a bounded
+number of times and then raises ``HubPushError``. A retried commit is idempotent: files already
+on the remote with the same content are skipped.
+
+``pull_dataset`` downloads through the ``huggingface_hub`` cache (``HF_HOME``), so with
+``HF_HUB_OFFLINE=1`` a revision pulled before is served from the cache.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.metadata
+import json
+import logging
+import re
+import shutil
+import tempfile
+import time
+from collections.abc import Callable
+from fnmatch import fnmatch
+from pathlib import Path
+
+import httpx
+from huggingface_hub import (
+    CommitOperationAdd,
+    CommitOperationDelete,
+    DatasetCardData,
+    HfApi,
+    snapshot_download,
+)
+from huggingface_hub.errors import HfHubHTTPError, RevisionNotFoundError
+from huggingface_hub.utils import validate_repo_id
+from lerobot.datasets import LeRobotDataset
+from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
+
+from fabco_datasets.schema import SIDECAR_PATH
+from fabco_datasets.validation import INFO_PATH, validate_dataset
+
+logger = logging.getLogger(__name__)
+
+DATASET_FILE_PATTERNS = ("*.json", "*.parquet", "*.md", "*.safetensors")
+"""The only files pushed and pulled: data, metadata, cards, tensors — nothing executable."""
+CARD_PATH = "README.md"
+KEEP_ON_REMOTE = (".gitattributes",)
+"""Remote files a push never deletes (the Hub creates ``.gitattributes`` with the repo)."""
+DEFAULT_MAX_ATTEMPTS = 3
+RETRY_DELAY_S = 0.5
+"""Wait before the first retry (s); it doubles with each further retry."""
+
+_SHA_RE = re.compile(r"^[0-9a-f]{40}$")
+_BAD_REF_CHARS = re.compile(r"[\x00-\x20\x7f~^:?*\[\\]")
+
+
+class HubPushError(RuntimeError):
+    """A push step that still failed after its retries; the message says what the remote holds."""
+
+
+def validate_revision(revision: str) -> None:
+    """Raise ``ValueError`` unless ``revision`` is a 40-hex commit sha or a valid git ref name.
+
+    Ref names follow ``git check-ref-format``: no spaces, control characters, ``~^:?*[\\``,
+    ``..``, ``@{`` or ``//``; no leading ``/``, ``-`` or ``.``; no trailing ``/``, ``.`` or
+    ``.lock``; at most 255 characters.
+    """
+    if not isinstance(revision, str) or not revision:
+        raise ValueError(f"invalid revision {revision!r}: expected a non-empty string")
+    if _SHA_RE.match(revision):
+        return
+    components = revision.split("/")
+    if (
+        len(revision) > 255
+        or _BAD_REF_CHARS.search(revision)
+        or ".." in revision
+        or "@{" in revision
+        or revision == "@"
+        or revision.startswith("-")
+        or revision.endswith(".lock")
+        or any(not c or c.startswith(".") or c.endswith(".") for c in components)
+    ):
+        raise ValueError(
+            f"invalid revision {revision!r}: expected a branch, a tag or a 40-hex commit sha"
+        )
+
+
+def push_dataset(
+    root: str | Path,
+    repo_id: str,
+    private: bool = False,
+    endpoint: str | None = None,
+    token: str | bool | None = None,
+    *,
+    max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+) -> str:
+    """Push the FABCO dataset at ``root`` to the dataset repo ``repo_id``; returns the commit sha.
+
+    The repo is created if needed (``private`` applies only then). Branch ``main`` becomes an
+    exact copy of the dataset's files (``DATASET_FILE_PATTERNS``; remote files the dataset no
+    longer has are deleted) plus a generated ``README.md`` (see ``dataset_card``), in one
+    commit, and the ``v3.0`` tag is moved to that commit. ``endpoint`` defaults to
+    huggingface_hub's (``HF_ENDPOINT`` at import time). Raises ``ValueError`` for an invalid
+    ``repo_id`` or dataset (before any network call), ``HubPushError`` when a transient failure
+    persists after ``max_attempts`` tries.
+    """
+    validate_repo_id(repo_id)
+    if max_attempts < 1:
+        raise ValueError(f"max_attempts must be >= 1, got {max_attempts}")
+    root = Path(root)
+    problems = validate_dataset(root)
+    if problems:
+        raise ValueError(_problem_report(f"refusing to push {root}", problems))
+    files = _dataset_files(root)
+    card = dataset_card(root, repo_id)
+    api = HfApi(endpoint=endpoint, token=token)
+
+    def commit() -> str:
+        info = api.repo_info(repo_id, repo_type="dataset")
+        remote = {s.rfilename for s in info.siblings or []}
+        stale = sorted(remote - set(files) - {CARD_PATH, *KEEP_ON_REMOTE})
+        operations: list[CommitOperationAdd | CommitOperationDelete] = [
+            CommitOperationAdd(path_in_repo=path, path_or_fileobj=str(file))
+            for path, file in files.items()
+        ]
+        operations.append(CommitOperationAdd(path_in_repo=CARD_PATH, path_or_fileobj=card.encode()))
+        operations += [CommitOperationDelete(path_in_repo=path) for path in stale]
+        result = api.create_commit(
+            repo_id,
+            operations,
+            repo_type="dataset",
+            commit_message=f"Upload FABCO dataset ({_summary(root)})",
+            parent_commit=info.sha,
+        )
+        return result.oid
+
+    def tag(sha: str) -> None:
+        with contextlib.suppress(RevisionNotFoundError):
+            api.delete_tag(repo_id, tag=CODEBASE_VERSION, repo_type="dataset")
+        api.create_tag(repo_id, tag=CODEBASE_VERSION, revision=sha, repo_type="dataset")
+
+    _retry(
+        lambda: api.create_repo(repo_id, repo_type="dataset", private=private, exist_ok=True),
+        f"create the dataset repo {repo_id}",
+        max_attempts,
+        "nothing was pushed",
+    )
+    sha = _retry(
+        commit,
+        f"commit to {repo_id}",
+        max_attempts,
+        "Hub commits are atomic, so the remote keeps its previous commit",
+    )
+    _retry(
+        lambda: tag(sha),
+        f"tag {repo_id}@{sha} as {CODEBASE_VERSION}",
+        max_attempts,
+        f"the data are committed but the {CODEBASE_VERSION} tag may be missing; push again",
+    )
+    return sha
+
+
+def pull_dataset(
+    repo_id: str,
+    root: str | Path,
+    revision: str | None = None,
+    endpoint: str | None = None,
+    *,
+    token: str | bool | None = None,
+    cache_dir: str | Path | None = None,
+) -> LeRobotDataset:
+    """Download the FABCO dataset ``repo_id`` at ``revision`` into ``root`` and load it.
+
+    ``revision`` defaults to the ``v3.0`` tag LeRobot loads; a branch, tag or commit sha works.
+    Files go through the huggingface_hub cache (``cache_dir``, default ``HF_HOME``'s, so
+    offline mode serves revisions pulled before) and are then copied into ``root``, which must
+    not exist or be empty; only ``DATASET_FILE_PATTERNS`` are fetched. Raises ``ValueError`` for
+    an invalid ``repo_id``/``revision`` (before any network call) or a repo that is not a valid
+    FABCO dataset (naming what is missing; ``root`` is then left untouched), and
+    ``FileExistsError`` for a non-empty ``root``.
+    """
+    validate_repo_id(repo_id)
+    revision = CODEBASE_VERSION if revision is None else revision
+    validate_revision(revision)
+    root = Path(root)
+    if root.exists() and any(root.iterdir()):
+        raise FileExistsError(f"{root} is not empty; pull into a new folder")
+    snapshot = Path(
+        snapshot_download(
+            repo_id,
+            repo_type="dataset",
+            revision=revision,
+            endpoint=endpoint,
+            token=token,
+            cache_dir=cache_dir,
+            allow_patterns=list(DATASET_FILE_PATTERNS),
+        )
+    )
+    problems = validate_dataset(snapshot)
+    if problems:
+        raise ValueError(_problem_report(f"{repo_id}@{revision} is not a FABCO dataset", problems))
+    root.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
+    try:
+        for path, file in _dataset_files(snapshot, include_card=True).items():
+            (staging / path).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(file, staging / path)
+        if root.exists():
+            root.rmdir()
+        staging.rename(root)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return LeRobotDataset(repo_id, root=root, revision=snapshot.name)
+
+
+def dataset_card(root: str | Path, repo_id: str, license: str = "apache-2.0") -> str:
+    """The dataset card (``README.md``) of the FABCO dataset at ``root``, as Markdown.
+
+    YAML metadata as lerobot's card has it (license, tags, ``task_categories: robotics``, the
+    parquet data config), then: a summary, how to load it, the features table (dtype, shape,
+    names, meaning and units), the per-episode parameters from the sidecar (feedback
+    condition, subject, σ_f/κ/γ/τ, dynamics checkpoint), and how the data were made.
+    """
+    root = Path(root)
+    info = json.loads((root / INFO_PATH).read_text())
+    sidecar = json.loads((root / SIDECAR_PATH).read_text())
+    kind = sidecar["kind"]
+    metadata = DatasetCardData(
+        license=license,
+        tags=["LeRobot", "fabco", "imitation-learning-from-observation", kind],
+        task_categories=["robotics"],
+        configs=[{"config_name": "default", "data_files": "data/*/*.parquet"}],
+    )
+    sections = [
+        f"---\n{metadata.to_yaml()}\n---",
+        f"# {repo_id}",
+        f"FABCO {'demonstrations' if kind == 'demonstrations' else 'robot data'} for the task "
+        f"`{sidecar['task']}`: {_summary(root)} "
+        f"at {info['fps']} Hz (robot type `{info.get('robot_type')}`), in the LeRobot dataset "
+        f"format {info['codebase_version']}. Per-episode facts that LeRobot has no column for are "
+        f"in the sidecar [`{SIDECAR_PATH}`]({SIDECAR_PATH}).",
+        "## Loading\n\n```python\n"
+        "from fabco_datasets.hub import pull_dataset\n\n"
+        f'ds = pull_dataset("{repo_id}", root="data/{repo_id.split("/")[-1]}")\n\n'
+        "# or with plain LeRobot (the v3.0 tag):\n"
+        "from lerobot.datasets import LeRobotDataset\n\n"
+        f'ds = LeRobotDataset("{repo_id}")\n```',
+        "## Features\n\n" + _features_table(info["features"], kind),
+        "## Episodes\n\n" + _episodes_table(sidecar["episodes"], kind),
+        "## How the data were made\n\n" + _provenance(kind),
+        "## Method\n\nK. Takahashi, H. Sasaki, T. Matsubara, *Feasibility-aware Imitation "
+        "Learning from Observation with Multimodal Feedback* (FABCO).",
+    ]
+    return "\n\n".join(sections) + "\n"
+
+
+_MEANINGS = {
+    "observation.state": "pose of the tool-centre point (peg tip) in the world frame: x, y, z "
+    "(m), roll, pitch, yaw (rad, scipy `xyz` Euler angles)",
+    "observation.environment_state": "task target in the world frame (m): the goal vial's mouth "
+    "(peg insertion) or the circle's centre (circle tracing); constant within a task",
+    "feasibility": "overall feasibility f_t in [0, 1] of the transition p_t → p_{t+1}, "
+    "aggregated over the six pose components",
+    "feasibility.pose": "pose-level feasibility f_{t,d} = exp(-|p̃_{t+1,d} − p_{t+1,d}| / σ_f,d) "
+    "in [0, 1], one per pose component",
+    "weight": "training weight w_t in {0, 1}: the episode's weight times 1[f_t ≥ κ]",
+    "haptic.pwm": "vibration duty s_PWM in [0, 1]: 0 if 1 − f_t < τ, else 1 − f_t",
+    "timestamp": "time since the episode's start (s)",
+    "frame_index": "frame number within the episode",
+    "episode_index": "episode number",
+    "index": "frame number within the dataset",
+    "task_index": "row of `meta/tasks.parquet`",
+}
+_ACTION_MEANING = {
+    "demonstrations": "twist estimated by the inverse dynamics model, f_IDM(p_{t-1}, p_t, "
+    "p_{t+1}) (m/s, rad/s)",
+    "robot": "commanded twist of the tool-centre point (m/s, rad/s)",
+}
+
+
+def _cell(value: object) -> str:
+    if isinstance(value, list):
+        value = ", ".join(str(v) for v in value)
+    return str(value).replace("|", "\\|")
+
+
+def _features_table(features: dict, kind: str) -> str:
+    rows = ["| column | dtype | shape | names | meaning |", "|---|---|---|---|---|"]
+    for key, spec in features.items():
+        meaning = _cell(_ACTION_MEANING[kind] if key == "action" else _MEANINGS.get(key, ""))
+        names = _cell(spec.get("names")) if spec.get("names") else ""
+        shape = _cell(spec.get("shape"))
+        rows.append(f"| `{key}` | {spec.get('dtype')} | ({shape}) | {names} | {meaning} |")
+    return "\n".join(rows)
+
+
+def _episodes_table(episodes: dict, kind: str) -> str:
+    columns: list[str] = []
+    for entry in episodes.values():
+        columns += [k for k in entry if k not in columns]
+    rows = [
+        "| episode | " + " | ".join(columns) + " |",
+        "|---|" + "---|" * len(columns),
+    ]
+    for key, entry in sorted(episodes.items(), key=lambda item: int(item[0])):
+        rows.append(f"| {key} | " + " | ".join(_cell(entry.get(c, "")) for c in columns) + " |")
+    if kind != "demonstrations":
+        return "\n".join(rows)
+    legend = (
+        "σ_f (`sigma_f`): feasibility scale, m for x, y, z and rad for roll, pitch, yaw (one "
+        "value, or one per component); κ (`kappa`): step-weight threshold on f_t; γ (`gamma`): "
+        "an episode gets weight 0 when f_t < κ for γ or more consecutive steps; τ (`tau`): "
+        "haptic threshold on 1 − f_t; `dynamics`: the dynamics-model checkpoint (path or Hub "
+        "repo) used for labelling."
+    )
+    return "\n".join(rows) + "\n\n" + legend
+
+
+def _provenance(kind: str) -> str:
+    versions = ", ".join(
+        f"{package} {importlib.metadata.version(package)}"
+        for package in ("fabco", "lerobot", "huggingface_hub")
+    )
+    if kind == "demonstrations":
+        text = (
+            "A demonstrator (a person, or a simulated one) moved the hand-held demonstration "
+            "interface (no robot in the loop); "
+            "its poses p_t were recorded at the dataset rate, with the feedback condition given "
+            "per episode. Each transition was then labelled with the robot's learned dynamics: "
+            "the inverse dynamics model guessed the action a_t = f_IDM(p_{t-1}, p_t, p_{t+1}), "
+            "the forward dynamics model replayed it, p̃_{t+1} = f_FDM(p_t, a_t), and the "
+            "mismatch with the demonstrated p_{t+1} gave the feasibility f_{t,d} and f_t. "
+            "Step weights are 1[f_t ≥ κ]; an episode whose longest run of zero step weights "
+            "reaches γ gets weight 0; the haptic duty follows τ. BCO-style training uses `action` "
+            "as the target and `weight` as the per-step loss weight."
+        )
+    else:
+        text = (
+            "The robot tracked random reference trajectories (splines) with a tracking "
+            "controller; every frame records the pose reached and the twist commanded. These "
+            "data train the inverse and forward dynamics models used to label demonstrations."
+        )
+    return f"{text}\n\nPushed with {versions}."
+
+
+def _dataset_files(root: Path, include_card: bool = False) -> dict[str, Path]:
+    """``{path in repo: file}`` of the dataset's files matching ``DATASET_FILE_PATTERNS``.
+
+    Hidden paths (``.cache/`` of huggingface_hub, ``.git/``) are never included, nor is a local
+    ``README.md`` unless ``include_card``.
+    """
+    files = {}
+    for file in sorted(root.rglob("*")):
+        path = file.relative_to(root).as_posix()
+        if not file.is_file() or any(part.startswith(".") for part in path.split("/")):
+            continue
+        if path == CARD_PATH and not include_card:
+            continue
+        if any(fnmatch(path, pattern) for pattern in DATASET_FILE_PATTERNS):
+            files[path] = file
+        else:
+            logger.warning("not part of the dataset, skipped: %s", path)
+    return files
+
+
+def _summary(root: Path) -> str:
+    info = json.loads((root / INFO_PATH).read_text())
+    episodes, frames = info["total_episodes"], info["total_frames"]
+    return f"{episodes} episode{'s' * (episodes != 1)}, {frames} frame{'s' * (frames != 1)}"
+
+
+def _problem_report(headline: str, problems: list[str]) -> str:
+    return headline + ":\n" + "\n".join(f"  - {p}" for p in problems)
+
+
+def _is_transient(err: Exception) -> bool:
+    """Connection-level failures and HTTP 5xx answers; 4xx answers are not retried."""
+    if isinstance(err, httpx.TransportError):
+        return True
+    return isinstance(err, HfHubHTTPError) and err.response.status_code >= 500
+
+
+def _retry[T](step: Callable[[], T], what: str, max_attempts: int, consequence: str) -> T:
+    """Run ``step``, retrying transient failures (after 0.5 s, 1 s, …) up to ``max_attempts``."""
+    attempt = 1
+    while True:
+        try:
+            return step()
+        except (httpx.TransportError, HfHubHTTPError) as err:
+            if not _is_transient(err):
+                raise
+            if attempt >= max_attempts:
+                raise HubPushError(
+                    f"could not {what} after {max_attempts} attempt(s): "
+                    f"{type(err).__name__}: {err}; {consequence}"
+                ) from err
+            logger.warning("%s failed (%s), retrying (%d/%d)", what, err, attempt, max_attempts)
+            time.sleep(RETRY_DELAY_S * 2 ** (attempt - 1))
+            attempt += 1

@@ -1,0 +1,350 @@
+"""Checks that a folder holds a well-formed FABCO dataset (LeRobot v3.0 + sidecar).
+
+``validate_dataset(root)`` reads ``meta/info.json``, the data parquet files (with pyarrow,
+without importing lerobot), ``meta/episodes/`` and the sidecar ``meta/fabco.json``, and
+returns the problems it finds as human-readable strings; an empty list means the dataset is
+fine. Checked:
+
+- schema: the columns of ``DEMO_FEATURES`` (sidecar kind ``"demonstrations"``) or
+  ``ROBOT_FEATURES`` (kind ``"robot"``) and LeRobot's default columns are present, with the
+  schema's dtype, shape and names, in ``info.json`` and in the data files;
+- values: no nulls, NaN or inf; ``feasibility``, ``feasibility.pose`` and ``haptic.pwm`` in
+  [0, 1]; ``weight`` in {0, 1};
+- episodes: at least 2 frames each, ``frame_index`` counting 0, 1, …, timestamps stepping by
+  1/fps (within LeRobot's default tolerance), ``index`` counting 0 … N-1, totals and episode
+  lengths matching ``info.json`` and ``meta/episodes/``;
+- sidecar: present, ``format_version`` 1, a known ``kind`` that fits the columns (robot data
+  have no demonstration columns), a ``task``, ``fps`` equal to ``info.json``'s, exactly one
+  entry per dataset episode (keys are the episode indices as strings) and, for
+  demonstrations, each entry's ``condition``, ``subject``, ``demonstration_index``,
+  ``sigma_f`` (> 0, a scalar or one per pose component), ``kappa`` and ``tau`` (in [0, 1]),
+  ``gamma`` (an integer ≥ 1) and ``dynamics``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from fabco_datasets.schema import (
+    DEMO_FEATURES,
+    ROBOT_FEATURES,
+    SIDECAR_FORMAT_VERSION,
+    SIDECAR_PATH,
+)
+
+INFO_PATH = "meta/info.json"
+DEFAULT_COLUMNS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+SCHEMAS = {"demonstrations": DEMO_FEATURES, "robot": ROBOT_FEATURES}
+"""Sidecar ``kind`` -> the feature schema it implies."""
+KIND_NAMES = {"demonstrations": "demonstrations", "robot": "robot data"}
+UNIT_INTERVAL_COLUMNS = ("feasibility", "feasibility.pose", "haptic.pwm")
+BINARY_COLUMNS = ("weight",)
+DEMO_EPISODE_KEYS = (
+    "condition",
+    "subject",
+    "demonstration_index",
+    "sigma_f",
+    "kappa",
+    "gamma",
+    "tau",
+    "dynamics",
+)
+"""Keys every demonstration episode's sidecar entry must have."""
+TIMESTAMP_TOLERANCE_S = 1e-4
+"""Allowed deviation of a timestamp step from 1/fps (s); LeRobot's default ``tolerance_s``."""
+MIN_EPISODE_LENGTH = 2
+
+
+def validate_dataset(root: str | Path) -> list[str]:
+    """Problems found in the FABCO dataset at ``root``; ``[]`` when it is well-formed."""
+    root = Path(root)
+    info, problems = _read_json(root / INFO_PATH, INFO_PATH)
+    if not isinstance(info, dict):
+        return problems or [f"{INFO_PATH}: must hold a JSON object"]
+    sidecar, sidecar_problems = _read_json(root / SIDECAR_PATH, f"{SIDECAR_PATH} (FABCO sidecar)")
+    problems += sidecar_problems
+    features = info.get("features", {})
+    kind = sidecar.get("kind") if isinstance(sidecar, dict) else None
+    problems += _check_features(features, kind if kind in SCHEMAS else None)
+    columns = [k for k in (*DEMO_FEATURES, *DEFAULT_COLUMNS) if k in features]
+    table, data_problems = _read_data(root, columns)
+    problems += data_problems
+    episodes: dict[int, int] | None = None
+    if table is not None:
+        problems += _check_values(table, features)
+        episodes, episode_problems = _check_episodes(table, info)
+        problems += episode_problems
+        problems += _check_episode_meta(root, episodes)
+    if isinstance(sidecar, dict):
+        problems += _check_sidecar(sidecar, info, episodes)
+    elif sidecar is not None:
+        problems.append(f"{SIDECAR_PATH}: must hold a JSON object")
+    return problems
+
+
+def _read_json(path: Path, what: str) -> tuple[object, list[str]]:
+    """The parsed JSON at ``path`` (None if absent or invalid) and the problems found."""
+    if not path.is_file():
+        return None, [f"{what}: missing"]
+    try:
+        return json.loads(path.read_text()), []
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        return None, [f"{what}: not valid JSON ({err})"]
+
+
+def _check_features(features: dict, kind: str | None) -> list[str]:
+    """Columns, dtypes, shapes and names in ``info.json`` against the schema of ``kind``."""
+    problems = []
+    missing_default = [k for k in DEFAULT_COLUMNS if k not in features]
+    if missing_default:
+        problems.append(f"{INFO_PATH}: missing LeRobot columns: {', '.join(missing_default)}")
+    if kind is not None:
+        missing = [k for k in SCHEMAS[kind] if k not in features]
+        if missing:
+            problems.append(f"missing columns for FABCO {KIND_NAMES[kind]}: {', '.join(missing)}")
+        labels = [k for k in DEMO_FEATURES if k not in SCHEMAS[kind] and k in features]
+        if labels:
+            problems.append(
+                f"{SIDECAR_PATH}: kind {kind!r}, but the dataset has demonstration columns: "
+                + ", ".join(labels)
+            )
+    else:
+        lacks = {
+            KIND_NAMES[name]: [k for k in schema if k not in features]
+            for name, schema in SCHEMAS.items()
+        }
+        if all(lacks.values()):
+            problems.append(
+                "features match neither FABCO schema: "
+                + "; ".join(f"{name} need {', '.join(m)}" for name, m in lacks.items())
+            )
+    for key, spec in DEMO_FEATURES.items():  # ROBOT_FEATURES is a subset with the same specs
+        if key not in features:
+            continue
+        found = features[key]
+        if found.get("dtype") != spec["dtype"]:
+            problems.append(
+                f"{key}: dtype {found.get('dtype')} in {INFO_PATH}, expected {spec['dtype']}"
+            )
+        if list(found.get("shape") or []) != list(spec["shape"]):
+            problems.append(
+                f"{key}: shape {found.get('shape')} in {INFO_PATH}, expected {list(spec['shape'])}"
+            )
+        if spec["names"] is not None and found.get("names") != spec["names"]:
+            problems.append(f"{key}: names {found.get('names')}, expected {spec['names']}")
+    return problems
+
+
+def _read_data(root: Path, columns: list[str]) -> tuple[pa.Table | None, list[str]]:
+    files = sorted(root.glob("data/*/*.parquet"))
+    if not files:
+        return None, ["data/: no parquet files"]
+    tables, problems = [], []
+    for path in files:
+        rel = path.relative_to(root).as_posix()
+        try:
+            table = pq.read_table(path)
+        except (pa.ArrowException, OSError) as err:
+            problems.append(f"{rel}: unreadable parquet ({err})")
+            continue
+        absent = [c for c in columns if c not in table.column_names]
+        if absent:
+            problems.append(
+                f"{rel}: columns listed in {INFO_PATH} are missing: {', '.join(absent)}"
+            )
+            continue
+        tables.append(table.select(columns))
+    if problems:
+        return None, problems
+    try:
+        return pa.concat_tables(tables), []
+    except pa.ArrowInvalid as err:
+        return None, [f"data/: the parquet files have different schemas ({err})"]
+
+
+def _values(column: pa.ChunkedArray) -> tuple[np.ndarray | None, pa.DataType, str | None]:
+    """Column values as (frames, width), the element type, and a shape problem if any."""
+    array = column.combine_chunks()
+    if pa.types.is_list(array.type) or pa.types.is_fixed_size_list(array.type):
+        widths = pc.unique(pc.list_value_length(array)).to_pylist()
+        if len(widths) != 1:
+            return None, array.type.value_type, f"rows have different lengths {sorted(widths)}"
+        flat = array.flatten().to_numpy(zero_copy_only=False)
+        return flat.reshape(len(array), widths[0]), array.type.value_type, None
+    return array.to_numpy(zero_copy_only=False).reshape(-1, 1), array.type, None
+
+
+def _check_values(table: pa.Table, features: dict) -> list[str]:
+    """Per-column element dtype and width (against the schema), nulls, finiteness and ranges."""
+    problems = []
+    episode = table["episode_index"].to_numpy() if "episode_index" in table.column_names else None
+    frame = table["frame_index"].to_numpy() if "frame_index" in table.column_names else None
+
+    def where(bad: np.ndarray) -> str:
+        count = int(bad.sum())
+        first = int(np.flatnonzero(bad.any(axis=1))[0])
+        at = (
+            f"row {first}"
+            if episode is None or frame is None
+            else f"episode {episode[first]}, frame {frame[first]}"
+        )
+        return f"{count} value(s), first at {at}"
+
+    for key in table.column_names:
+        column = table[key]
+        if column.null_count:
+            problems.append(f"{key}: {column.null_count} null value(s) in the data")
+            continue
+        values, dtype, shape_problem = _values(column)
+        if values is None:
+            problems.append(f"{key}: {shape_problem}")
+            continue
+        expected = DEMO_FEATURES.get(key, features[key])  # the schema, not what info.json says
+        if dtype != pa.from_numpy_dtype(np.dtype(expected["dtype"])):
+            problems.append(f"{key}: data dtype {dtype}, expected {expected['dtype']}")
+        width = int(np.prod(expected["shape"]))
+        if values.shape[1] != width:
+            problems.append(f"{key}: {values.shape[1]} value(s) per frame, expected {width}")
+            continue
+        if not np.issubdtype(values.dtype, np.floating):
+            continue
+        non_finite = ~np.isfinite(values)
+        if non_finite.any():
+            problems.append(f"{key}: NaN or inf, {where(non_finite)}")
+            continue
+        if key in UNIT_INTERVAL_COLUMNS:
+            outside = (values < 0.0) | (values > 1.0)
+            if outside.any():
+                problems.append(f"{key}: outside [0, 1], {where(outside)}")
+        if key in BINARY_COLUMNS:
+            not_binary = ~np.isin(values, (0.0, 1.0))
+            if not_binary.any():
+                problems.append(f"{key}: not in {{0, 1}}, {where(not_binary)}")
+    return problems
+
+
+def _check_episodes(table: pa.Table, info: dict) -> tuple[dict[int, int] | None, list[str]]:
+    """Episode lengths, frame indices and timestamps; returns ``{episode: length}``."""
+    if any(c not in table.column_names for c in ("episode_index", "frame_index", "timestamp")):
+        return None, []
+    problems = []
+    fps = info.get("fps")
+    episode = table["episode_index"].to_numpy()
+    frame = table["frame_index"].to_numpy()
+    timestamp = table["timestamp"].to_numpy().astype(np.float64)
+    lengths: dict[int, int] = {}
+    for e in np.unique(episode):
+        rows = np.flatnonzero(episode == e)
+        lengths[int(e)] = len(rows)
+        if len(rows) < MIN_EPISODE_LENGTH:
+            problems.append(
+                f"episode {e}: {len(rows)} frame(s), at least {MIN_EPISODE_LENGTH} needed"
+            )
+        if not np.array_equal(frame[rows], np.arange(len(rows))):
+            problems.append(f"episode {e}: frame_index does not count 0, 1, …, {len(rows) - 1}")
+        steps = np.diff(timestamp[rows])
+        if fps and len(steps) and np.any(np.abs(steps - 1.0 / fps) > TIMESTAMP_TOLERANCE_S):
+            problems.append(
+                f"episode {e}: timestamps step by {float(np.median(steps)):.6g} s, "
+                f"inconsistent with fps {fps} (1/fps = {1.0 / fps:.6g} s)"
+            )
+    if "index" in table.column_names and not np.array_equal(
+        np.sort(table["index"].to_numpy()), np.arange(table.num_rows)
+    ):
+        problems.append(f"index does not count 0 … {table.num_rows - 1}")
+    if info.get("total_frames") != table.num_rows:
+        problems.append(
+            f"{INFO_PATH}: total_frames {info.get('total_frames')}, the data has {table.num_rows}"
+        )
+    if info.get("total_episodes") != len(lengths):
+        problems.append(
+            f"{INFO_PATH}: total_episodes {info.get('total_episodes')}, the data has {len(lengths)}"
+        )
+    return lengths, problems
+
+
+def _check_episode_meta(root: Path, lengths: dict[int, int] | None) -> list[str]:
+    """``meta/episodes/`` lists the data's episodes with the data's lengths."""
+    files = sorted(root.glob("meta/episodes/*/*.parquet"))
+    if not files:
+        return ["meta/episodes/: no parquet files"]
+    try:
+        table = pa.concat_tables(
+            pq.read_table(f, columns=["episode_index", "length"]) for f in files
+        )
+    except (pa.ArrowException, OSError, KeyError) as err:
+        return [f"meta/episodes/: unreadable ({err})"]
+    listed = dict(zip(table["episode_index"].to_pylist(), table["length"].to_pylist(), strict=True))
+    if lengths is not None and listed != lengths:
+        differ = sorted(e for e in set(listed) | set(lengths) if listed.get(e) != lengths.get(e))
+        return [
+            f"meta/episodes/: episodes {differ} disagree with the data (missing or other length)"
+        ]
+    return []
+
+
+def _check_sidecar(sidecar: dict, info: dict, lengths: dict[int, int] | None) -> list[str]:
+    where = SIDECAR_PATH
+    problems = []
+    if sidecar.get("format_version") != SIDECAR_FORMAT_VERSION:
+        problems.append(
+            f"{where}: format_version {sidecar.get('format_version')!r}, "
+            f"expected {SIDECAR_FORMAT_VERSION}"
+        )
+    kind = sidecar.get("kind")
+    if kind not in SCHEMAS:
+        problems.append(f"{where}: kind {kind!r}, expected one of {sorted(SCHEMAS)}")
+    if not isinstance(sidecar.get("task"), str) or not sidecar.get("task"):
+        problems.append(f"{where}: task must be a non-empty string (the env id)")
+    if sidecar.get("fps") != info.get("fps"):
+        problems.append(f"{where}: fps {sidecar.get('fps')!r}, {INFO_PATH} says {info.get('fps')}")
+    episodes = sidecar.get("episodes")
+    if not isinstance(episodes, dict):
+        return [*problems, f"{where}: episodes must be an object keyed by episode index"]
+    if lengths is not None:
+        expected = {str(e) for e in lengths}
+        if missing := sorted(expected - set(episodes), key=int):
+            problems.append(f"{where}: no entry for dataset episode(s) {', '.join(missing)}")
+        if extra := sorted(set(episodes) - expected):
+            problems.append(
+                f"{where}: entries for episode(s) not in the dataset: {', '.join(extra)}"
+            )
+    if kind == "demonstrations":
+        for key, entry in episodes.items():
+            problems += [f"{where}: episode {key}: {p}" for p in _check_demo_entry(entry)]
+    return problems
+
+
+def _check_demo_entry(entry: object) -> list[str]:
+    if not isinstance(entry, dict):
+        return ["must be an object"]
+    missing = [k for k in DEMO_EPISODE_KEYS if k not in entry]
+    if missing:
+        return [f"missing {', '.join(missing)}"]
+    problems = []
+    sigma_f = np.asarray(entry["sigma_f"], dtype=object)
+    n_pose = DEMO_FEATURES["feasibility.pose"]["shape"][0]
+    if sigma_f.shape not in ((), (n_pose,)) or not all(
+        _is_number(s) and s > 0 for s in sigma_f.flat
+    ):
+        problems.append(
+            f"sigma_f must be > 0, a scalar or {n_pose} values (one per pose component)"
+        )
+    for key in ("kappa", "tau"):
+        value = entry[key]
+        if not _is_number(value) or not 0.0 <= value <= 1.0:
+            problems.append(f"{key} {value!r} must be in [0, 1]")
+    gamma = entry["gamma"]
+    if not (_is_number(gamma) and isinstance(gamma, int)) or gamma < 1:
+        problems.append(f"gamma {gamma!r} must be an integer >= 1 (steps)")
+    return problems
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)

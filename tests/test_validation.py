@@ -1,0 +1,227 @@
+"""validate_dataset finds each kind of problem in a (corrupted copy of a) real FABCO dataset."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from dataset_factory import make_fabco_dataset
+
+from fabco_datasets.schema import SIDECAR_PATH
+from fabco_datasets.validation import validate_dataset
+
+DATA = "data/chunk-000/file-000.parquet"
+INFO = "meta/info.json"
+
+
+@pytest.fixture(scope="module")
+def templates(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    base = tmp_path_factory.mktemp("templates")
+    return {
+        kind: make_fabco_dataset(base / kind, f"fabco/test-{kind}", kind=kind)
+        for kind in ("demonstrations", "robot")
+    }
+
+
+@pytest.fixture
+def demo(templates: dict[str, Path], tmp_path: Path) -> Path:
+    """A fresh copy of a demonstration dataset with episodes of 12 and 9 frames."""
+    root = tmp_path / "demo"
+    shutil.copytree(templates["demonstrations"], root)
+    return root
+
+
+def _edit_json(path: Path, edit: Callable[[dict], None]) -> None:
+    data = json.loads(path.read_text())
+    edit(data)
+    path.write_text(json.dumps(data))
+
+
+def _set_column(root: Path, key: str, values: np.ndarray, value_type: pa.DataType) -> None:
+    """Replace column ``key`` of the data file by ``values`` (frames,) or (frames, width)."""
+    table = pq.read_table(root / DATA)
+    if values.ndim == 1:
+        column = pa.array(values, type=value_type)
+    else:
+        flat = pa.array(values.reshape(-1), type=value_type)
+        column = pa.FixedSizeListArray.from_arrays(flat, values.shape[1])
+    table = table.set_column(table.column_names.index(key), key, column)
+    pq.write_table(table, root / DATA)
+
+
+def _column(root: Path, key: str) -> np.ndarray:
+    column = pq.read_table(root / DATA)[key].combine_chunks()
+    if pa.types.is_fixed_size_list(column.type):
+        return column.flatten().to_numpy().reshape(len(column), -1).copy()
+    return column.to_numpy().copy()
+
+
+@pytest.mark.parametrize("kind", ["demonstrations", "robot"])
+def test_a_well_formed_dataset_has_no_problems(templates: dict[str, Path], kind: str) -> None:
+    assert validate_dataset(templates[kind]) == []
+
+
+def test_missing_columns_are_listed(demo: Path) -> None:
+    _edit_json(
+        demo / INFO, lambda info: [info["features"].pop(k) for k in ("weight", "haptic.pwm")]
+    )
+    pq.write_table(pq.read_table(demo / DATA).drop_columns(["weight", "haptic.pwm"]), demo / DATA)
+
+    assert validate_dataset(demo) == [
+        "missing columns for FABCO demonstrations: weight, haptic.pwm"
+    ]
+
+
+def test_a_column_missing_from_the_data_files(demo: Path) -> None:
+    pq.write_table(pq.read_table(demo / DATA).drop_columns(["feasibility"]), demo / DATA)
+
+    assert validate_dataset(demo) == [f"{DATA}: columns listed in {INFO} are missing: feasibility"]
+
+
+def test_wrong_dtype(demo: Path) -> None:
+    _set_column(demo, "feasibility", _column(demo, "feasibility"), pa.float64())
+    _edit_json(demo / INFO, lambda info: info["features"]["action"].update(dtype="float64"))
+
+    assert validate_dataset(demo) == [
+        f"action: dtype float64 in {INFO}, expected float32",
+        "feasibility: data dtype double, expected float32",
+    ]
+
+
+def test_wrong_shape(demo: Path) -> None:
+    _set_column(demo, "feasibility.pose", _column(demo, "feasibility.pose")[:, :5], pa.float32())
+    _edit_json(demo / INFO, lambda info: info["features"]["feasibility.pose"].update(shape=[5]))
+
+    assert validate_dataset(demo) == [
+        f"feasibility.pose: shape [5] in {INFO}, expected [6]",
+        "feasibility.pose: 5 value(s) per frame, expected 6",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("feasibility", 1.5, "feasibility: outside [0, 1]"),
+        ("feasibility.pose", -0.1, "feasibility.pose: outside [0, 1]"),
+        ("weight", 0.5, "weight: not in {0, 1}"),
+        ("haptic.pwm", 1.2, "haptic.pwm: outside [0, 1]"),
+    ],
+)
+def test_values_out_of_range(demo: Path, key: str, value: float, message: str) -> None:
+    values = _column(demo, key)
+    values[[15, 16]] = value  # episode 1, frames 3 and 4
+
+    _set_column(demo, key, values, pa.float32())
+
+    width = 1 if values.ndim == 1 else values.shape[1]
+    assert validate_dataset(demo) == [
+        f"{message}, {2 * width} value(s), first at episode 1, frame 3"
+    ]
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_nan_or_inf(demo: Path, value: float) -> None:
+    values = _column(demo, "observation.state")
+    values[4, 2] = value
+
+    _set_column(demo, "observation.state", values, pa.float32())
+
+    assert validate_dataset(demo) == [
+        "observation.state: NaN or inf, 1 value(s), first at episode 0, frame 4"
+    ]
+
+
+def test_an_episode_shorter_than_two_frames(tmp_path: Path) -> None:
+    root = make_fabco_dataset(tmp_path / "short", lengths=(5, 1))
+
+    assert validate_dataset(root) == ["episode 1: 1 frame(s), at least 2 needed"]
+
+
+def test_timestamps_inconsistent_with_fps(demo: Path) -> None:
+    _set_column(demo, "timestamp", _column(demo, "timestamp") * 2.0, pa.float32())
+
+    assert validate_dataset(demo) == [
+        "episode 0: timestamps step by 0.1 s, inconsistent with fps 20 (1/fps = 0.05 s)",
+        "episode 1: timestamps step by 0.1 s, inconsistent with fps 20 (1/fps = 0.05 s)",
+    ]
+
+
+def test_info_totals_must_match_the_data(demo: Path) -> None:
+    _edit_json(demo / INFO, lambda info: info.update(total_frames=30, total_episodes=3))
+
+    assert validate_dataset(demo) == [
+        f"{INFO}: total_frames 30, the data has 21",
+        f"{INFO}: total_episodes 3, the data has 2",
+    ]
+
+
+def test_unreadable_parquet(demo: Path) -> None:
+    (demo / DATA).write_bytes(b"not parquet at all")
+
+    (problem,) = validate_dataset(demo)
+    assert problem.startswith(f"{DATA}: unreadable parquet")
+
+
+def test_missing_sidecar(demo: Path) -> None:
+    (demo / SIDECAR_PATH).unlink()
+
+    assert validate_dataset(demo) == [f"{SIDECAR_PATH} (FABCO sidecar): missing"]
+
+
+def _drop_episode(sidecar: dict) -> None:
+    del sidecar["episodes"]["1"]
+
+
+def _add_episode(sidecar: dict) -> None:
+    sidecar["episodes"]["7"] = sidecar["episodes"]["0"]
+
+
+def _episode0(**changes: object) -> Callable[[dict], None]:
+    return lambda sidecar: sidecar["episodes"]["0"].update(changes)
+
+
+def _drop_dynamics(sidecar: dict) -> None:
+    del sidecar["episodes"]["0"]["dynamics"]
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (_drop_episode, "no entry for dataset episode(s) 1"),
+        (_add_episode, "entries for episode(s) not in the dataset: 7"),
+        (lambda s: s.update(fps=30), f"fps 30, {INFO} says 20"),
+        (lambda s: s.update(format_version=2), "format_version 2, expected 1"),
+        (
+            lambda s: s.update(kind="video"),
+            "kind 'video', expected one of ['demonstrations', 'robot']",
+        ),
+        (
+            lambda s: s.update(kind="robot"),
+            "kind 'robot', but the dataset has demonstration columns: "
+            "feasibility, feasibility.pose, weight, haptic.pwm",
+        ),
+        (lambda s: s.update(task=""), "task must be a non-empty string (the env id)"),
+        (_episode0(kappa=1.5), "episode 0: kappa 1.5 must be in [0, 1]"),
+        (_episode0(gamma=0), "episode 0: gamma 0 must be an integer >= 1 (steps)"),
+        (
+            _episode0(sigma_f=[0.1] * 5),
+            "episode 0: sigma_f must be > 0, a scalar or 6 values (one per pose component)",
+        ),
+        (_drop_dynamics, "episode 0: missing dynamics"),
+    ],
+)
+def test_sidecar_inconsistent_with_the_dataset(
+    demo: Path, edit: Callable[[dict], None], message: str
+) -> None:
+    _edit_json(demo / SIDECAR_PATH, edit)
+
+    problems = validate_dataset(demo)
+
+    assert f"{SIDECAR_PATH}: {message}" in problems
+    assert len(problems) == 1 or "kind" in message  # an unknown kind also hides the schema
