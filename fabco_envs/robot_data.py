@@ -66,14 +66,24 @@ def track_episode(env: gym.Env, rng: np.random.Generator) -> TrackedEpisode:
     return TrackedEpisode(np.array(poses), np.array(actions))
 
 
+def episode_rng(seed: int, index: int) -> np.random.Generator:
+    """The generator of episode ``index`` of a recording seeded ``seed``: each episode can be
+    reproduced (or a recording resumed) on its own."""
+    return np.random.default_rng([seed, index])
+
+
 def robot_data_episodes(
-    env_id: str, episodes: int, seed: int, robot_limits: RobotLimits | None = None
+    env_id: str,
+    episodes: int,
+    seed: int,
+    robot_limits: RobotLimits | None = None,
+    start: int = 0,
 ) -> Iterator[TrackedEpisode]:
-    """``episodes`` tracked random references in ``env_id``; same seed, same data."""
+    """Episodes ``start .. episodes - 1`` tracked in ``env_id``, episode ``i`` drawn from
+    :func:`episode_rng` ``(seed, i)``; same seed, same data."""
     env = make_robot_env(env_id, robot_limits)
-    rng = np.random.default_rng(seed)
     try:
-        for _ in range(episodes):
-            yield track_episode(env, rng)
+        for index in range(start, episodes):
+            yield track_episode(env, episode_rng(seed, index))
     finally:
         env.close()

@@ -1,0 +1,97 @@
+"""Read FABCO datasets back: the sidecar, and every episode as numpy arrays.
+
+:func:`load_episodes` reads the data parquet files with pyarrow (no ``LeRobotDataset``, no
+Hugging Face ``datasets`` cache), only the episodes ``meta/info.json`` counts: an episode of an
+interrupted write that is on disk but not yet committed (see :mod:`fabco_datasets.writer`) is
+left out.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.dataset as pa_ds
+
+from fabco_datasets.schema import LABEL_COLUMNS, SIDECAR_FORMAT_VERSION, SIDECAR_PATH
+from fabco_datasets.validation import INFO_PATH
+
+NUMERIC_DTYPES = ("float32", "float64", "int32", "int64", "bool")
+"""Feature dtypes :func:`load_episodes` returns (FABCO datasets have no images or strings)."""
+
+
+def read_sidecar(root: str | Path) -> dict:
+    """The sidecar ``meta/fabco.json`` of the dataset at ``root`` (format: see ``writer``).
+
+    Raises ``FileNotFoundError`` when there is none (not a FABCO dataset) and ``ValueError``
+    when it is not a JSON object of ``format_version`` 1.
+    """
+    path = Path(root) / SIDECAR_PATH
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no FABCO sidecar (not a FABCO dataset?)")
+    try:
+        sidecar = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not valid JSON ({err})") from err
+    if not isinstance(sidecar, dict) or sidecar.get("format_version") != SIDECAR_FORMAT_VERSION:
+        raise ValueError(f"{path}: expected a JSON object with format_version 1")
+    sidecar.setdefault("episodes", {})
+    return sidecar
+
+
+def load_episodes(
+    root: str | Path,
+    repo_id: str | None = None,
+    required: tuple[str, ...] = ("observation.state", "action"),
+) -> list[dict[str, np.ndarray]]:
+    """Every episode of the LeRobot dataset at ``root``, in order, as numpy arrays.
+
+    Each dict maps a feature name to its (T, *shape) array (shape-(1,) features as (T,);
+    LeRobot's ``timestamp``, ``frame_index``, ``index``, ``task_index`` included) and
+    ``"episode_index"`` to the episode's index (int). ``repo_id`` (default: the folder name)
+    only names the dataset in errors. Raises ``ValueError`` listing the ``required`` features
+    the dataset lacks.
+    """
+    root = Path(root)
+    name = repo_id or root.name
+    info_path = root / INFO_PATH
+    if not info_path.is_file():
+        raise FileNotFoundError(f"{root}: not a LeRobot dataset (no {INFO_PATH})")
+    info = json.loads(info_path.read_text())
+    features = info["features"]
+    if missing := [k for k in required if k not in features]:
+        message = f"dataset {name} at {root} lacks required columns: {', '.join(missing)}"
+        if labels := [k for k in missing if k in LABEL_COLUMNS]:
+            message += (
+                f" ({', '.join(labels)} are FABCO labels; `fabco-dataset record` labels"
+                " demonstrations)"
+            )
+        raise ValueError(message)
+    total = int(info["total_episodes"])
+    files = sorted(str(p) for p in root.glob("data/*/*.parquet"))
+    if total == 0 or not files:
+        return []
+    columns = [k for k, ft in features.items() if ft["dtype"] in NUMERIC_DTYPES]
+    table = (
+        pa_ds.dataset(files, format="parquet")
+        .to_table(columns=columns, filter=pa_ds.field("episode_index") < total)
+        .sort_by([("episode_index", "ascending"), ("frame_index", "ascending")])
+    )
+    arrays = {key: _to_numpy(table[key]) for key in columns}
+    episode = arrays.pop("episode_index")
+    starts = np.flatnonzero(np.diff(episode, prepend=-1))
+    stops = np.append(starts[1:], len(episode))
+    return [
+        {key: values[a:b] for key, values in arrays.items()} | {"episode_index": int(episode[a])}
+        for a, b in zip(starts, stops, strict=True)
+    ]
+
+
+def _to_numpy(column: pa.ChunkedArray) -> np.ndarray:
+    """A column as (N,) or, for fixed-size lists, (N, width)."""
+    array = column.combine_chunks()
+    if pa.types.is_fixed_size_list(array.type):
+        return array.flatten().to_numpy().reshape(len(array), array.type.list_size)
+    return array.to_numpy()

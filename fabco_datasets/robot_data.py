@@ -1,0 +1,86 @@
+"""Record robot data (the robot tracking random references) into a LeRobot dataset.
+
+Episode ``i`` of a recording with seed ``s`` is :func:`fabco_envs.robot_data.track_episode`
+with its own generator :func:`fabco_envs.robot_data.episode_rng` ``(s, i)``, so every episode
+is reproducible on its own: an interrupted recording resumed with the same arguments gives the
+same data, bit for bit, as an uninterrupted one (and the same as
+``fabco_envs.robot_data.robot_data_episodes``). Its sidecar entry is
+``{"reference": "random spline", "seed": [s, i]}``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from fabco_datasets.episodes import read_sidecar
+from fabco_datasets.writer import FabcoDatasetWriter
+from fabco_envs import ENV_CLASSES
+from fabco_envs.robot import RobotLimits
+from fabco_envs.robot_data import episode_rng, make_robot_env, track_episode
+
+TASK_TEXT = "track random reference"
+"""LeRobot task string of robot-data episodes."""
+
+
+def record_robot_data(
+    env_id: str,
+    root: str | Path,
+    episodes: int = 120,
+    seed: int = 0,
+    repo_id: str | None = None,
+    robot_limits: RobotLimits | None = None,
+    progress: bool = True,
+) -> Path:
+    """Record ``episodes`` tracked random references of ``env_id`` at ``root``; returns ``root``.
+
+    Features: ``observation.state`` = pose (m, rad), ``observation.environment_state`` = the
+    task's target (m), ``action`` = commanded twist (m/s, rad/s); one episode per reference, at
+    the env's control rate. If ``root`` already holds robot data of the same env, limits and
+    seed, the episodes there are kept and recording continues with the next episode index up
+    to ``episodes`` in total. ``repo_id`` defaults to the folder name; ``robot_limits`` to
+    ``RobotLimits()``. ``progress`` shows a tqdm bar (stderr).
+    """
+    root = Path(root)
+    limits = robot_limits if robot_limits is not None else RobotLimits()
+    env = make_robot_env(env_id, limits)
+    try:
+        dt = env.unwrapped.dt
+        fps = round(1.0 / dt)
+        if not np.isclose(fps * dt, 1.0):
+            raise ValueError(f"{env_id}: control period {dt} s is not 1/integer")
+        target = np.asarray(ENV_CLASSES[env_id].target, dtype=np.float32)
+        with FabcoDatasetWriter.open(
+            root, repo_id or root.name, "robot", task=env_id, robot_limits=limits, fps=fps
+        ) as writer:
+            start = writer.num_episodes
+            recorded = read_sidecar(root)["episodes"]
+            if other := [k for k, e in recorded.items() if e.get("seed") != [seed, int(k)]]:
+                raise ValueError(
+                    f"{root}: episodes {other} were not recorded with seed {seed}; resume with "
+                    "the seed they were recorded with, or record into another folder"
+                )
+            bar = tqdm(
+                range(start, episodes),
+                initial=start,
+                total=episodes,
+                disable=not progress,
+                desc=f"robot data {env_id}",
+                unit="episode",
+            )
+            for index in bar:
+                episode = track_episode(env, episode_rng(seed, index))
+                length = len(episode.poses)
+                frames = {
+                    "observation.state": episode.poses,
+                    "observation.environment_state": np.broadcast_to(target, (length, 3)),
+                    "action": episode.actions,
+                }
+                writer.write_episode(
+                    frames, TASK_TEXT, {"reference": "random spline", "seed": [seed, index]}
+                )
+    finally:
+        env.close()
+    return root

@@ -1,0 +1,253 @@
+"""FabcoDatasetWriter: create, resume, refusals, bad episodes, sidecar, plain-lerobot loading."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from dataset_factory import make_fabco_dataset, make_plain_dataset
+from lerobot.datasets import LeRobotDataset
+
+from fabco_datasets.episodes import load_episodes, read_sidecar
+from fabco_datasets.schema import SIDECAR_PATH
+from fabco_datasets.validation import validate_dataset
+from fabco_datasets.writer import JOURNAL, STAGING_DIR, FabcoDatasetWriter
+from fabco_envs import PEG_INSERTION_ID, RobotLimits
+
+TASK = PEG_INSERTION_ID
+LIMITS = RobotLimits().to_dict()
+
+
+def demo_frames(length: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """One demonstration episode of ``length`` frames with labels in range."""
+    rng = np.random.default_rng(seed)
+    pose_f = rng.uniform(0.5, 1.0, (length, 6)).astype(np.float32)
+    f = pose_f.min(axis=1)
+    return {
+        "observation.state": rng.normal(0, 0.1, (length, 6)).astype(np.float32),
+        "observation.environment_state": np.tile([0.4, 0.0, 0.1], (length, 1)),
+        "action": rng.normal(0, 0.1, (length, 6)),
+        "feasibility": f,
+        "feasibility.pose": pose_f,
+        "weight": (f >= 0.7).astype(np.float32)[:, None],
+        "haptic.pwm": np.where(1 - f < 0.7, 0.0, 1 - f),
+    }
+
+
+def demo_meta(index: int) -> dict:
+    return {
+        "condition": "visual",
+        "subject": 0,
+        "demonstrator": "sim-0",
+        "demonstration_index": index,
+        "sigma_f": [0.005] * 3 + [0.05] * 3,
+        "kappa": 0.7,
+        "gamma": 10,
+        "tau": 0.7,
+        "aggregation": "min",
+        "dynamics": "fabco/test-dynamics",
+    }
+
+
+def open_demos(root: Path, **overrides: object) -> FabcoDatasetWriter:
+    kwargs: dict = {"task": TASK, "robot_limits": LIMITS, "fps": 20} | overrides
+    kind = kwargs.pop("kind", "demonstrations")
+    return FabcoDatasetWriter.open(root, "fabco/test-demos", kind, **kwargs)
+
+
+def snapshot(root: Path) -> dict[str, str]:
+    """``{relative path: sha256}`` of every file under ``root`` (hidden ones included)."""
+    return {
+        p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def two_episodes(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A demonstration dataset written in two sessions (create, then resume): 5 + 7 frames."""
+    root = tmp_path_factory.mktemp("writer") / "demos"
+    with open_demos(root) as writer:
+        assert writer.write_episode(demo_frames(5, 0), "insert the peg", demo_meta(0)) == 0
+    with open_demos(root) as writer:
+        assert writer.num_episodes == 1
+        assert writer.write_episode(demo_frames(7, 1), "insert the peg", demo_meta(1)) == 1
+    return root
+
+
+def test_create_and_resume_load_with_plain_lerobot(two_episodes: Path) -> None:
+    dataset = LeRobotDataset("fabco/test-demos", root=two_episodes)
+    assert dataset.meta.total_episodes == 2
+    assert len(dataset) == 12
+    expected = demo_frames(7, 1)
+    item = dataset[5 + 3]
+    assert int(item["episode_index"]) == 1
+    np.testing.assert_array_equal(
+        item["observation.state"].numpy(), expected["observation.state"][3]
+    )
+    assert float(item["feasibility"]) == pytest.approx(float(expected["feasibility"][3]))
+    assert dataset.meta.tasks.index.tolist() == ["insert the peg"]
+    assert validate_dataset(two_episodes) == []
+
+
+def test_sidecar_matches_the_episodes(two_episodes: Path) -> None:
+    sidecar = read_sidecar(two_episodes)
+    assert sidecar == {
+        "format_version": 1,
+        "kind": "demonstrations",
+        "task": TASK,
+        "fps": 20,
+        "robot_limits": LIMITS,
+        "episodes": {"0": demo_meta(0), "1": demo_meta(1)},
+    }
+    assert not (two_episodes / STAGING_DIR).exists()
+
+
+def test_load_episodes_returns_numpy_per_episode(two_episodes: Path) -> None:
+    episodes = load_episodes(two_episodes, required=("observation.state", "action", "weight"))
+    assert [e["episode_index"] for e in episodes] == [0, 1]
+    for episode, length, seed in zip(episodes, (5, 7), (0, 1), strict=True):
+        frames = demo_frames(length, seed)
+        assert episode["observation.state"].shape == (length, 6)
+        assert episode["feasibility"].shape == (length,)
+        assert episode["weight"].shape == (length,)
+        np.testing.assert_array_equal(episode["frame_index"], np.arange(length))
+        for key, values in frames.items():
+            expected = np.asarray(values, np.float32).reshape(length, -1)
+            np.testing.assert_array_equal(episode[key].reshape(length, -1), expected)
+
+
+def test_load_episodes_names_missing_label_columns(tmp_path: Path) -> None:
+    root = make_plain_dataset(tmp_path / "plain")
+    with pytest.raises(ValueError, match=r"feasibility, weight.*fabco-dataset record"):
+        load_episodes(root, required=("observation.state", "feasibility", "weight"))
+    assert len(load_episodes(root)) == 1
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"fps": 30}, r"fps: dataset has 20, asked for 30"),
+        ({"task": "fabco/CircleTracing-v0"}, r"task: dataset has 'fabco/PegInsertion-v0'"),
+        ({"kind": "robot"}, r"kind: dataset has 'demonstrations'.*extra features: feasibility"),
+        ({"robot_limits": {**LIMITS, "max_linear_speed": 0.5}}, r"robot_limits"),
+    ],
+)
+def test_a_different_dataset_is_refused_and_untouched(
+    two_episodes: Path, overrides: dict, message: str
+) -> None:
+    before = snapshot(two_episodes)
+    with pytest.raises(ValueError, match=message):
+        open_demos(two_episodes, **overrides)
+    assert snapshot(two_episodes) == before
+
+
+def test_another_schema_or_a_foreign_folder_is_refused(tmp_path: Path) -> None:
+    plain = make_plain_dataset(tmp_path / "plain")
+    with pytest.raises(ValueError, match=r"not a FABCO one"):
+        open_demos(plain)
+    robot = make_fabco_dataset(tmp_path / "robot", kind="robot")
+    sidecar = json.loads((robot / SIDECAR_PATH).read_text())
+    (robot / SIDECAR_PATH).write_text(json.dumps(sidecar | {"robot_limits": LIMITS}))
+    before = snapshot(robot)
+    with pytest.raises(ValueError, match=r"features missing: feasibility, feasibility.pose"):
+        open_demos(robot)
+    assert snapshot(robot) == before
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("not a dataset")
+    with pytest.raises(ValueError, match=r"not a LeRobot dataset"):
+        open_demos(other)
+    assert [p.name for p in other.iterdir()] == ["notes.txt"]
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda f: f.pop("weight"), r"lacks features: weight"),
+        (lambda f: f.update(extra=np.zeros(5)), r"not in the demonstrations schema: extra"),
+        (lambda f: f.update(action=np.zeros((5, 5))), r"action: shape \(5, 5\)"),
+        (lambda f: f.update(feasibility=np.ones(4)), r"different numbers of frames"),
+        (lambda f: f["observation.state"].__setitem__((4, 2), np.nan), r"non-finite.*frame 4"),
+        (lambda f: f.update(action=np.full((5, 6), 1e39)), r"action: non-finite"),
+        (lambda f: f.update(weight=np.full(5, 0.5)), r"weight: values must be 0 or 1"),
+        (lambda f: f.update({"haptic.pwm": np.full(5, 1.5)}), r"haptic.pwm: .*\[0, 1\]"),
+        (lambda f: f.update({k: v[:1] for k, v in f.items()}), r"1 frame\(s\); at least 2"),
+    ],
+)
+def test_a_bad_episode_writes_nothing(two_episodes: Path, edit, message: str) -> None:
+    frames = demo_frames(5, 2)
+    edit(frames)
+    before = snapshot(two_episodes)
+    with open_demos(two_episodes) as writer, pytest.raises(ValueError, match=message):
+        writer.write_episode(frames, "insert the peg", demo_meta(2))
+    assert snapshot(two_episodes) == before
+
+
+@pytest.mark.parametrize(
+    ("task_text", "meta", "message"),
+    [
+        ("", demo_meta(2), r"task_text"),
+        ("insert", {**demo_meta(2), "kappa": float("nan")}, r"not JSON-serialisable"),
+        ("insert", {**demo_meta(2), "dynamics": object()}, r"not JSON-serialisable"),
+        ("insert", {"condition": "visual"}, r"lacks: subject, demonstration_index"),
+    ],
+)
+def test_bad_episode_meta_writes_nothing(
+    two_episodes: Path, task_text: str, meta: dict, message: str
+) -> None:
+    before = snapshot(two_episodes)
+    with open_demos(two_episodes) as writer, pytest.raises(ValueError, match=message):
+        writer.write_episode(demo_frames(5, 2), task_text, meta)
+    assert snapshot(two_episodes) == before
+
+
+def test_one_writer_at_a_time(tmp_path: Path) -> None:
+    with open_demos(tmp_path / "demos"), pytest.raises(RuntimeError, match="another"):
+        open_demos(tmp_path / "demos")
+    with open_demos(tmp_path / "demos") as writer:
+        writer.close()
+        with pytest.raises(RuntimeError, match="closed"):
+            writer.write_episode(demo_frames(5), "insert", demo_meta(0))
+
+
+def test_an_uncommitted_staging_is_discarded(two_episodes: Path, tmp_path: Path) -> None:
+    root = shutil.copytree(two_episodes, tmp_path / "demos")
+    staging = root / STAGING_DIR / "data" / "chunk-000"
+    staging.mkdir(parents=True)
+    (staging / "file-002.parquet").write_bytes(b"PAR1 half written")
+    with open_demos(root) as writer:
+        assert not (root / STAGING_DIR).exists()
+        assert writer.num_episodes == 2
+        assert writer.write_episode(demo_frames(6, 3), "insert the peg", demo_meta(2)) == 2
+    assert validate_dataset(root) == []
+    assert not list(root.rglob(JOURNAL))
+
+
+def test_sidecar_entries_of_absent_episodes_are_dropped(two_episodes: Path, tmp_path: Path) -> None:
+    root = shutil.copytree(two_episodes, tmp_path / "demos")
+    sidecar = read_sidecar(root)
+    sidecar["episodes"]["2"] = demo_meta(2)
+    (root / SIDECAR_PATH).write_text(json.dumps(sidecar))
+    with open_demos(root):
+        pass
+    assert sorted(read_sidecar(root)["episodes"]) == ["0", "1"]
+    del sidecar["episodes"]["1"], sidecar["episodes"]["2"]
+    (root / SIDECAR_PATH).write_text(json.dumps(sidecar))
+    with pytest.raises(ValueError, match=r"episodes \[1\] have no entry"):
+        open_demos(root)
+
+
+def test_an_empty_folder_becomes_a_dataset(tmp_path: Path) -> None:
+    root = tmp_path / "demos"
+    root.mkdir()
+    with open_demos(root) as writer:
+        assert writer.num_episodes == 0
+        assert writer.write_episode(demo_frames(4), "insert the peg", demo_meta(0)) == 0
+    assert LeRobotDataset("fabco/test-demos", root=root).meta.total_episodes == 1
+    assert not [p for p in tmp_path.iterdir() if p.name != "demos"]
