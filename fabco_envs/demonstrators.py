@@ -1,0 +1,768 @@
+"""Simulated demonstrators: stand-ins for the paper's human subjects.
+
+A :class:`SimulatedDemonstrator` produces the poses ``[x, y, z, roll, pitch, yaw]`` (m, rad) of
+the hand-held peg tip, one per ``1 / fps`` (20 Hz by default), for the task envs in
+``mode="demonstration"``. Its behaviour comes from a subject's :class:`SubjectParams`, drawn
+from the documented distributions in :data:`SUBJECT_PRIORS`, which were fixed before any
+policy was trained and are not tuned to policy results.
+
+Session protocol (what a session runner does per demonstration)::
+
+    demonstrator = SimulatedDemonstrator("peg_insertion", subject=3, seed=0)
+    pose = demonstrator.begin(demo_index)        # first pose: reset the env there,
+    env.reset(options={"initial_pose": pose})    # e.g. as the initial pose
+    pwm = 0.0
+    while (pose := demonstrator.next_pose(pwm)) is not None:
+        obs, _, terminated, truncated, info = env.step(pose)
+        pwm = ...  # online feasibility -> haptic PWM duty in [0, 1] (0 without haptics)
+        if terminated or truncated:
+            break
+    demonstrator.review(poses, f_t, f_td)        # visual feedback, if the condition has it
+
+Motion model
+------------
+Positions follow minimum-jerk (5th-order) time scalings between via points; a phase time
+``tau`` advances by ``rate * dt`` per frame, so slowing down (``rate < 1``) stretches the
+motion without changing its path. On top of the planned path: physiological tremor (a
+sinusoid of ``tremor_amplitude`` at ``tremor_frequency``, own phase per axis), slow drift
+(smooth second-order Gauss-Markov noise per axis, :class:`_SmoothNoise`, faded out where the
+hand is guided precisely: in the vials, at the via points, and vertically while the tip
+slides on the table), and orientation wobble (the same noise on roll, pitch and yaw, 1 s
+time constant).
+
+- Peg insertion: rest in the right vial (tip at z = 0.02 m); lift straight up to
+  ``lift_height``; pause; transport to above the left vial along an arc whose apex (over
+  the wall) is at the demo's clearance and whose lateral swing ``lateral * sin(pi s)`` peaks
+  there; pause; align over the bore (xy within 1 mm of its axis); insert to z 0.015-0.025 m;
+  hold still :data:`HOLD_FRAMES` frames; finished. The transport duration makes the peak tip
+  speed along the arc equal to the demo's speed.
+- Circle tracing: from the start point (10 mm above the circle at angle 0), touch down on
+  the table while speeding up, trace five laps plus a little at the demo's speed on a
+  slightly offset, elliptic circle, then slow down while lifting off.
+
+Response to feedback
+--------------------
+- Haptic (online, ``next_pose(haptic)``): the subject feels the PWM duty ``u`` after
+  ``reaction_delay``. The rate obeys ``d rate/dt = -haptic_slowing * u * rate +
+  (1 - rate) / recovery_time`` (at least :data:`RATE_MIN`). In the peg task vibration also
+  lowers the arc's apex toward ``safe_clearance`` (at ``haptic_correction * u`` per second
+  of the remaining gap) and pulls the lateral swing in toward y = 0 (its scale decays at
+  ``haptic_correction * u`` per second), both at most :data:`MAX_CORRECTION_SPEED`; the
+  correction is kept for the rest of the demonstration. After a demonstration with
+  vibration the subject keeps ``haptic_memory`` of it: the preferred speed drops by that
+  fraction of the strongest slowing, the preferred clearance moves that fraction of the way
+  to ``margin`` below the corrected apex, the lateral swing shrinks likewise.
+- Visual (``review``): steps with ``f_t <`` :data:`FEASIBLE` are "red". Red steps above the
+  workspace top lower the preferred clearance toward ``margin`` below the top; red steps
+  beyond the workspace's side shrink the lateral swing toward ``margin`` inside the side;
+  red steps faster than the robot's speed limit slow the preferred speed toward
+  ``(1 - speed_margin)`` times the speed that would have kept them within the limit (90th
+  percentile of their speeds). A red step that none of these explains is read from the
+  pose-level view: its weakest position component picks height (z), width (y) or speed (x).
+  Each change moves ``learning_rate`` of the way, times ``1 + adaptation_noise * N(0, 1)``.
+- A demonstration with neither vibration nor red steps lets the preferred speed return
+  ``pace_return`` of the way to the subject's natural ``speed`` (people drift back to their
+  own pace when nothing tells them otherwise). Feedback never slows the preferred speed
+  below :data:`MIN_SPEED_FRACTION` of the natural speed.
+
+Without feedback nothing moves the preferences; only ``practice_speedup`` makes later
+demonstrations slightly faster, away from feasibility. :meth:`SimulatedDemonstrator.begin`
+closes the previous demonstration (haptic memory, pace return) before planning the next.
+
+Randomness: subject parameters from ``SeedSequence([subject, task_code])``; everything per
+demonstration (variability, tremor phases, drift, wobble, adaptation noise) from
+``SeedSequence([subject, task_code, MOTION_TAG, seed, demo_index])``, so the same
+``(task, subject, seed)`` and the same calls give the same poses bit for bit, and a demo's
+draws do not depend on how long earlier demos ran.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+
+from fabco_envs.circle_tracing import CIRCLE_CENTER, CIRCLE_RADIUS, LAPS_REQUIRED, CircleTracingEnv
+from fabco_envs.peg_insertion import (
+    LEFT_VIAL,
+    OBSTACLE_HEIGHT,
+    RIGHT_VIAL,
+    VIAL_HEIGHT,
+    PegInsertionEnv,
+)
+from fabco_envs.robot import RobotLimits
+
+PEG = "peg_insertion"
+CIRCLE = "circle_tracing"
+TASK_CODES: dict[str, int] = {PEG: 1, CIRCLE: 2}
+"""The integer that stands for a task in the seeds."""
+_TASK_ALIASES = {PegInsertionEnv.task_id: PEG, CircleTracingEnv.task_id: CIRCLE}
+MOTION_TAG = 0x6D6F74
+"""Third seed word of the per-demonstration generators (keeps them apart from the draws)."""
+
+FEASIBLE = 0.7
+"""Steps with f_t below this are what the subject notices in the visual review."""
+SPEED_LIMIT = RobotLimits().max_linear_speed
+"""The linear speed (m/s) subjects learn to stay under from the visual review."""
+RATE_MIN = 0.35
+"""Haptic slowing never brings the time-scaling rate below this."""
+MAX_CORRECTION_SPEED = 0.1
+"""Haptic corrections of height and lateral swing move the hand at most this fast (m/s)."""
+HOLD_FRAMES = 4
+"""Frames the hand holds still at the end (peg inserted; circle lifted off)."""
+PRACTICE_DEMOS = 8.0
+"""Time constant (demonstrations) of the practice speed-up."""
+WOBBLE_TIME = 1.0
+"""Time constant (s) of the orientation wobble."""
+MIN_SPEED_FRACTION = 0.5
+"""Feedback never slows a preferred speed below this fraction of the natural speed."""
+MIN_SEGMENT = 0.3
+"""Shortest duration (s) of a minimum-jerk segment."""
+
+# Per-demonstration draws that are not subject parameters (uniform unless noted).
+START_DWELL = (0.1, 0.3)
+"""Rest before moving (s)."""
+VIA_PAUSE = (0.05, 0.2)
+"""Pause above each vial (s), peg."""
+LIFT_SPEED_FRACTION = 0.5
+"""Peak speed of the lift out of the vial, as a fraction of the transport speed."""
+LIFT_HEIGHT_SD = 0.005
+"""Demo-to-demo sd (m) of the via-point height above the vials, kept in [0.075, 0.13] m."""
+MIN_APEX = OBSTACLE_HEIGHT + 0.02
+"""Nobody passes the wall with the tip less than 20 mm above it (m)."""
+ALIGN_HEIGHT = VIAL_HEIGHT + 0.006
+"""Tip height (m) at which the peg is aligned over the goal bore before going in."""
+ALIGN_ERROR = 0.001
+"""Bound (m) of the alignment error per axis (normal, sd 0.7 mm, clipped)."""
+FINAL_HEIGHT = (0.015, 0.025)
+"""Final tip height in the goal vial (m)."""
+RAMP_TIME = (0.4, 0.6)
+"""Speed-up at the start and slow-down at the end of the tracing (s), circle."""
+LIFT_OFF_HEIGHT = (0.03, 0.05)
+"""Tip height after the tracing (m), circle."""
+OVERSHOOT = (0.1, 0.4)
+"""Angle (rad) past five laps at which the slow-down and lift-off begin, circle."""
+TREMOR_FREQUENCY_SD = 0.3
+"""Demo-to-demo sd (Hz) of the tremor frequency."""
+
+
+def task_name(task: str) -> str:
+    """The task's name (``"peg_insertion"`` or ``"circle_tracing"``) for a name or env id."""
+    name = _TASK_ALIASES.get(task, task)
+    if name not in TASK_CODES:
+        raise ValueError(f"unknown task {task!r}; known: {sorted(TASK_CODES | _TASK_ALIASES)}")
+    return name
+
+
+@dataclass(frozen=True)
+class Prior:
+    """A documented distribution of one subject parameter.
+
+    ``kind``: ``"uniform"`` on ``[low, high]``; ``"normal"`` with mean ``a`` and sd ``b``,
+    truncated to ``[low, high]`` (redrawn until inside); ``"lognormal"``: ``a * exp(N(0, b))``
+    (median ``a``, log-sd ``b``), truncated likewise; ``"sign"``: -1 or +1 with equal odds.
+    """
+
+    kind: str
+    low: float
+    high: float
+    unit: str
+    models: str
+    a: float = 0.0
+    b: float = 0.0
+
+    def draw(self, rng: np.random.Generator) -> float:
+        """One value from the distribution."""
+        if self.kind == "sign":
+            return -1.0 if rng.random() < 0.5 else 1.0
+        if self.kind == "uniform":
+            return float(rng.uniform(self.low, self.high))
+        while True:
+            z = rng.standard_normal()
+            x = self.a + self.b * z if self.kind == "normal" else self.a * math.exp(self.b * z)
+            if self.low <= x <= self.high:
+                return float(x)
+
+
+def _uniform(low: float, high: float, unit: str, models: str) -> Prior:
+    return Prior("uniform", low, high, unit, models)
+
+
+_COMMON_PRIORS: dict[str, Prior] = {
+    "speed_variability": _uniform(0.03, 0.08, "log-sd", "demo-to-demo spread of the speed"),
+    "practice_speedup": _uniform(
+        0.0, 0.08, "fraction", "speed x (1 + p (1 - exp(-demo / 8))): faster with practice"
+    ),
+    "tremor_amplitude": _uniform(0.0001, 0.0005, "m", "physiological tremor, per axis"),
+    "tremor_frequency": _uniform(8.0, 12.0, "Hz", "physiological tremor frequency"),
+    "drift_std": _uniform(0.001, 0.003, "m", "slow drift of the hand (stationary sd per axis)"),
+    "drift_time": _uniform(0.5, 1.5, "s", "time constant of the drift"),
+    "wobble_std": _uniform(0.005, 0.025, "rad", "orientation wobble (stationary sd per angle)"),
+    "reaction_delay": _uniform(0.15, 0.40, "s", "delay from vibration to reaction"),
+    "haptic_slowing": _uniform(
+        1.5, 4.0, "1/s per unit PWM", "how fast vibration brings the time-scaling rate down"
+    ),
+    "recovery_time": _uniform(2.0, 6.0, "s", "time constant of speeding up again"),
+    "haptic_memory": _uniform(
+        0.3, 0.7, "fraction", "share of a demo's haptic corrections kept for the next demos"
+    ),
+    "learning_rate": _uniform(0.3, 0.8, "fraction", "share of the visual correction adopted"),
+    "adaptation_noise": _uniform(
+        0.05, 0.25, "relative sd", "noise on each adaptation step (x (1 + sd N(0, 1)))"
+    ),
+    "speed_margin": _uniform(
+        0.05, 0.15, "fraction", "how far under the speed limit the subject aims after review"
+    ),
+    "pace_return": _uniform(
+        0.02, 0.1, "fraction", "return toward the natural speed after a demo without feedback"
+    ),
+    "clearance": Prior(
+        "normal",
+        0.19,
+        0.32,
+        "m",
+        "peg: preferred apex tip height over the wall (workspace top 0.23, wall 0.15)",
+        a=0.255,
+        b=0.025,
+    ),
+    "clearance_variability": _uniform(0.004, 0.012, "m", "peg: demo-to-demo sd of the apex"),
+    "lateral_offset": _uniform(
+        -0.22, 0.22, "m", "peg: lateral swing at the wall (|y| > 0.15 leaves the workspace)"
+    ),
+    "lateral_variability": _uniform(0.005, 0.015, "m", "peg: demo-to-demo sd of the lateral swing"),
+    "lift_height": _uniform(0.08, 0.11, "m", "peg: tip height of the via points above the vials"),
+    "precision_speed": _uniform(0.05, 0.10, "m/s", "peg: peak speed of aligning and inserting"),
+    "placement_error": _uniform(
+        0.002, 0.006, "m", "peg: sd of where the transport ends relative to the goal vial"
+    ),
+    "safe_clearance": _uniform(
+        0.18, 0.21, "m", "peg: apex height the subject lowers toward under vibration"
+    ),
+    "haptic_correction": _uniform(
+        1.0, 3.0, "1/s per unit PWM", "peg: rate of lowering / pulling in under vibration"
+    ),
+    "margin": _uniform(
+        0.005, 0.025, "m", "peg: distance inside the workspace the subject aims for after feedback"
+    ),
+    "radius_error": _uniform(0.001, 0.003, "m", "circle: demo-to-demo sd of the traced radius"),
+    "ellipse": _uniform(
+        0.01, 0.04, "fraction", "circle: largest relative ellipticity (per demo U(0, ellipse))"
+    ),
+    "centre_error": _uniform(0.001, 0.003, "m", "circle: demo-to-demo sd of the centre, per axis"),
+    "trace_height": _uniform(0.0003, 0.0015, "m", "circle: tip height above the table"),
+    "direction": Prior("sign", -1.0, 1.0, "", "circle: +1 counter-clockwise, -1 clockwise"),
+}
+
+SUBJECT_PRIORS: dict[str, dict[str, Prior]] = {
+    PEG: {
+        "speed": Prior(
+            "lognormal",
+            0.16,
+            0.55,
+            "m/s",
+            "peg: preferred peak tip speed of the transport (robot limit 0.25)",
+            a=0.28,
+            b=0.25,
+        ),
+        **_COMMON_PRIORS,
+    },
+    CIRCLE: {
+        "speed": Prior(
+            "normal",
+            0.23,
+            0.46,
+            "m/s",
+            "circle: preferred tracing speed; lap period 2 pi 0.08 / speed: mean 1.5 s, "
+            "1.09-2.19 s (robot limit 0.25 m/s = 2.0 s per lap)",
+            a=0.335,
+            b=0.045,
+        ),
+        **_COMMON_PRIORS,
+    },
+}
+"""Distribution of every :class:`SubjectParams` field, per task.
+
+All fields are drawn for both tasks (fields marked "peg:" / "circle:" are used only there);
+only ``speed`` has a task-specific distribution. Summary (m, s, rad):
+
+====================== ======================================== =====================
+field                  distribution                             unit
+====================== ======================================== =====================
+speed (peg)            lognormal median 0.28, log-sd 0.25,      m/s (peak, transport)
+                       truncated [0.16, 0.55]
+speed (circle)         normal 0.335 sd 0.045, truncated         m/s (tracing)
+                       [0.23, 0.46] (lap 1.09-2.19 s)
+speed_variability      U(0.03, 0.08)                            log-sd
+practice_speedup       U(0, 0.08)                               fraction
+tremor_amplitude       U(0.1, 0.5) mm                           m
+tremor_frequency       U(8, 12)                                 Hz
+drift_std              U(1, 3) mm                               m
+drift_time             U(0.5, 1.5)                              s
+wobble_std             U(0.005, 0.025)                          rad
+reaction_delay         U(0.15, 0.40)                            s
+haptic_slowing         U(1.5, 4.0)                              1/s per unit PWM
+recovery_time          U(2, 6)                                  s
+haptic_memory          U(0.3, 0.7)                              fraction
+learning_rate          U(0.3, 0.8)                              fraction
+adaptation_noise       U(0.05, 0.25)                            relative sd
+speed_margin           U(0.05, 0.15)                            fraction
+pace_return            U(0.02, 0.10)                            fraction
+clearance              normal 0.255 sd 0.025, truncated         m
+                       [0.19, 0.32]
+clearance_variability  U(4, 12) mm                              m
+lateral_offset         U(-0.22, 0.22)                           m
+lateral_variability    U(5, 15) mm                              m
+lift_height            U(0.08, 0.11)                            m
+precision_speed        U(0.05, 0.10)                            m/s
+placement_error        U(2, 6) mm                               m
+safe_clearance         U(0.18, 0.21)                            m
+haptic_correction      U(1, 3)                                  1/s per unit PWM
+margin                 U(5, 25) mm                              m
+radius_error           U(1, 3) mm                               m
+ellipse                U(0.01, 0.04)                            fraction
+centre_error           U(1, 3) mm                               m
+trace_height           U(0.3, 1.5) mm                           m
+direction              -1 or +1, equal odds                     -
+====================== ======================================== =====================
+"""
+
+
+@dataclass(frozen=True)
+class SubjectParams:
+    """Every parameter of one simulated subject; see :data:`SUBJECT_PRIORS` for their
+    distributions, units and meaning."""
+
+    speed: float
+    speed_variability: float
+    practice_speedup: float
+    tremor_amplitude: float
+    tremor_frequency: float
+    drift_std: float
+    drift_time: float
+    wobble_std: float
+    reaction_delay: float
+    haptic_slowing: float
+    recovery_time: float
+    haptic_memory: float
+    learning_rate: float
+    adaptation_noise: float
+    speed_margin: float
+    pace_return: float
+    clearance: float
+    clearance_variability: float
+    lateral_offset: float
+    lateral_variability: float
+    lift_height: float
+    precision_speed: float
+    placement_error: float
+    safe_clearance: float
+    haptic_correction: float
+    margin: float
+    radius_error: float
+    ellipse: float
+    centre_error: float
+    trace_height: float
+    direction: float
+
+    @classmethod
+    def draw(cls, task: str, subject: int) -> SubjectParams:
+        """Draw subject ``subject`` (>= 0) of ``task`` (name or env id) from
+        :data:`SUBJECT_PRIORS`, with ``SeedSequence([subject, task_code])``."""
+        name = task_name(task)
+        _check_index(subject, "subject")
+        rng = np.random.default_rng(np.random.SeedSequence([subject, TASK_CODES[name]]))
+        priors = SUBJECT_PRIORS[name]
+        return cls(**{f.name: priors[f.name].draw(rng) for f in fields(cls)})
+
+
+def _check_index(value: int, name: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+        raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+
+
+def _min_jerk(u: float) -> float:
+    """Minimum-jerk time scaling s(u) = 10u^3 - 15u^4 + 6u^5 on u in [0, 1] (clamped)."""
+    u = min(max(u, 0.0), 1.0)
+    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+
+
+def _min_jerk_integral(u: float) -> float:
+    """Integral of s from 0 to u (u in [0, 1]): u^4 (2.5 - 3u + u^2)."""
+    return u**4 * (2.5 + u * (-3.0 + u))
+
+
+def _segment_time(distance: float, peak_speed: float) -> float:
+    """Duration (s) of a straight minimum-jerk segment with the given peak speed."""
+    return max(MIN_SEGMENT, 1.875 * distance / peak_speed)
+
+
+class _SmoothNoise:
+    """Smooth random drift: white noise through two first-order low-passes in series.
+
+    ``y <- a y + e``, ``x <- a x + (1 - a) y`` with ``a = exp(-dt / time)``; ``e`` is scaled
+    so that ``x`` has the stationary sd ``std``. Unlike a plain Ornstein-Uhlenbeck process
+    ``x`` has a finite velocity, as a drifting hand has. Starts in the stationary state.
+    """
+
+    def __init__(
+        self, std: float, time: float, dt: float, size: int, rng: np.random.Generator
+    ) -> None:
+        a = math.exp(-dt / time)
+        self._a = a
+        # Stationary variances: Var(y) = e^2 / (1 - a^2), Var(x) = e^2 (1 + a^2) / ((1 - a^2)
+        # (1 + a)^2), Cov(x, y) = Var(y) / (1 + a).
+        self._e = std * (1 + a) * math.sqrt((1 - a * a) / (1 + a * a))
+        y_std = self._e / math.sqrt(1 - a * a)
+        self.y = y_std * rng.standard_normal(size)
+        self.value = self.y / (1 + a) + a * y_std / (1 + a) * rng.standard_normal(size)
+
+    def step(self, rng: np.random.Generator) -> np.ndarray:
+        """Advance one step; return the new value."""
+        a = self._a
+        self.y = a * self.y + self._e * rng.standard_normal(len(self.y))
+        self.value = a * self.value + (1 - a) * self.y
+        return self.value
+
+
+class _PegPlan:
+    """One planned peg demonstration: segments in phase time (s) and their via points."""
+
+    def __init__(self, p: SubjectParams, speed: float, rng: np.random.Generator) -> None:
+        self.clearance = max(MIN_APEX, p.clearance + p.clearance_variability * rng.normal())
+        self.lateral = p.lateral_offset + p.lateral_variability * rng.normal()
+        self.via_height = float(np.clip(p.lift_height + LIFT_HEIGHT_SD * rng.normal(), 0.075, 0.13))
+        precision = p.precision_speed * math.exp(p.speed_variability * rng.normal())
+        self.start = np.array([RIGHT_VIAL[0], RIGHT_VIAL[1], PegInsertionEnv.initial_pose[2]])
+        self.above_start = np.array([RIGHT_VIAL[0], RIGHT_VIAL[1], self.via_height])
+        self.transport_end = np.array(
+            [*(LEFT_VIAL + p.placement_error * rng.normal(size=2)), self.via_height]
+        )
+        aligned = LEFT_VIAL + np.clip(0.0007 * rng.normal(size=2), -ALIGN_ERROR, ALIGN_ERROR)
+        self.aligned = np.array([*aligned, ALIGN_HEIGHT])
+        self.bottom = np.array([*aligned, rng.uniform(*FINAL_HEIGHT)])
+        dwell, pause1, pause2 = rng.uniform(*START_DWELL), *rng.uniform(*VIA_PAUSE, size=2)
+        lift = _segment_time(self.via_height - self.start[2], LIFT_SPEED_FRACTION * speed)
+        align = _segment_time(float(np.linalg.norm(self.aligned - self.transport_end)), precision)
+        insert = _segment_time(ALIGN_HEIGHT - self.bottom[2], precision)
+        transport = self._transport_unit_peak() / speed
+        # (duration, kind, from, to); "hold" does not move, "transport" follows the arc.
+        segments = [
+            (dwell, "hold", self.start, self.start),
+            (lift, "line", self.start, self.above_start),
+            (pause1, "hold", self.above_start, self.above_start),
+            (transport, "transport", self.above_start, self.transport_end),
+            (pause2, "hold", self.transport_end, self.transport_end),
+            (align, "line", self.transport_end, self.aligned),
+            (insert, "line", self.aligned, self.bottom),
+        ]
+        self.segments: list[tuple[float, float, str, np.ndarray, np.ndarray]] = []
+        t = 0.0
+        for duration, kind, a, b in segments:
+            self.segments.append((t, float(duration), kind, a, b))
+            t += float(duration)
+        self.end = t
+
+    def _arc(self, s: float, lowering: float, lateral_scale: float) -> np.ndarray:
+        """Transport arc at path parameter s in [0, 1] (m): straight in x, lateral swing
+        ``lateral sin(pi s)``, height profile ``1 - (2s - 1)^4`` up to the (lowered) apex."""
+        a, b = self.above_start, self.transport_end
+        apex = self.clearance - lowering
+        position = a + (b - a) * s
+        position[1] += self.lateral * lateral_scale * math.sin(math.pi * s)
+        position[2] += (apex - self.via_height) * (1.0 - (2.0 * s - 1.0) ** 4)
+        return position
+
+    def _transport_unit_peak(self) -> float:
+        """Peak tip speed (m/s) of the arc if the transport took 1 s."""
+        u = np.linspace(0.0, 1.0, 401)
+        s = u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+        s_rate = 30.0 * u**2 * (1.0 - u) ** 2
+        a, b = self.above_start, self.transport_end
+        d_ds = np.empty((len(u), 3))
+        d_ds[:] = b - a
+        d_ds[:, 1] += self.lateral * math.pi * np.cos(np.pi * s)
+        d_ds[:, 2] += (self.clearance - self.via_height) * -8.0 * (2.0 * s - 1.0) ** 3
+        return float(np.max(np.linalg.norm(d_ds, axis=1) * s_rate))
+
+    def position(
+        self, tau: float, lowering: float, lateral_scale: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Planned tip position (3,) at phase time ``tau`` (s) and the drift weights (3,) in
+        [0, 1] (drift shows only mid-transport), with the haptic ``lowering`` of the apex (m)
+        and ``lateral_scale`` of the swing (1 = as planned)."""
+        for start, duration, kind, a, b in self.segments:
+            if tau >= start + duration:
+                continue
+            u = max(tau - start, 0.0) / duration
+            if kind == "transport":
+                s = _min_jerk(u)
+                return self._arc(s, lowering, lateral_scale), np.full(3, math.sin(math.pi * s))
+            return a + (b - a) * _min_jerk(u), np.zeros(3)
+        return self.bottom.copy(), np.zeros(3)
+
+
+class _CirclePlan:
+    """One planned circle demonstration in phase time (s)."""
+
+    def __init__(self, p: SubjectParams, speed: float, rng: np.random.Generator) -> None:
+        self.radius = CIRCLE_RADIUS + p.radius_error * rng.normal()
+        self.centre = CIRCLE_CENTER + p.centre_error * rng.normal(size=2)
+        self.ellipse = rng.uniform(0.0, p.ellipse)
+        self.ellipse_angle = rng.uniform(0.0, math.pi)
+        self.direction = p.direction
+        self.height = p.trace_height
+        self.start_height = float(CircleTracingEnv.initial_pose[2])
+        self.lift_height = rng.uniform(*LIFT_OFF_HEIGHT)
+        self.dwell = rng.uniform(*START_DWELL)
+        self.ramp = rng.uniform(*RAMP_TIME)
+        self.omega = speed / CIRCLE_RADIUS
+        slow_down_angle = 2.0 * math.pi * LAPS_REQUIRED + rng.uniform(*OVERSHOOT)
+        self.cruise = max(slow_down_angle / self.omega - self.ramp / 2.0, 0.0)
+        self.end = self.dwell + 2.0 * self.ramp + self.cruise
+
+    def _angle_and_height(self, tau: float) -> tuple[float, float]:
+        t = tau - self.dwell
+        ramp, cruise, omega = self.ramp, self.cruise, self.omega
+        if t < ramp:
+            u = max(t, 0.0) / ramp
+            z = self.start_height + (self.height - self.start_height) * _min_jerk(u)
+            return omega * ramp * _min_jerk_integral(u), z
+        if t < ramp + cruise:
+            return omega * (ramp / 2.0 + t - ramp), self.height
+        u = min((t - ramp - cruise) / ramp, 1.0)
+        angle = omega * (ramp / 2.0 + cruise + ramp * (u - _min_jerk_integral(u)))
+        return angle, self.height + (self.lift_height - self.height) * _min_jerk(u)
+
+    def position(
+        self, tau: float, lowering: float, lateral_scale: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Planned tip position (3,) at phase time ``tau`` (s) and the drift weights (3,) in
+        [0, 1]: none vertically, the tip slides on the table (``lowering`` and
+        ``lateral_scale`` are peg corrections, unused here)."""
+        angle, z = self._angle_and_height(tau)
+        theta = self.direction * angle
+        r = self.radius * (1.0 + self.ellipse * math.cos(2.0 * (theta - self.ellipse_angle)))
+        x = self.centre[0] + r * math.cos(theta)
+        y = self.centre[1] + r * math.sin(theta)
+        weight = _min_jerk((tau - self.dwell) / self.ramp)
+        return np.array([x, y, z]), np.array([weight, weight, 0.0])
+
+
+class SimulatedDemonstrator:
+    """A simulated subject demonstrating one task, with its response to feedback.
+
+    Args:
+        task: ``"peg_insertion"`` / ``"circle_tracing"`` or the env id.
+        subject: subject number (>= 0); draws :class:`SubjectParams` unless ``params``.
+        params: the subject's parameters, to override the draw.
+        seed: seed (>= 0) of the per-demonstration randomness; None means 0.
+        fps: pose rate (Hz); ``next_pose`` is called once per ``1 / fps``.
+    """
+
+    def __init__(
+        self,
+        task: str,
+        subject: int,
+        params: SubjectParams | None = None,
+        seed: int | None = None,
+        fps: float = 20.0,
+    ) -> None:
+        self.task = task_name(task)
+        _check_index(subject, "subject")
+        seed = 0 if seed is None else seed
+        _check_index(seed, "seed")
+        if not math.isfinite(fps) or fps <= 0:
+            raise ValueError(f"fps must be a positive number, got {fps!r}")
+        self.subject = int(subject)
+        self.seed = int(seed)
+        self.fps = float(fps)
+        self.dt = 1.0 / self.fps
+        self.params = params if params is not None else SubjectParams.draw(self.task, subject)
+        env = PegInsertionEnv if self.task == PEG else CircleTracingEnv
+        self._workspace = (env.workspace_low, env.workspace_high)
+        self._speed = self.params.speed
+        self._clearance = self.params.clearance
+        self._lateral = self.params.lateral_offset
+        self._plan: _PegPlan | _CirclePlan | None = None
+        self._consolidated = True
+
+    # ------------------------------------------------------------------ preferences
+    @property
+    def preferences(self) -> dict[str, float]:
+        """The current (adapted) preferences: ``speed`` (m/s; peg: peak transport speed,
+        circle: tracing speed), ``clearance`` and ``lateral_offset`` (m, peg)."""
+        return {"speed": self._speed, "clearance": self._clearance, "lateral_offset": self._lateral}
+
+    # ------------------------------------------------------------------ a demonstration
+    def begin(self, demo_index: int) -> np.ndarray:
+        """Plan demonstration ``demo_index`` (>= 0) from the current preferences plus
+        demo-to-demo variability; return its first pose (6,) (m, rad)."""
+        _check_index(demo_index, "demo_index")
+        p = self.params
+        if self._plan is not None:
+            self._consolidate()
+            if not (self._vibrated or self._red):
+                self._speed += p.pace_return * (p.speed - self._speed)
+        sequence = np.random.SeedSequence(
+            [self.subject, TASK_CODES[self.task], MOTION_TAG, self.seed, int(demo_index)]
+        )
+        motion, review = sequence.spawn(2)
+        rng = np.random.default_rng(motion)
+        self._rng = rng
+        self._review_rng = np.random.default_rng(review)
+        practice = 1.0 + p.practice_speedup * (1.0 - math.exp(-demo_index / PRACTICE_DEMOS))
+        speed = self._speed * practice * math.exp(p.speed_variability * rng.normal())
+        planned = replace(p, clearance=self._clearance, lateral_offset=self._lateral)
+        self._plan = (_PegPlan if self.task == PEG else _CirclePlan)(planned, speed, rng)
+        self._tremor_frequency = p.tremor_frequency + TREMOR_FREQUENCY_SD * rng.normal()
+        self._tremor_phase = rng.uniform(0.0, 2.0 * math.pi, 3)
+        self._drift = _SmoothNoise(p.drift_std, p.drift_time, self.dt, 3, rng)
+        self._wobble = _SmoothNoise(p.wobble_std, WOBBLE_TIME, self.dt, 3, rng)
+        self._felt: deque[float] = deque([0.0] * round(p.reaction_delay * self.fps))
+        self._tau = 0.0
+        self._time = 0.0
+        self._rate = 1.0
+        self._min_rate = 1.0
+        self._lowering = 0.0
+        self._lateral_scale = 1.0
+        self._vibrated = False
+        self._red = False
+        self._finished = False
+        self._consolidated = False
+        return self._pose()
+
+    def next_pose(self, haptic: float = 0.0) -> np.ndarray | None:
+        """The next pose (6,) (m, rad), 1 / fps after the previous one, or None once the
+        demonstration is finished.
+
+        Args:
+            haptic: PWM duty in [0, 1] the handle vibrates with now (0: no vibration).
+        """
+        if self._plan is None:
+            raise RuntimeError("call begin() before next_pose()")
+        haptic = float(haptic)
+        if not 0.0 <= haptic <= 1.0:
+            raise ValueError(f"haptic must be a PWM duty in [0, 1], got {haptic!r}")
+        if self._finished:
+            return None
+        p, dt = self.params, self.dt
+        self._felt.append(haptic)
+        u = self._felt.popleft()
+        self._rate += dt * (
+            -p.haptic_slowing * u * self._rate + (1.0 - self._rate) / p.recovery_time
+        )
+        self._rate = max(self._rate, RATE_MIN)
+        self._min_rate = min(self._min_rate, self._rate)
+        if u > 0.0:
+            self._vibrated = True
+            if isinstance(self._plan, _PegPlan):
+                self._correct_peg(u)
+        self._tau += self._rate * dt
+        self._time += dt
+        self._drift.step(self._rng)
+        self._wobble.step(self._rng)
+        if self._tau > self._plan.end + HOLD_FRAMES * dt:
+            self._finished = True
+            return None
+        return self._pose()
+
+    def _correct_peg(self, u: float) -> None:
+        """Lower the apex and pull the lateral swing in while vibration ``u`` is felt."""
+        plan, p, dt = self._plan, self.params, self.dt
+        assert isinstance(plan, _PegPlan)
+        gap = max(plan.clearance - p.safe_clearance - self._lowering, 0.0)
+        self._lowering += dt * min(p.haptic_correction * u * gap, MAX_CORRECTION_SPEED)
+        shrink = p.haptic_correction * u * self._lateral_scale
+        if plan.lateral != 0.0:
+            shrink = min(shrink, MAX_CORRECTION_SPEED / abs(plan.lateral))
+        self._lateral_scale = max(self._lateral_scale - dt * shrink, 0.0)
+
+    def _pose(self) -> np.ndarray:
+        assert self._plan is not None
+        position, weight = self._plan.position(self._tau, self._lowering, self._lateral_scale)
+        phase = 2.0 * math.pi * self._tremor_frequency * self._time + self._tremor_phase
+        tremor = self.params.tremor_amplitude * np.sin(phase)
+        position = position + weight * self._drift.value + tremor
+        if self.task == CIRCLE:
+            position[2] = max(position[2], 0.0)  # the table stops the tip
+        return np.concatenate([position, self._wobble.value])
+
+    # ------------------------------------------------------------------ adaptation
+    def _consolidate(self) -> None:
+        """Keep ``haptic_memory`` of the last demonstration's haptic corrections (once)."""
+        if self._consolidated:
+            return
+        self._consolidated = True
+        if not self._vibrated:
+            return
+        p = self.params
+        self._slow_to(self._speed * (1.0 - p.haptic_memory * (1.0 - self._min_rate)))
+        if isinstance(self._plan, _PegPlan) and self._lowering > 0.0:
+            target = self._plan.clearance - self._lowering - p.margin
+            if target < self._clearance:
+                self._clearance += p.haptic_memory * (target - self._clearance)
+        self._lateral *= 1.0 - p.haptic_memory * (1.0 - self._lateral_scale)
+        self._clearance = max(self._clearance, MIN_APEX)
+
+    def _slow_to(self, speed: float) -> None:
+        """Lower the preferred speed to ``speed`` (m/s), not below the floor."""
+        self._speed = max(min(speed, self._speed), MIN_SPEED_FRACTION * self.params.speed)
+
+    def review(self, poses: np.ndarray, f_t: np.ndarray, f_td: np.ndarray) -> None:
+        """Visual feedback after a demonstration: adapt the preferences for the next one.
+
+        Args:
+            poses: the demonstrated poses (T, 6), m and rad, at ``fps``.
+            f_t: overall feasibility per step (T,), in [0, 1].
+            f_td: feasibility per step and pose component (T, 6), in [0, 1].
+        """
+        if self._plan is None:
+            raise RuntimeError("call begin() and demonstrate before review()")
+        poses, f_t, f_td = (np.asarray(a, dtype=float) for a in (poses, f_t, f_td))
+        steps = len(poses)
+        if poses.shape != (steps, 6) or f_t.shape != (steps,) or f_td.shape != (steps, 6):
+            raise ValueError(
+                "review needs poses (T, 6), f_t (T,) and f_td (T, 6) with the same T, got "
+                f"{poses.shape}, {f_t.shape}, {f_td.shape}"
+            )
+        if steps == 0 or not all(np.all(np.isfinite(a)) for a in (poses, f_t, f_td)):
+            raise ValueError("review needs at least one step and finite values")
+        self._consolidate()
+        p = self.params
+        red = f_t < FEASIBLE
+        if not red.any():
+            return
+        self._red = True
+        low, high = self._workspace
+        speed = np.zeros(steps)
+        speed[1:] = np.linalg.norm(np.diff(poses[:, :3], axis=0), axis=1) * self.fps
+        too_high = poses[:, 2] > high[2]
+        too_wide = np.any((poses[:, :2] < low[:2]) | (poses[:, :2] > high[:2]), axis=1)
+        too_fast = speed > SPEED_LIMIT
+        unexplained = ~(too_high | too_wide | too_fast)
+        weakest = np.argmin(f_td[:, :3], axis=1)
+        too_high |= unexplained & (weakest == 2)
+        too_wide |= unexplained & (weakest == 1)
+        too_fast |= unexplained & (weakest == 0)
+        rng = self._review_rng
+
+        def step(change: float) -> float:
+            return p.learning_rate * change * max(1.0 + p.adaptation_noise * rng.normal(), 0.0)
+
+        if self.task == PEG and (red & too_high).any():
+            target = high[2] - p.margin
+            if target < self._clearance:
+                self._clearance = max(self._clearance + step(target - self._clearance), MIN_APEX)
+        if self.task == PEG and (red & too_wide).any():
+            target = high[1] - p.margin  # the peg workspace is symmetric about y = 0
+            if target < abs(self._lateral):
+                self._lateral = math.copysign(
+                    abs(self._lateral) + step(target - abs(self._lateral)), self._lateral
+                )
+        if (red & too_fast).any():
+            observed = float(np.percentile(speed[red & too_fast], 90))
+            ratio = min(1.0, SPEED_LIMIT / observed) if observed > 0 else 1.0
+            target = self._speed * ratio * (1.0 - p.speed_margin)
+            self._slow_to(self._speed + step(target - self._speed))

@@ -1,0 +1,282 @@
+"""Simulated demonstrators in the real demonstration-mode envs.
+
+The feasibility feedback here comes from :func:`standin_feasibility`, a TEST STAND-IN built
+from the known robot limits, not from the FABCO estimator (IDM + FDM), which lives in
+``fabco_policies``. It lets these tests check the demonstrators' response to feedback on
+their own.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import fields
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from fabco_envs.demonstrators import (
+    SUBJECT_PRIORS,
+    TASK_CODES,
+    SimulatedDemonstrator,
+    SubjectParams,
+)
+from fabco_envs.peg_insertion import LEFT_VIAL
+from fabco_envs.robot import RobotLimits
+
+TASKS = ("peg_insertion", "circle_tracing")
+ENV_IDS = {"peg_insertion": "fabco/PegInsertion-v0", "circle_tracing": "fabco/CircleTracing-v0"}
+FEEDBACK = {"none": (False, False), "visual": (False, True), "haptic": (True, False)}
+FEEDBACK["visuo-haptic"] = (True, True)
+SUBJECTS = tuple(range(6))
+DEMOS = 8
+FPS = 20.0
+LIMITS = RobotLimits()
+STANDIN_POSITION_SCALE = 0.005
+"""Stand-in: metres beyond the reachable box that lower f by a factor e."""
+STANDIN_SPEED_SCALE = 0.025
+"""Stand-in: m/s above the speed limit that lower f by a factor e."""
+TAU = 0.7
+ON_TABLE = 0.005
+"""Circle: steps with the tip this low (m) count as tracing."""
+
+
+def standin_feasibility(poses: np.ndarray, reach: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """TEST STAND-IN for the feasibility estimator, from the robot's known limits.
+
+    A step is infeasible when its pose lies beyond the reachable box ``reach`` ((2, 3): low,
+    high; the workspace grown by 20 mm) or its speed over the last step exceeds the robot's
+    linear speed limit. ``f_t = exp(-(beyond / 5 mm + over_speed / 0.025 m/s))`` with
+    ``beyond`` summed over the axes; ``f_td`` applies each position axis's own excess and its
+    share of the velocity; angles score 1. The first step has no speed (no previous pose).
+
+    Returns:
+        f_t (T,) and f_td (T, 6).
+    """
+    poses = np.asarray(poses, dtype=float)
+    velocity = np.zeros((len(poses), 3))
+    velocity[1:] = np.diff(poses[:, :3], axis=0) * FPS
+    speed = np.linalg.norm(velocity, axis=1)
+    beyond = np.maximum(np.maximum(reach[0] - poses[:, :3], poses[:, :3] - reach[1]), 0.0)
+    over = np.maximum(speed - LIMITS.max_linear_speed, 0.0)
+    share = np.divide(
+        np.abs(velocity), speed[:, None], out=np.zeros_like(velocity), where=speed[:, None] > 0
+    )
+    f_td = np.ones((len(poses), 6))
+    f_td[:, :3] = np.exp(
+        -(beyond / STANDIN_POSITION_SCALE + share * over[:, None] / STANDIN_SPEED_SCALE)
+    )
+    f_t = np.exp(-(beyond.sum(axis=1) / STANDIN_POSITION_SCALE + over / STANDIN_SPEED_SCALE))
+    return f_t, f_td
+
+
+def haptic_pwm(f_t: float) -> float:
+    """The paper's haptic signal: ``1 - f_t`` when it reaches tau = 0.7, else 0."""
+    return 1.0 - f_t if 1.0 - f_t >= TAU else 0.0
+
+
+def demonstrate(
+    env: gym.Env,
+    demonstrator: SimulatedDemonstrator,
+    index: int,
+    haptic: bool,
+    visual: bool,
+    pwm_schedule: dict[int, float] | None = None,
+) -> tuple[np.ndarray, np.ndarray, dict, bool, bool]:
+    """One demonstration as a session runner would do it.
+
+    Haptic: the stand-in scores each new step online and the PWM goes to ``next_pose``
+    (or ``pwm_schedule[call]`` for the calls it names, call 1 being the first
+    ``next_pose``). Visual: the stand-in's ``f_t``/``f_td`` go to ``review``. Stops when the
+    demonstrator finishes or the env terminates / truncates.
+
+    Returns:
+        poses (T, 6), f_t (T,), the last info, terminated, truncated.
+    """
+    pose = demonstrator.begin(index)
+    _, info = env.reset(options={"initial_pose": pose})
+    reach = env.unwrapped.reach
+    poses, pwm, call = [pose], 0.0, 1
+    terminated = truncated = False
+    while True:
+        if pwm_schedule is not None:
+            pwm = pwm_schedule.get(call, 0.0)
+        pose = demonstrator.next_pose(pwm)
+        if pose is None:
+            break
+        _, _, terminated, truncated, info = env.step(pose)
+        poses.append(pose)
+        call += 1
+        if haptic:
+            pwm = haptic_pwm(float(standin_feasibility(np.array(poses[-2:]), reach)[0][-1]))
+        if terminated or truncated:
+            break
+    poses = np.array(poses)
+    f_t, f_td = standin_feasibility(poses, reach)
+    if visual:
+        demonstrator.review(poses, f_t, f_td)
+    return poses, f_t, info, terminated, truncated
+
+
+def tracing_speed(poses: np.ndarray) -> float:
+    """Mean tip speed (m/s) over the steps that end on the table (circle)."""
+    speed = np.linalg.norm(np.diff(poses[:, :3], axis=0), axis=1) * FPS
+    return float(speed[poses[1:, 2] <= ON_TABLE].mean())
+
+
+@functools.cache
+def session(task: str, feedback: str, seed: int = 0) -> dict[str, np.ndarray]:
+    """SUBJECTS x DEMOS demonstrations under one feedback condition: per-demo arrays
+    (subjects, demos) of mean stand-in f, workspace violation and mean speed."""
+    haptic, visual = FEEDBACK[feedback]
+    env = gym.make(ENV_IDS[task], mode="demonstration")
+    out = {key: np.zeros((len(SUBJECTS), DEMOS)) for key in ("f", "violation", "speed", "ended")}
+    for i, subject in enumerate(SUBJECTS):
+        demonstrator = SimulatedDemonstrator(task, subject, seed=seed)
+        for k in range(DEMOS):
+            poses, f_t, info, terminated, _ = demonstrate(env, demonstrator, k, haptic, visual)
+            out["f"][i, k] = f_t.mean()
+            out["violation"][i, k] = info["workspace_violation"]
+            out["ended"][i, k] = terminated
+            out["speed"][i, k] = tracing_speed(poses) if task == "circle_tracing" else np.nan
+    env.close()
+    return out
+
+
+# ---------------------------------------------------------------------- parameters
+def test_params_are_seeded_documented_and_in_range() -> None:
+    names = {f.name for f in fields(SubjectParams)}
+    for task in TASKS:
+        priors = SUBJECT_PRIORS[task]
+        assert set(priors) == names
+        assert all(prior.models and prior.low <= prior.high for prior in priors.values())
+        draws = [SubjectParams.draw(task, s) for s in range(40)]
+        for subject, params in enumerate(draws):
+            rng = np.random.default_rng(np.random.SeedSequence([subject, TASK_CODES[task]]))
+            assert params == SubjectParams(**{n: priors[n].draw(rng) for n in priors})
+            assert params == SubjectParams.draw(ENV_IDS[task], subject)
+            for name in names:
+                assert priors[name].low <= getattr(params, name) <= priors[name].high, name
+            assert params.direction in (-1.0, 1.0)
+        assert len(set(draws)) == len(draws)
+        speeds = np.array([p.speed for p in draws])
+        assert np.mean(speeds > LIMITS.max_linear_speed) > (
+            0.9 if task == "circle_tracing" else 0.5
+        )
+    peg = [SubjectParams.draw("peg_insertion", s) for s in range(40)]
+    assert np.mean([p.clearance > 0.23 for p in peg]) > 0.6  # the workspace top
+    assert SubjectParams.draw("peg_insertion", 3) != SubjectParams.draw("circle_tracing", 3)
+
+
+def test_bad_arguments_are_refused() -> None:
+    with pytest.raises(ValueError, match="unknown task"):
+        SimulatedDemonstrator("juggling", 0)
+    with pytest.raises(ValueError, match="subject"):
+        SubjectParams.draw("peg_insertion", -1)
+    demonstrator = SimulatedDemonstrator("fabco/PegInsertion-v0", 0)
+    assert demonstrator.task == "peg_insertion"
+    with pytest.raises(RuntimeError, match="begin"):
+        demonstrator.next_pose(0.0)
+    demonstrator.begin(0)
+    with pytest.raises(ValueError, match="PWM"):
+        demonstrator.next_pose(1.5)
+    with pytest.raises(ValueError, match="same T"):
+        demonstrator.review(np.zeros((5, 6)), np.ones(4), np.ones((5, 6)))
+
+
+# ---------------------------------------------------------------------- motion
+@pytest.mark.parametrize("task", TASKS)
+def test_a_demonstration_completes_the_task(task: str) -> None:
+    env = gym.make(ENV_IDS[task], mode="demonstration")
+    for subject in range(3):
+        demonstrator = SimulatedDemonstrator(task, subject)
+        poses, _, info, terminated, truncated = demonstrate(env, demonstrator, 0, False, False)
+        assert terminated and not truncated
+        if task == "peg_insertion":
+            assert info["inserted"] and not info["obstacle_contact"]
+            assert np.all(np.abs(poses[-1, :2] - LEFT_VIAL) <= 0.002)  # accurate insertion
+        else:
+            assert info["laps"] >= 5 and info["hausdorff"] <= 0.03
+            tracing = poses[30:]  # after the touch-down
+            assert np.all(tracing[:, 2] >= 0.0) and np.all(tracing[:, 2] <= 0.002)
+            radius = np.linalg.norm(tracing[:, :2], axis=1)
+            assert abs(np.mean(radius) - 0.08) < 0.004
+        rest = 0
+        while demonstrator.next_pose(0.0) is not None:  # the subject finishes by itself
+            rest += 1
+        assert rest < 40 and demonstrator.next_pose(0.0) is None
+    env.close()
+
+
+def test_same_seed_same_poses() -> None:
+    env = gym.make(ENV_IDS["circle_tracing"], mode="demonstration")
+
+    def run(seed: int) -> list[np.ndarray]:
+        demonstrator = SimulatedDemonstrator("circle_tracing", 2, seed=seed)
+        return [demonstrate(env, demonstrator, k, True, True)[0] for k in range(3)]
+
+    first, again, other = run(5), run(5), run(6)
+    assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
+    assert not np.array_equal(first[0][: len(other[0])], other[0][: len(first[0])])
+    env.close()
+
+
+# ---------------------------------------------------------------------- feedback
+def test_without_feedback_demonstrations_are_mostly_infeasible() -> None:
+    peg, circle = session("peg_insertion", "none"), session("circle_tracing", "none")
+    assert peg["ended"].all() and circle["ended"].all()
+    assert peg["violation"].mean() > 0.5  # peg: leaving the workspace
+    assert np.mean(circle["speed"] > LIMITS.max_linear_speed) > 0.8  # circle: too fast
+    for result in (peg, circle):  # no systematic move toward feasibility
+        assert result["f"][:, -3:].mean() <= result["f"][:, :2].mean() + 0.03
+
+
+@pytest.mark.parametrize("feedback", ["visual", "haptic", "visuo-haptic"])
+@pytest.mark.parametrize("task", TASKS)
+def test_feedback_raises_feasibility_over_demonstrations(task: str, feedback: str) -> None:
+    result, control = session(task, feedback), session(task, "none")
+    assert result["ended"].all()
+    early, late = result["f"][:, :2].mean(), result["f"][:, -3:].mean()
+    assert late > early + 0.02
+    assert late > control["f"][:, -3:].mean() + 0.1
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_vibration_slows_after_the_reaction_delay(task: str) -> None:
+    env = gym.make(ENV_IDS[task], mode="demonstration")
+    subject = 0
+    demonstrator = SimulatedDemonstrator(task, subject)
+    params = demonstrator.params
+    free = demonstrate(env, demonstrator, 0, False, False)[0]
+    # Vibration from the rise over the wall (peg) or from steady tracing (circle) onward.
+    onset = int(np.argmax(free[:, 2] > 0.12)) if task == "peg_insertion" else 60
+    schedule = {call: 0.8 for call in range(onset, 10 * len(free))}
+    demonstrator = SimulatedDemonstrator(task, subject)
+    buzzed = demonstrate(env, demonstrator, 0, False, False, schedule)[0]
+    delay = round(params.reaction_delay * FPS)
+    react = onset + delay  # the first pose that can differ
+    assert np.array_equal(buzzed[:react], free[:react])
+    assert not np.array_equal(buzzed[react], free[react])
+    speed_free = np.linalg.norm(np.diff(free[:, :3], axis=0), axis=1) * FPS
+    speed_buzzed = np.linalg.norm(np.diff(buzzed[:, :3], axis=0), axis=1) * FPS
+    window = slice(react + 4, react + 14)
+    assert speed_buzzed[window].mean() < 0.8 * speed_free[window].mean()
+    if task == "peg_insertion":
+        assert params.clearance > params.safe_clearance
+        assert buzzed[:, 2].max() < free[:, 2].max() - 0.005  # lowers toward the workspace
+    env.close()
+
+
+def test_circle_tracing_speed_falls_under_feedback() -> None:
+    limit = LIMITS.max_linear_speed
+    control = session("circle_tracing", "none")["speed"].mean(axis=0)  # per demo
+    assert control[-3:].mean() >= control[0] - 0.01  # no slowing without feedback
+    natural = control[0]  # the feedback sessions' first plans are the same
+    for feedback in ("visual", "haptic", "visuo-haptic"):
+        speed = session("circle_tracing", feedback)["speed"].mean(axis=0)
+        assert speed[-3:].mean() < min(natural - 0.05, limit), feedback
+        assert speed[-3:].mean() < control[-3:].mean() - 0.05, feedback
+        if feedback == "visual":  # between demonstrations only
+            assert speed[0] == natural and speed[-3:].mean() < speed[0] - 0.05
+        else:  # online slowing already in the first demonstration
+            assert speed[0] < natural - 0.05, feedback
