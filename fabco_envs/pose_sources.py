@@ -27,6 +27,8 @@ from typing import Any, Protocol, Self, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from fabco_envs.robot import wrap_angle
+
 POSE_FIELDS: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw")
 """The six pose components, in order (metres, metres, metres, radians, radians, radians)."""
 
@@ -67,11 +69,6 @@ class ReplayFileError(ValueError):
         self.path = path
         self.line = line
         self.frame = frame
-
-
-def wrap_angle(angle: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Wrap angles (radians, any shape) to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
 
 
 def resample_poses(

@@ -172,7 +172,9 @@ def euler_rates_to_angular_velocity(euler: np.ndarray, rates: np.ndarray) -> np.
     return euler_rate_matrix(euler) @ rates
 
 
-def wrap_angle(angle: np.ndarray) -> np.ndarray:
-    """Wrap angles (rad) to (-pi, pi]."""
-    wrapped = np.remainder(np.asarray(angle) + np.pi, 2 * np.pi) - np.pi
-    return np.where(wrapped == -np.pi, np.pi, wrapped)
+def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
+    """Wrap angles (rad, any shape) to (-pi, pi]."""
+    x = np.asarray(angle, dtype=np.float64)
+    wrapped = np.pi - np.mod(np.pi - x, 2.0 * np.pi)
+    # np.mod may round up to exactly 2*pi for tiny negative arguments, giving -pi.
+    return np.where(wrapped <= -np.pi, wrapped + 2.0 * np.pi, wrapped)

@@ -145,7 +145,7 @@ def random_reference(
     start_pose: np.ndarray | None = None,
     n_waypoints: int = 6,
     speed_factor_range: tuple[float, float] = (0.1, 2.0),
-    overshoot: float = 0.04,
+    overshoot: float = 0.0,
     max_angle: float = 0.35,
 ) -> ReferenceTrajectory:
     """A random reference trajectory for recording robot data.
@@ -158,8 +158,8 @@ def random_reference(
         n_waypoints: waypoints after the start.
         speed_factor_range: each segment's mean speed is ``factor * limit`` with ``factor``
             drawn uniformly in this range (default 0.1x to 2x: slow to beyond the limits).
-        overshoot: waypoints are drawn in the workspace grown by this much (m), so some lie
-            past the robot's reach and the data show it stopping there.
+        overshoot: waypoints are drawn in the workspace grown by this much (m); the
+            default 0 keeps the robot data inside the task workspace, as in the paper.
         max_angle: roll, pitch and yaw are drawn uniformly in ``[-max_angle, max_angle]``.
     """
     limits = limits if limits is not None else RobotLimits()

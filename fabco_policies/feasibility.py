@@ -17,6 +17,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fabco_envs.robot import wrap_angle
+
 __all__ = [
     "DEFAULT_AGGREGATION",
     "DEFAULT_GAMMA",
@@ -64,14 +66,6 @@ component stays strict: any measurable error on it scores low.
 """
 
 _MAX_REPORTED_FRAMES = 5
-
-
-def wrap_angle(x: ArrayLike) -> NDArray[np.float64]:
-    """Wrap angles (rad) to (-pi, pi]; same shape as ``x``."""
-    x = np.asarray(x, dtype=np.float64)
-    wrapped = np.pi - np.mod(np.pi - x, 2.0 * np.pi)
-    # np.mod may round up to exactly 2*pi for tiny negative arguments, giving -pi.
-    return np.where(wrapped <= -np.pi, wrapped + 2.0 * np.pi, wrapped)
 
 
 def pose_difference(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:

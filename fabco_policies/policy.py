@@ -14,24 +14,20 @@ Units: state = pose ``[x, y, z, roll, pitch, yaw]`` (m, rad); action = twist
 from __future__ import annotations
 
 import json
-import os
 from typing import Any
 
 import numpy as np
-import safetensors.torch
 import torch
-from huggingface_hub import PyTorchModelHubMixin, constants, hf_hub_download
 from torch import nn
 
+from fabco_policies.checkpoint import SafetensorsModelMixin
 from fabco_policies.ensembling import TemporalEnsembler
-
-NUM_LAYERS = 5
-"""Fully connected layers in the policy network (the paper's policy)."""
+from fabco_policies.networks import five_layer_mlp
 
 
 class ChunkingPolicy(
     nn.Module,
-    PyTorchModelHubMixin,
+    SafetensorsModelMixin,
     library_name="fabco",
     tags=["fabco", "robotics", "imitation-learning", "action-chunking"],
 ):
@@ -79,13 +75,7 @@ class ChunkingPolicy(
         self.task = task
         self.robot_limits = robot_limits
 
-        widths = [state_dim] + [hidden] * (NUM_LAYERS - 1) + [k * action_dim]
-        layers: list[nn.Module] = []
-        for i in range(NUM_LAYERS):
-            layers.append(nn.Linear(widths[i], widths[i + 1]))
-            if i < NUM_LAYERS - 1:
-                layers.append(nn.ReLU())
-        self.net = nn.Sequential(*layers)
+        self.net = five_layer_mlp(state_dim, k * action_dim, hidden)
         self._linears = [m for m in self.net if isinstance(m, nn.Linear)]
 
         self.register_buffer("state_mean", torch.zeros(state_dim))
@@ -176,35 +166,3 @@ class ChunkingPolicy(
             chunk = torch.addmv(last.bias, last.weight, h).view(self.k, self.action_dim)
             chunk.mul_(self.action_std).add_(self.action_mean)
         return self._ensembler.update(chunk.numpy())
-
-    @classmethod
-    def _from_pretrained(
-        cls,
-        *,
-        model_id: str,
-        revision: str | None,
-        cache_dir: str | os.PathLike | None,
-        force_download: bool,
-        local_files_only: bool,
-        token: str | bool | None,
-        map_location: str = "cpu",
-        strict: bool = True,
-        **model_kwargs: Any,
-    ) -> ChunkingPolicy:
-        """Build from config, then load ``model.safetensors`` only (never a pickle)."""
-        model = cls(**model_kwargs)
-        if os.path.isdir(model_id):
-            model_file = os.path.join(model_id, constants.SAFETENSORS_SINGLE_FILE)
-        else:
-            model_file = hf_hub_download(
-                repo_id=model_id,
-                filename=constants.SAFETENSORS_SINGLE_FILE,
-                revision=revision,
-                cache_dir=cache_dir,
-                force_download=force_download,
-                token=token,
-                local_files_only=local_files_only,
-            )
-        safetensors.torch.load_model(model, model_file, strict=strict, device=map_location)
-        model.eval()
-        return model

@@ -133,7 +133,8 @@ def test_save_load_round_trip(tmp_path) -> None:
     files = {p.name for p in tmp_path.iterdir()}
     assert {"model.safetensors", "config.json"} <= files
     assert not any(name.endswith((".bin", ".pt", ".pth", ".pkl", ".pickle")) for name in files)
-    assert json.loads((tmp_path / "config.json").read_text()) == policy.config
+    saved = json.loads((tmp_path / "config.json").read_text())
+    assert saved == {**policy.config, "fabco_class": "ChunkingPolicy"}
 
     loaded = ChunkingPolicy.from_pretrained(tmp_path)
     assert loaded.config == policy.config

@@ -1,0 +1,202 @@
+"""How well the dynamics models tell feasible from infeasible motion, on held-out robot data.
+
+Three kinds of test motion are built from robot episodes never used in training:
+
+- **feasible**: the poses the robot itself executed;
+- **over-speed**: each executed path (its geometry, with its orientations) re-timed to move
+  at twice the robot's linear speed limit: every step is infeasible;
+- **excursion**: each executed path with a detour, at a feasible pace, out to 50 mm beyond
+  a face of the task workspace (30 mm past the robot's reach), a short hold, and back;
+  the steps whose pose lies past the operating box (the robot data's extent, here the
+  workspace; beyond its 2 mm tolerance) are infeasible.
+
+For each, the figures the issue asks for: the median f_t, the share of steps with weight 1
+(f_t >= kappa) and with vibration (s_PWM > 0, i.e. 1 - f_t >= tau), and the AUROC of f_t
+between feasible and infeasible steps, plus the IDM/FDM errors in mm and mrad.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from scipy.stats import mannwhitneyu
+
+from fabco_envs import ENV_CLASSES
+from fabco_policies.dynamics import DynamicsModels
+from fabco_policies.dynamics_training import RobotEpisode, transitions
+from fabco_policies.feasibility import (
+    DEFAULT_KAPPA,
+    DEFAULT_TAU,
+    haptic_pwm,
+    pose_difference,
+    wrap_angle,
+)
+from fabco_policies.robot_prior import reach_excess
+
+EXCURSION = 0.05
+"""How far (m) the excursion goes past the workspace."""
+
+
+def overspeed_replay(poses: np.ndarray, speed: float, dt: float) -> np.ndarray:
+    """The path of ``poses`` (T, 6) re-timed to move at ``speed`` (m/s) throughout.
+
+    Positions are resampled by arc length every ``speed * dt``; orientations follow the
+    arc length (unwrapped, then re-wrapped). Returns (T', 6); T' >= 2 unless the path has
+    no length.
+    """
+    positions = poses[:, :3]
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(positions, axis=0), axis=1))])
+    keep = np.concatenate([[True], np.diff(arc) > 1e-9])
+    arc, path = arc[keep], poses[keep]
+    if arc[-1] <= speed * dt:
+        return np.zeros((0, 6))
+    samples = np.arange(0.0, arc[-1], speed * dt)
+    angles = np.unwrap(path[:, 3:], axis=0)
+    out = np.column_stack(
+        [np.interp(samples, arc, path[:, i]) for i in range(3)]
+        + [np.interp(samples, arc, angles[:, i]) for i in range(3)]
+    )
+    out[:, 3:] = wrap_angle(out[:, 3:])
+    return out
+
+
+def _minimum_jerk(n: int) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, n)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+def excursion_path(
+    poses: np.ndarray,
+    workspace_low: np.ndarray,
+    workspace_high: np.ndarray,
+    rng: np.random.Generator,
+    dt: float,
+    speed: float = 0.1,
+    hold: float = 0.5,
+) -> np.ndarray:
+    """``poses`` (T, 6) with a detour from a random step out to ``EXCURSION`` beyond a random
+    workspace face (not the table) and back, at about ``speed`` (m/s) with a ``hold`` (s)."""
+    start = int(rng.integers(len(poses)))
+    origin = poses[start]
+    face = int(rng.integers(5))  # x-, x+, y-, y+, z+
+    axis, side = (face // 2, face % 2) if face < 4 else (2, 1)
+    target = origin.copy()
+    target[axis] = (workspace_high[axis] if side else workspace_low[axis]) + (
+        EXCURSION if side else -EXCURSION
+    )
+    distance = abs(target[axis] - origin[axis])
+    # Minimum-jerk peak speed is 1.875x its mean: time the move by the peak.
+    steps = max(3, int(np.ceil(1.875 * distance / (speed * dt))))
+    s = _minimum_jerk(steps)[:, None]
+    out_leg = origin + s * (target - origin)
+    held = np.repeat(target[None], max(1, int(hold / dt)), axis=0)
+    return np.vstack([poses[:start], out_leg, held, out_leg[::-1], poses[start + 1 :]])
+
+
+def _auroc(feasible: np.ndarray, infeasible: np.ndarray) -> float:
+    """P(f_t of a feasible step > f_t of an infeasible step), ties counted half."""
+    statistic = mannwhitneyu(feasible, infeasible, alternative="greater").statistic
+    return float(statistic / (len(feasible) * len(infeasible)))
+
+
+def _summary(f_t: np.ndarray, kappa: float, tau: float) -> dict[str, float]:
+    return {
+        "steps": int(len(f_t)),
+        "median_f": float(np.median(f_t)),
+        "weight_one_share": float(np.mean(f_t >= kappa)),
+        "vibration_share": float(np.mean(haptic_pwm(f_t, tau) > 0)),
+    }
+
+
+def evaluate_feasibility(
+    models: DynamicsModels,
+    episodes: Sequence[RobotEpisode],
+    seed: int = 0,
+    kappa: float = DEFAULT_KAPPA,
+    tau: float = DEFAULT_TAU,
+) -> dict[str, Any]:
+    """Feasibility figures of ``models`` on held-out robot ``episodes`` (see module docstring)."""
+    rng = np.random.default_rng(seed)
+    env_class = ENV_CLASSES[models.task]
+    feasible, overspeed, excursion = [], [], []
+    for episode in episodes:
+        feasible.append(models.feasibility(episode.poses).f_t)
+        replay = overspeed_replay(
+            episode.poses, 2 * models.robot_limits.max_linear_speed, models.dt
+        )
+        if len(replay) >= 2:
+            overspeed.append(models.feasibility(replay).f_t)
+        detour = excursion_path(
+            episode.poses, env_class.workspace_low, env_class.workspace_high, rng, models.dt
+        )
+        past_reach = np.any(reach_excess(detour[:, :3], models.operating_box) > 0, axis=1)
+        excursion.append(models.feasibility(detour).f_t[past_reach])
+    feasible_f = np.concatenate(feasible)
+    overspeed_f = np.concatenate(overspeed)
+    excursion_f = np.concatenate(excursion)
+    return {
+        "feasible": _summary(feasible_f, kappa, tau),
+        "overspeed_2x": _summary(overspeed_f, kappa, tau),
+        "excursion_50mm": _summary(excursion_f, kappa, tau),
+        "auroc": _auroc(feasible_f, np.concatenate([overspeed_f, excursion_f])),
+        "auroc_overspeed": _auroc(feasible_f, overspeed_f),
+        "auroc_excursion": _auroc(feasible_f, excursion_f),
+    }
+
+
+def model_errors(models: DynamicsModels, episodes: Sequence[RobotEpisode]) -> dict[str, Any]:
+    """Held-out IDM action MAE and FDM next-pose MAE per component (mm, mrad; mm/s, mrad/s)."""
+    data = transitions(episodes)
+    actions = models.inverse(data["prev"], data["pose"], data["next"])
+    delta = models.forward_delta(data["prev"], data["pose"], data["action"])
+    fdm_error = np.abs(pose_difference(data["next"] - data["pose"], delta))
+    names = ["x", "y", "z", "roll", "pitch", "yaw"]
+    action_names = ["vx", "vy", "vz", "wx", "wy", "wz"]
+    return {
+        "idm_action_mae": {
+            n: float(v) * 1000
+            for n, v in zip(action_names, np.abs(actions - data["action"]).mean(0), strict=True)
+        },
+        "idm_action_mae_units": "mm/s, mrad/s",
+        "fdm_next_pose_mae": {
+            n: float(v) * 1000 for n, v in zip(names, fdm_error.mean(0), strict=True)
+        },
+        "fdm_next_pose_mae_units": "mm, mrad",
+        "transitions": int(len(actions)),
+    }
+
+
+def dynamics_report(
+    models: DynamicsModels,
+    paper_sigma: float,
+    test_episodes: Sequence[RobotEpisode],
+    seed: int = 0,
+) -> dict[str, Any]:
+    """The ``report.json`` content: held-out model errors and the feasibility figures of the
+    default estimator and of the paper's formula (mean over components, one sigma_f)."""
+    paper = models.with_estimator("paper", paper_sigma)
+    return {
+        "task": models.task,
+        "fps": models.fps,
+        "test_episodes": len(test_episodes),
+        "errors": model_errors(models, test_episodes),
+        "estimator": {
+            "name": models.estimator,
+            "aggregation": models.aggregation,
+            "sigma_f": models.sigma_f.tolist(),
+            "sigma_reach": models.sigma_reach,
+            "kappa": DEFAULT_KAPPA,
+            "tau": DEFAULT_TAU,
+            "figures": evaluate_feasibility(models, test_episodes, seed),
+        },
+        "paper_estimator": {
+            "name": "paper",
+            "aggregation": "mean",
+            "sigma_f": paper_sigma,
+            "kappa": DEFAULT_KAPPA,
+            "tau": DEFAULT_TAU,
+            "figures": evaluate_feasibility(paper, test_episodes, seed),
+        },
+    }

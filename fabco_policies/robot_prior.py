@@ -1,0 +1,110 @@
+"""What is known about the robot, as structure beside the learned dynamics models.
+
+Learned dynamics models extrapolate smoothly: given a demonstrated step twice as fast as the
+robot can move, the IDM proposes a larger command and the FDM, far outside its data,
+predicts a larger motion — and the step looks feasible. The robot's limits are known, so a
+demonstrated step is also compared with the nearest step the robot could make
+(:func:`project_onto_limits`):
+
+1. acceleration: the predicted velocity may differ from the previous step's velocity
+   (``p_t - p_{t-1}``) by at most ``accel * dt`` (linear and angular, on the norms);
+2. speed: the predicted linear / angular velocity norms are capped at the speed limits.
+
+Where the robot can go is checked explicitly (:func:`reach_excess`): a pose past the box the
+robot operates in is infeasible however the networks extrapolate, scored on its own scale
+``sigma_reach`` (see :mod:`fabco_policies.dynamics`).
+
+Angular motion is handled as the world-frame rotation ``w dt ~= E(euler) d_euler``
+(:func:`fabco_envs.robot.euler_rate_matrix`). ``slack`` widens every limit a little, so the
+robot's own motion (which meets the limits exactly) is never clipped by numerical noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fabco_envs.robot import RobotLimits
+
+DEFAULT_SLACK = 0.05
+"""Relative margin on the speed and acceleration limits."""
+REACH_TOLERANCE = 0.002
+"""Poses this close (m) past the box count as inside (the robot presses about that far into
+its soft joint limits and the table)."""
+
+
+def _to_world(euler: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """``E(euler) @ d`` row by row for (T, 3) arrays: Euler changes -> world rotation."""
+    pitch, yaw = euler[:, 1], euler[:, 2]
+    cp, sp, cy, sy = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    return np.column_stack(
+        [cy * cp * d[:, 0] - sy * d[:, 1], sy * cp * d[:, 0] + cy * d[:, 1], d[:, 2] - sp * d[:, 0]]
+    )
+
+
+def _from_world(euler: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`_to_world` (closed form, see ``angular_velocity_to_euler_rates``)."""
+    pitch, yaw = euler[:, 1], euler[:, 2]
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    d0 = (cy * r[:, 0] + sy * r[:, 1]) / np.cos(pitch)
+    return np.column_stack([d0, cy * r[:, 1] - sy * r[:, 0], r[:, 2] + np.sin(pitch) * d0])
+
+
+def _clip_norm(vectors: np.ndarray, limit: float) -> np.ndarray:
+    norms = np.sqrt(np.square(vectors).sum(axis=1, keepdims=True))
+    return vectors * np.minimum(1.0, limit / np.maximum(norms, 1e-12))
+
+
+def _limit(predicted: np.ndarray, previous: np.ndarray, speed: float, accel: float) -> np.ndarray:
+    """Clip per-step displacements (T, 3): change vs ``previous`` <= accel, norm <= speed."""
+    change = _clip_norm(predicted - previous, accel)
+    return _clip_norm(previous + change, speed)
+
+
+def project_onto_limits(
+    poses: np.ndarray,
+    delta_prev: np.ndarray,
+    delta_pred: np.ndarray,
+    limits: RobotLimits,
+    dt: float,
+    slack: float = DEFAULT_SLACK,
+) -> np.ndarray:
+    """Project per-step pose changes onto what the robot can do after its previous step.
+
+    Args:
+        poses: p_t (T, 6), m and rad.
+        delta_prev: p_t - p_{t-1} (T, 6), angles wrapped.
+        delta_pred: the step to project, p_{t+1} - p_t (T, 6), angles wrapped.
+        limits: the robot's speed and acceleration limits.
+        dt: step period (s).
+        slack: relative margin on the limits.
+
+    Returns:
+        The limited pose changes (T, 6).
+    """
+    grow = 1.0 + slack
+    out = np.empty_like(delta_pred)
+    out[:, :3] = _limit(
+        delta_pred[:, :3],
+        delta_prev[:, :3],
+        limits.max_linear_speed * dt * grow,
+        limits.max_linear_accel * dt * dt * grow,
+    )
+    euler = poses[:, 3:]
+    rot = _limit(
+        _to_world(euler, delta_pred[:, 3:]),
+        _to_world(euler, delta_prev[:, 3:]),
+        limits.max_angular_speed * dt * grow,
+        limits.max_angular_accel * dt * dt * grow,
+    )
+    out[:, 3:] = _from_world(euler, rot)
+    return out
+
+
+def reach_excess(
+    positions: np.ndarray, reach: np.ndarray, tolerance: float = REACH_TOLERANCE
+) -> np.ndarray:
+    """Per-axis distance (T, 3) in m by which positions (T, 3) lie past the box ``reach``
+    (2, 3: min and max corners) grown by ``tolerance``; 0 inside."""
+    return np.maximum(
+        0.0, np.maximum(reach[0] - tolerance - positions, positions - reach[1] - tolerance)
+    )
