@@ -61,8 +61,8 @@ class PegInsertionEnv(FabcoTaskEnv):
     ``"human"`` needs a display), ``reset_noise_scale`` (uniform noise on the initial pose, m
     and rad; default 2 mm / 2 mrad), ``with_obstacles=False`` to remove obstacle and vials from
     collision (for recording robot data), ``width``/``height`` of rendered images.
-    ``reset(options={"initial_pose": pose})`` starts from a given pose inside the robot's
-    reachable box.
+    ``reset(options={"initial_pose": pose})`` starts from a given pose: inside the robot's
+    reachable box in robot mode, inside the observation volume in demonstration mode.
     """
 
     scene_file = "peg_insertion.xml"

@@ -266,6 +266,10 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         pose = np.asarray(value, dtype=float)
         if pose.shape != (6,) or not np.all(np.isfinite(pose)):
             raise ValueError(f"options['initial_pose'] must be 6 finite numbers, got {value!r}")
+        if self.mode == "demonstration":
+            # The hand-held interface may start anywhere the observation volume covers.
+            self._checked_action(pose)
+            return pose
         low, high = self.reach
         outside = [
             f"{name}={pose[i]:.3f} not in [{low[i]:.3f}, {high[i]:.3f}]"

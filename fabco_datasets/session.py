@@ -1,0 +1,378 @@
+"""Demonstration sessions with feasibility feedback, recorded as LeRobot datasets.
+
+A session is one demonstrator performing M demonstrations of a task in the env's
+demonstration mode under one feedback condition (:data:`CONDITIONS`):
+
+- every pose goes through the online estimator (:class:`fabco_policies.online.OnlineFeasibility`);
+  under ``haptic`` and ``visuo-haptic`` its PWM value drives the haptic device while the
+  motion is performed (one step late: step t is scored when pose t+1 arrives);
+- after each demonstration, under ``visual`` and ``visuo-haptic``, the visual feedback
+  figure (the path coloured by f_t, f_{t,d} per component over time) is saved as PNG and shown
+  to the demonstrator (a simulated demonstrator reviews it);
+- every demonstration is labelled offline by the same models (IDM actions, f_t, f_{t,d},
+  weights with kappa and gamma, s_PWM with tau) and saved as one episode; its sidecar entry
+  holds the condition, subject, demonstrator, demonstration index, sigma_f / kappa / gamma /
+  tau / aggregation, the dynamics models used and the env's task checks.
+
+``haptic.pwm`` holds s_PWM of every step under every condition (it is a label, like
+``feasibility``); whether the handle actually vibrated is the condition. Demonstrators:
+``sim`` (a :class:`fabco_envs.demonstrators.SimulatedDemonstrator` for ``--subject``),
+``replay:FILE_OR_DIR`` (CSV/NPZ files, one per demonstration) and ``lsl:STREAM`` (a live
+motion-capture stream; a demonstration ends when the task is completed or after the
+env's time limit).
+
+Resuming: a session on a root that already holds episodes of the same subject, condition
+and demonstrator continues at the next demonstration index. A simulated demonstrator's
+state (what it learnt from earlier feedback) is restored by re-performing the earlier
+demonstrations without writing, which also checks that they reproduce the saved poses.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from tqdm.auto import tqdm
+
+from fabco_datasets.episodes import load_episodes, read_sidecar
+from fabco_datasets.plots import plot_feedback
+from fabco_datasets.writer import FabcoDatasetWriter
+from fabco_envs import ENV_CLASSES
+from fabco_envs.demonstrators import SimulatedDemonstrator
+from fabco_envs.haptics import HapticDevice, open_haptics
+from fabco_envs.pose_sources import LSLSource, ReplaySource
+from fabco_policies.dynamics import DynamicsModels
+from fabco_policies.feasibility import (
+    DEFAULT_GAMMA,
+    DEFAULT_KAPPA,
+    DEFAULT_TAU,
+    haptic_pwm,
+    training_weights,
+)
+from fabco_policies.hub_models import load_model
+from fabco_policies.online import OnlineFeasibility
+
+CONDITIONS = ("none", "visual", "haptic", "visuo-haptic")
+HAPTIC_CONDITIONS = ("haptic", "visuo-haptic")
+VISUAL_CONDITIONS = ("visual", "visuo-haptic")
+DEMONSTRATION_STEPS = 600
+"""Time limit of one demonstration (steps; 30 s at 20 Hz): people take longer than robots."""
+
+
+@dataclass(frozen=True)
+class DemoSummary:
+    """What one demonstration gave: length (steps), mean f_t, share of steps with vibration
+    (s_PWM > 0), the env's task checks, and the feedback figure (visual conditions)."""
+
+    index: int
+    length: int
+    mean_f: float
+    vibration_share: float
+    workspace_violation: bool
+    obstacle_contact: bool
+    success: bool
+    figure: Path | None
+
+
+@dataclass(frozen=True)
+class Labels:
+    """Offline labels of a demonstration of T poses (see :func:`label_demonstration`)."""
+
+    actions: np.ndarray
+    f_t: np.ndarray
+    f_td: np.ndarray
+    weight: np.ndarray
+    pwm: np.ndarray
+
+
+def label_demonstration(
+    models: DynamicsModels,
+    poses: np.ndarray,
+    kappa: float = DEFAULT_KAPPA,
+    gamma: int = DEFAULT_GAMMA,
+    tau: float = DEFAULT_TAU,
+) -> Labels:
+    """IDM actions (T, 6), f_t (T,), f_{t,d} (T, 6), weights w_t (T,) and s_PWM (T,)."""
+    result = models.feasibility(poses)
+    return Labels(
+        result.actions,
+        result.f_t,
+        result.f_td,
+        training_weights(result.f_t, kappa, gamma),
+        haptic_pwm(result.f_t, tau),
+    )
+
+
+class _Performer:
+    """Turns a demonstrator spec into demonstrations performed one pose at a time."""
+
+    def __init__(self, spec: str, task: str, subject: int, seed: int, fps: float) -> None:
+        kind, _, argument = spec.partition(":")
+        self.kind = kind
+        if kind == "sim":
+            self.sim = SimulatedDemonstrator(task, subject, seed=seed, fps=fps)
+        elif kind == "replay":
+            if not argument:
+                raise ValueError("--demonstrator replay:FILE_OR_DIR needs a path")
+            # Every file is read and checked before anything is written.
+            self.recorded = ReplaySource(argument, fps=fps).demonstrations()
+        elif kind == "lsl":
+            if not argument:
+                raise ValueError("--demonstrator lsl:STREAM needs a stream name")
+            self.stream = LSLSource(argument, fps=fps)
+        else:
+            raise ValueError(f"unknown demonstrator {spec!r}: use sim, replay:PATH or lsl:STREAM")
+
+    def available(self) -> int | None:
+        """How many demonstrations a replay holds (None: unlimited)."""
+        return len(self.recorded) if self.kind == "replay" else None
+
+    def perform(self, index: int, feedback: Callable[[], float]) -> Iterator[np.ndarray]:
+        """Poses of demonstration ``index``; ``feedback()`` is the current haptic duty."""
+        if self.kind == "sim":
+            pose = self.sim.begin(index)
+            while pose is not None:
+                yield pose
+                pose = self.sim.next_pose(feedback())
+        elif self.kind == "replay":
+            yield from self.recorded[index]
+        else:
+            yield from self.stream.poses()
+
+    def review(self, poses: np.ndarray, labels: Labels) -> None:
+        if self.kind == "sim":
+            self.sim.review(poses, labels.f_t, labels.f_td)
+
+
+def _perform_demonstration(
+    env: gym.Env,
+    performer: _Performer,
+    index: int,
+    estimator: OnlineFeasibility,
+    haptics: HapticDevice | None,
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """Perform one demonstration through the env's demonstration mode; return its poses and
+    the env's final info. ``haptics`` None: no vibration reaches the demonstrator."""
+    estimator.reset()
+    duty = 0.0
+
+    def feedback() -> float:
+        return duty
+
+    poses: list[np.ndarray] = []
+    info: dict[str, Any] = {}
+    done = False
+    for pose in performer.perform(index, feedback):
+        pose = np.asarray(pose, dtype=float)
+        if poses:
+            _, _, terminated, truncated, info = env.step(pose)
+            done = terminated or truncated
+        else:
+            _, info = env.reset(options={"initial_pose": pose})
+        poses.append(pose)
+        step = estimator.update(pose)
+        if step is not None and haptics is not None:
+            duty = step.pwm
+            haptics.send(duty)
+        if done:
+            break
+    if haptics is not None:
+        haptics.send(0.0)
+    return np.array(poses), info
+
+
+def record_session(
+    env_id: str,
+    condition: str,
+    demonstrator: str,
+    *,
+    subject: int,
+    episodes: int,
+    dynamics: str | Path,
+    root: Path,
+    repo_id: str | None = None,
+    haptics: str = "record",
+    figures_dir: Path | None = None,
+    kappa: float = DEFAULT_KAPPA,
+    gamma: int = DEFAULT_GAMMA,
+    tau: float = DEFAULT_TAU,
+    seed: int = 0,
+    progress: bool = True,
+    on_demo: Callable[[DemoSummary], None] | None = None,
+) -> list[DemoSummary]:
+    """Record ``episodes`` demonstrations (in total for this subject, condition and
+    demonstrator at ``root``) and return a summary of each one recorded now.
+
+    Args:
+        env_id: the task env (its demonstration mode is used).
+        condition: one of :data:`CONDITIONS`.
+        demonstrator: ``sim``, ``replay:FILE_OR_DIR`` or ``lsl:STREAM``.
+        subject: subject id (draws a simulated subject; recorded in the sidecar).
+        episodes: demonstrations in the session.
+        dynamics: the folder (or Hub repo id) of trained dynamics models.
+        root: the dataset folder (created, or resumed when it holds a compatible dataset).
+        repo_id: dataset name (default: the folder name).
+        haptics: the haptic device spec (``record``, ``serial:PORT[@BAUD]``); used under the
+            haptic conditions only.
+        figures_dir: where the visual feedback PNGs go (default ``root/../figures``).
+        kappa, gamma, tau: FABCO thresholds of the labels.
+        seed: seeds a simulated demonstrator's motion.
+        progress: a tqdm bar over demonstrations.
+        on_demo: called with each demonstration's summary as soon as it is saved.
+    """
+    if condition not in CONDITIONS:
+        raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
+    if env_id not in ENV_CLASSES:
+        raise ValueError(f"unknown env {env_id!r}; known: {sorted(ENV_CLASSES)}")
+    models = load_model(DynamicsModels, str(dynamics), expected_task=env_id)
+    env = gym.make(env_id, mode="demonstration", max_episode_steps=DEMONSTRATION_STEPS)
+    fps = round(env.metadata["render_fps"])
+    models.check_compatible(env_id, fps, env.unwrapped.robot_limits)
+    performer = _Performer(demonstrator, env_id, subject, seed, fps)
+    if performer.available() is not None and performer.available() < episodes:
+        raise ValueError(
+            f"{demonstrator} holds {performer.available()} demonstrations, {episodes} requested"
+        )
+    root = Path(root)
+    figures_dir = Path(figures_dir) if figures_dir is not None else root.parent / "figures"
+    estimator = OnlineFeasibility(models, tau)
+    meta_base = {
+        "condition": condition,
+        "subject": subject,
+        "demonstrator": demonstrator,
+        "sigma_f": models.sigma_f.tolist(),
+        "kappa": kappa,
+        "gamma": gamma,
+        "tau": tau,
+        "aggregation": models.aggregation,
+        "estimator": models.estimator,
+        "dynamics": str(dynamics),
+    }
+    workspace = (ENV_CLASSES[env_id].workspace_low, ENV_CLASSES[env_id].workspace_high)
+    device = open_haptics(haptics) if condition in HAPTIC_CONDITIONS else None
+    summaries: list[DemoSummary] = []
+    try:
+        with FabcoDatasetWriter.open(
+            root,
+            repo_id or root.name,
+            "demonstrations",
+            task=env_id,
+            robot_limits=env.unwrapped.robot_limits,
+            fps=fps,
+        ) as writer:
+            done = _replay_earlier(
+                root, meta_base, performer, env, estimator, models, (kappa, gamma, tau)
+            )
+            bar = tqdm(
+                range(done, episodes),
+                initial=done,
+                total=episodes,
+                disable=not progress,
+                desc=f"{condition} subject {subject}",
+                unit="demo",
+            )
+            for index in bar:
+                poses, info = _perform_demonstration(env, performer, index, estimator, device)
+                labels = label_demonstration(models, poses, kappa, gamma, tau)
+                figure = None
+                if condition in VISUAL_CONDITIONS:
+                    figure = plot_feedback(
+                        poses,
+                        labels.f_t,
+                        labels.f_td,
+                        figures_dir / f"{root.name}_demo{index:03d}.png",
+                        workspace=workspace,
+                        title=f"{env_id} subject {subject}, {condition}, demonstration {index}",
+                        fps=fps,
+                    )
+                    performer.review(poses, labels)
+                checks = {
+                    "workspace_violation": bool(info.get("workspace_violation", False)),
+                    "obstacle_contact": bool(info.get("obstacle_contact", False)),
+                    "success": bool(info.get("is_success", False)),
+                }
+                writer.write_episode(
+                    _frames(poses, labels, env_id),
+                    _task_text(env_id),
+                    {**meta_base, "demonstration_index": index, **checks},
+                )
+                summary = DemoSummary(
+                    index,
+                    len(poses),
+                    float(labels.f_t.mean()),
+                    float(np.mean(labels.pwm > 0)),
+                    figure=figure,
+                    **checks,
+                )
+                summaries.append(summary)
+                if on_demo is not None:
+                    on_demo(summary)
+    finally:
+        if device is not None:
+            device.close()
+        env.close()
+    return summaries
+
+
+def _task_text(env_id: str) -> str:
+    return {
+        "fabco/PegInsertion-v0": "insert the peg into the left vial without touching the obstacle",
+        "fabco/CircleTracing-v0": "trace the circle five times with the peg tip",
+    }[env_id]
+
+
+def _frames(poses: np.ndarray, labels: Labels, env_id: str) -> dict[str, np.ndarray]:
+    target = np.asarray(ENV_CLASSES[env_id].target, dtype=np.float32)
+    return {
+        "observation.state": poses.astype(np.float32),
+        "observation.environment_state": np.broadcast_to(target, (len(poses), 3)),
+        "action": labels.actions.astype(np.float32),
+        "feasibility": labels.f_t.astype(np.float32),
+        "feasibility.pose": labels.f_td.astype(np.float32),
+        "weight": labels.weight.astype(np.float32),
+        "haptic.pwm": labels.pwm.astype(np.float32),
+    }
+
+
+def _replay_earlier(
+    root: Path,
+    meta: dict[str, Any],
+    performer: _Performer,
+    env: gym.Env,
+    estimator: OnlineFeasibility,
+    models: DynamicsModels,
+    thresholds: tuple[float, int, float],
+) -> int:
+    """Demonstrations of this session already at ``root``; restores a simulated
+    demonstrator's state by performing them again (checked against the saved poses)."""
+    if not (root / "meta" / "info.json").is_file():
+        return 0
+    sidecar = read_sidecar(root)
+    keys = ("condition", "subject", "demonstrator")
+    mine = sorted(
+        (int(k), e["demonstration_index"])
+        for k, e in sidecar["episodes"].items()
+        if all(e.get(key) == meta[key] for key in keys)
+    )
+    if not mine:
+        return 0
+    if [d for _, d in mine] != list(range(len(mine))):
+        raise ValueError(f"{root}: this session's demonstration indices are not 0..n-1: {mine}")
+    if performer.kind == "sim":
+        saved = {e["episode_index"]: e for e in load_episodes(root)}
+        haptics = None if meta["condition"] not in HAPTIC_CONDITIONS else open_haptics("record")
+        for episode_index, demo_index in mine:
+            poses, _ = _perform_demonstration(env, performer, demo_index, estimator, haptics)
+            recorded = saved[episode_index]["observation.state"]
+            if poses.shape != recorded.shape or not np.allclose(poses, recorded, atol=1e-6):
+                raise ValueError(
+                    f"{root}: demonstration {demo_index} does not reproduce (another seed or "
+                    "version of the simulated demonstrator?); record into a new folder"
+                )
+            if meta["condition"] in VISUAL_CONDITIONS:
+                performer.review(poses, label_demonstration(models, poses, *thresholds))
+    return len(mine)

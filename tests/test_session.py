@@ -1,0 +1,183 @@
+"""Demonstration sessions: simulated and replayed demonstrators, feedback, LeRobot datasets."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lerobot.datasets import LeRobotDataset
+
+from fabco_datasets.episodes import load_episodes, read_sidecar
+from fabco_datasets.robot_data import record_robot_data
+from fabco_datasets.session import record_session
+from fabco_datasets.validation import validate_dataset
+from fabco_envs import peg_insertion
+
+PEG = "fabco/PegInsertion-v0"
+CIRCLE = "fabco/CircleTracing-v0"
+
+
+def _session(root: Path, dynamics: str, condition: str, episodes: int, **kwargs):
+    kwargs.setdefault("subject", 2)
+    kwargs.setdefault("demonstrator", "sim")
+    return record_session(
+        kwargs.pop("env_id", PEG),
+        condition,
+        kwargs.pop("demonstrator"),
+        episodes=episodes,
+        dynamics=dynamics,
+        root=root,
+        progress=False,
+        **kwargs,
+    )
+
+
+def test_visuo_haptic_session_writes_a_labelled_lerobot_dataset(tmp_path, peg_dynamics_dir):
+    root = tmp_path / "demos"
+    seen = []
+    summaries = _session(root, peg_dynamics_dir, "visuo-haptic", 2, on_demo=seen.append)
+    assert seen == summaries and [s.index for s in summaries] == [0, 1]
+    dataset = LeRobotDataset("local/demos", root=root)
+    assert dataset.meta.total_episodes == 2
+    for key in (
+        "observation.state",
+        "action",
+        "feasibility",
+        "feasibility.pose",
+        "weight",
+        "haptic.pwm",
+    ):
+        assert key in dataset.meta.features
+    assert validate_dataset(root) == []
+    sidecar = read_sidecar(root)
+    entry = sidecar["episodes"]["1"]
+    assert entry["condition"] == "visuo-haptic" and entry["subject"] == 2
+    assert entry["demonstration_index"] == 1 and entry["dynamics"] == peg_dynamics_dir
+    assert entry["tau"] == 0.7 and entry["kappa"] == 0.7 and entry["gamma"] == 10
+    assert len(entry["sigma_f"]) == 6 and entry["aggregation"] == "min"
+    for summary in summaries:
+        assert summary.figure is not None and summary.figure.stat().st_size > 10_000
+        assert 0.0 <= summary.mean_f <= 1.0 and summary.length > 20
+    episode = load_episodes(root)[0]
+    pwm, f_t = episode["haptic.pwm"], episode["feasibility"]
+    np.testing.assert_allclose(pwm, np.where(1 - f_t >= 0.7, 1 - f_t, 0.0), atol=1e-6)
+
+
+def test_no_feedback_session_has_no_figures(tmp_path, peg_dynamics_dir):
+    summaries = _session(tmp_path / "none", peg_dynamics_dir, "none", 1)
+    assert summaries[0].figure is None
+    assert not (tmp_path / "figures").exists()
+
+
+def test_resumed_session_continues_where_it_stopped(tmp_path, peg_dynamics_dir):
+    whole = tmp_path / "whole"
+    _session(whole, peg_dynamics_dir, "visual", 3)
+    parts = tmp_path / "parts"
+    _session(parts, peg_dynamics_dir, "visual", 2)
+    resumed = _session(parts, peg_dynamics_dir, "visual", 3)
+    assert [s.index for s in resumed] == [2]
+    a, b = load_episodes(whole), load_episodes(parts)
+    assert len(b) == 3
+    np.testing.assert_array_equal(a[2]["observation.state"], b[2]["observation.state"])
+
+
+def test_replayed_demonstrations_from_csv(tmp_path, peg_dynamics_dir):
+    folder = tmp_path / "replay"
+    folder.mkdir()
+    for i, speed in enumerate([0.1, 0.15]):
+        poses = peg_insertion.feasible_reference(speed=speed).sample(20)
+        t = np.arange(len(poses)) / 20.0
+        rows = np.column_stack([t, poses])
+        header = "t,x,y,z,roll,pitch,yaw"
+        np.savetxt(folder / f"demo{i}.csv", rows, delimiter=",", header=header, comments="")
+    summaries = _session(
+        tmp_path / "demos", peg_dynamics_dir, "none", 2, demonstrator=f"replay:{folder}"
+    )
+    assert [s.success for s in summaries] == [True, True]
+    # Feasible motion: most steps keep weight 1.
+    episodes = load_episodes(tmp_path / "demos")
+    assert all(e["weight"].mean() > 0.9 for e in episodes)
+
+
+def test_bad_replay_file_names_the_line_and_writes_nothing(tmp_path, peg_dynamics_dir):
+    poses = peg_insertion.feasible_reference().sample(20)
+    rows = np.column_stack([np.arange(len(poses)) / 20.0, poses])
+    rows[5, 3] = np.nan
+    bad = tmp_path / "bad.csv"
+    np.savetxt(bad, rows, delimiter=",", header="t,x,y,z,roll,pitch,yaw", comments="")
+    root = tmp_path / "demos"
+    with pytest.raises(ValueError, match="line 7"):
+        _session(root, peg_dynamics_dir, "none", 1, demonstrator=f"replay:{bad}")
+    assert not root.exists()
+
+
+def test_existing_dataset_of_another_kind_is_refused(tmp_path, peg_dynamics_dir):
+    root = tmp_path / "robot"
+    record_robot_data(PEG, root, episodes=1, progress=False)
+    before = sorted(p.relative_to(root) for p in root.rglob("*"))
+    with pytest.raises(ValueError, match="kind"):
+        _session(root, peg_dynamics_dir, "none", 1)
+    assert sorted(p.relative_to(root) for p in root.rglob("*")) == before
+
+
+def test_models_of_another_task_are_refused(tmp_path, peg_dynamics_dir):
+    with pytest.raises(ValueError, match="task"):
+        _session(tmp_path / "c", peg_dynamics_dir, "none", 1, env_id=CIRCLE)
+
+
+def test_unknown_condition_and_demonstrator(tmp_path, peg_dynamics_dir):
+    with pytest.raises(ValueError, match="condition"):
+        _session(tmp_path / "x", peg_dynamics_dir, "smell", 1)
+    with pytest.raises(ValueError, match="demonstrator"):
+        _session(tmp_path / "x", peg_dynamics_dir, "none", 1, demonstrator="robot")
+
+
+def test_circle_demonstrations_improve_with_visual_feedback(tmp_path, circle_dynamics_dir):
+    kwargs = {"env_id": CIRCLE, "subject": 0}
+    none = _session(tmp_path / "none", circle_dynamics_dir, "none", 4, **kwargs)
+    visual = _session(tmp_path / "visual", circle_dynamics_dir, "visual", 4, **kwargs)
+    # Without feedback the natural pace is too fast for the robot; with the figure after
+    # each demonstration the subject slows down and the later demonstrations score higher.
+    assert np.mean([s.mean_f for s in none]) < 0.6
+    assert visual[-1].mean_f > visual[0].mean_f + 0.2
+
+
+@pytest.mark.slow
+def test_sigkill_mid_recording_keeps_saved_episodes_and_resumes(tmp_path, peg_dynamics_dir):
+    root = tmp_path / "demos"
+    script = (
+        "import os; os.environ.setdefault('MUJOCO_GL', 'egl')\n"
+        "from fabco_datasets.session import record_session\n"
+        f"record_session({PEG!r}, 'haptic', 'sim', subject=0, episodes=50,"
+        f" dynamics={peg_dynamics_dir!r}, root=__import__('pathlib').Path({str(root)!r}),"
+        " progress=False)\n"
+    )
+    process = subprocess.Popen([sys.executable, "-c", script], env=os.environ.copy())
+    deadline = time.monotonic() + 240
+    try:
+        while time.monotonic() < deadline:
+            sidecar = root / "meta" / "fabco.json"
+            if sidecar.is_file() and len(json.loads(sidecar.read_text())["episodes"]) >= 2:
+                break
+            assert process.poll() is None, "the recording ended before it was killed"
+            time.sleep(0.05)
+        else:
+            pytest.fail("no two episodes were saved in time")
+        time.sleep(0.3)  # now in the middle of a later episode
+        process.send_signal(signal.SIGKILL)
+        process.wait(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    saved = LeRobotDataset("local/demos", root=root).meta.total_episodes
+    assert saved >= 2
+    summaries = _session(root, peg_dynamics_dir, "haptic", saved + 1, subject=0)
+    assert [s.index for s in summaries] == [saved]
+    assert LeRobotDataset("local/demos", root=root).meta.total_episodes == saved + 1
