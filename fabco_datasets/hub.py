@@ -34,7 +34,6 @@ import contextlib
 import importlib.metadata
 import json
 import logging
-import re
 import shutil
 import tempfile
 import time
@@ -57,6 +56,7 @@ from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
 from fabco_datasets.schema import SIDECAR_PATH
 from fabco_datasets.validation import INFO_PATH, validate_dataset
+from fabco_policies.hub_models import validate_revision
 
 logger = logging.getLogger(__name__)
 
@@ -69,39 +69,9 @@ DEFAULT_MAX_ATTEMPTS = 3
 RETRY_DELAY_S = 0.5
 """Wait before the first retry (s); it doubles with each further retry."""
 
-_SHA_RE = re.compile(r"^[0-9a-f]{40}$")
-_BAD_REF_CHARS = re.compile(r"[\x00-\x20\x7f~^:?*\[\\]")
-
 
 class HubPushError(RuntimeError):
     """A push step that still failed after its retries; the message says what the remote holds."""
-
-
-def validate_revision(revision: str) -> None:
-    """Raise ``ValueError`` unless ``revision`` is a 40-hex commit sha or a valid git ref name.
-
-    Ref names follow ``git check-ref-format``: no spaces, control characters, ``~^:?*[\\``,
-    ``..``, ``@{`` or ``//``; no leading ``/``, ``-`` or ``.``; no trailing ``/``, ``.`` or
-    ``.lock``; at most 255 characters.
-    """
-    if not isinstance(revision, str) or not revision:
-        raise ValueError(f"invalid revision {revision!r}: expected a non-empty string")
-    if _SHA_RE.match(revision):
-        return
-    components = revision.split("/")
-    if (
-        len(revision) > 255
-        or _BAD_REF_CHARS.search(revision)
-        or ".." in revision
-        or "@{" in revision
-        or revision == "@"
-        or revision.startswith("-")
-        or revision.endswith(".lock")
-        or any(not c or c.startswith(".") or c.endswith(".") for c in components)
-    ):
-        raise ValueError(
-            f"invalid revision {revision!r}: expected a branch, a tag or a 40-hex commit sha"
-        )
 
 
 def push_dataset(

@@ -1,0 +1,374 @@
+"""``fabco-dataset``: record, check, inspect, plot and share FABCO datasets.
+
+Subcommands (``fabco-dataset SUBCOMMAND --help`` for each one's options)::
+
+    fabco-dataset record   --env ENV --condition C --demonstrator SPEC --subject N --episodes M
+                           --dynamics DIR_OR_REPO --root OUT [--repo-id NAME] ...
+    fabco-dataset validate ROOT|REPO [--endpoint URL] [--revision R]
+    fabco-dataset inspect  ROOT
+    fabco-dataset plot     ROOT --episode N [--output PNG]
+    fabco-dataset push     --root OUT --repo-id user/name [--private] [--endpoint URL]
+    fabco-dataset pull     --repo-id user/name [--revision R] --root DIR [--endpoint URL]
+
+Exit status: 0 success, 1 a problem with the data, the Hub or the files (reported on stderr,
+or one line per problem for ``validate``), 2 a usage error (bad arguments, an invalid repo id
+or revision). The commands are thin: the work is done by :mod:`fabco_datasets.hub`,
+:mod:`fabco_datasets.validation`, :mod:`fabco_datasets.episodes`, :mod:`fabco_datasets.plots`
+and :mod:`fabco_datasets.session`; lerobot (slow to import) is imported only by the
+subcommands that talk to a Hub or record.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+from fabco_datasets.episodes import load_episodes, read_sidecar
+from fabco_datasets.validation import INFO_PATH, validate_dataset
+
+EXIT_OK, EXIT_PROBLEMS, EXIT_USAGE = 0, 1, 2
+
+
+class UsageError(Exception):
+    """A command-line argument that cannot be used (exit status 2)."""
+
+
+# ---------------------------------------------------------------------------- handlers
+def _push(args: argparse.Namespace) -> int:
+    _check_repo_id(args.repo_id)
+    root = _existing_dir(args.root)
+    from fabco_datasets.hub import push_dataset
+
+    sha = push_dataset(root, args.repo_id, private=args.private, endpoint=args.endpoint)
+    print(f"pushed {root} ({_size(root)}) to dataset repo {args.repo_id}")
+    print(f"commit {sha} (branch main, tag v3.0)")
+    return EXIT_OK
+
+
+def _pull(args: argparse.Namespace) -> int:
+    _check_repo_id(args.repo_id, args.revision)
+    from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
+
+    from fabco_datasets.hub import pull_dataset
+
+    ds = pull_dataset(args.repo_id, args.root, revision=args.revision, endpoint=args.endpoint)
+    revision = args.revision or CODEBASE_VERSION
+    print(f"pulled {args.repo_id}@{revision} into {args.root} ({_size(Path(args.root))})")
+    print(f"commit {ds.revision}")
+    return EXIT_OK
+
+
+def _validate(args: argparse.Namespace) -> int:
+    target = Path(args.target)
+    if target.is_dir():
+        if args.revision is not None or args.endpoint is not None:
+            raise UsageError(f"{target} is a local folder: --revision/--endpoint apply to repos")
+        return _report(str(target), validate_dataset(target))
+    _check_repo_id(args.target, args.revision, hint="neither a folder nor a valid repo id")
+    from huggingface_hub import snapshot_download
+    from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
+
+    from fabco_datasets.hub import DATASET_FILE_PATTERNS
+
+    revision = args.revision or CODEBASE_VERSION
+    with tempfile.TemporaryDirectory(prefix="fabco-validate-") as tmp:
+        snapshot_download(
+            args.target,
+            repo_type="dataset",
+            revision=revision,
+            endpoint=args.endpoint,
+            local_dir=tmp,
+            allow_patterns=list(DATASET_FILE_PATTERNS),
+        )
+        return _report(f"{args.target}@{revision}", validate_dataset(tmp))
+
+
+def _inspect(args: argparse.Namespace) -> int:
+    root = _existing_dir(args.root)
+    sidecar = read_sidecar(root)
+    fps = json.loads((root / INFO_PATH).read_text())["fps"]
+    entries = sidecar["episodes"]
+    if sidecar.get("kind") == "demonstrations":
+        headers = [
+            "episode",
+            "length",
+            "mean f_t",
+            "weight",
+            "vibration",
+            "condition",
+            "subject",
+            "demo",
+        ]
+        episodes = load_episodes(root, required=("feasibility", "weight", "haptic.pwm"))
+        rows = []
+        for ep in episodes:
+            entry = entries.get(str(ep["episode_index"]), {})
+            rows.append(
+                [
+                    ep["episode_index"],
+                    len(ep["feasibility"]),
+                    f"{np.mean(ep['feasibility']):.3f}",
+                    f"{np.mean(ep['weight']):.0%}",
+                    f"{np.mean(ep['haptic.pwm'] > 0):.0%}",
+                    entry.get("condition", "?"),
+                    entry.get("subject", "?"),
+                    entry.get("demonstration_index", "?"),
+                ]
+            )
+        legend = (
+            "weight: share of steps with w_t = 1; vibration: share of steps with haptic.pwm > 0"
+        )
+    else:
+        headers = ["episode", "length", "mean speed (m/s)"]
+        episodes = load_episodes(root, required=("observation.state",))
+        rows = [
+            [ep["episode_index"], len(ep["observation.state"]), f"{_mean_speed(ep, fps):.3f}"]
+            for ep in episodes
+        ]
+        legend = "mean speed: of the tool-centre point, over the episode's steps"
+    kind = "demonstrations" if sidecar.get("kind") == "demonstrations" else "robot data"
+    frames = sum(int(row[1]) for row in rows)
+    print(f"{root}: {kind}, task {sidecar.get('task')}, {len(rows)} episodes, {frames} frames")
+    print(_table(headers, rows))
+    print(legend)
+    return EXIT_OK
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from fabco_datasets.plots import plot_feedback
+    from fabco_envs import ENV_CLASSES
+
+    root = _existing_dir(args.root)
+    sidecar = read_sidecar(root)
+    if sidecar.get("kind") != "demonstrations":
+        raise ValueError(f"{root} holds robot data; the feedback figure needs demonstrations")
+    episodes = {
+        ep["episode_index"]: ep
+        for ep in load_episodes(root, required=("feasibility", "feasibility.pose"))
+    }
+    if args.episode not in episodes:
+        raise ValueError(f"{root} has no episode {args.episode} (episodes 0…{len(episodes) - 1})")
+    ep = episodes[args.episode]
+    entry = sidecar["episodes"].get(str(args.episode), {})
+    task = sidecar.get("task")
+    env_class = ENV_CLASSES.get(task)
+    workspace = None if env_class is None else (env_class.workspace_low, env_class.workspace_high)
+    output = (
+        Path(args.output)
+        if args.output is not None
+        else root.parent / "figures" / f"{root.name}_episode{args.episode:03d}.png"
+    )
+    title = f"{task}, episode {args.episode}"
+    if entry:
+        title += (
+            f" (subject {entry.get('subject')}, {entry.get('condition')}, "
+            f"demonstration {entry.get('demonstration_index')})"
+        )
+    path = plot_feedback(
+        ep["observation.state"],
+        ep["feasibility"],
+        ep["feasibility.pose"],
+        output,
+        workspace=workspace,
+        title=title,
+        fps=int(sidecar.get("fps", 20)),
+        kappa=float(entry.get("kappa", 0.7)),
+    )
+    print(f"wrote {path}")
+    return EXIT_OK
+
+
+def _record(args: argparse.Namespace) -> int:
+    from fabco_datasets.session import DemoSummary, record_session
+
+    if args.repo_id is not None:
+        _check_repo_id(args.repo_id)
+
+    def on_demo(s: DemoSummary) -> None:
+        flags = [
+            name
+            for name, on in (
+                ("success", s.success),
+                ("workspace violation", s.workspace_violation),
+                ("obstacle contact", s.obstacle_contact),
+            )
+            if on
+        ]
+        line = (
+            f"demonstration {s.index:3d}: {s.length:4d} steps, mean f_t {s.mean_f:.3f}, "
+            f"vibration {s.vibration_share:4.0%}, {', '.join(flags) or 'no success'}"
+        )
+        print(line + (f", figure {s.figure}" if s.figure is not None else ""), flush=True)
+
+    summaries = record_session(
+        args.env,
+        args.condition,
+        args.demonstrator,
+        subject=args.subject,
+        episodes=args.episodes,
+        dynamics=args.dynamics,
+        root=Path(args.root),
+        repo_id=args.repo_id,
+        haptics=args.haptics,
+        figures_dir=None if args.figures is None else Path(args.figures),
+        kappa=args.kappa,
+        gamma=args.gamma,
+        tau=args.tau,
+        seed=args.seed,
+        progress=False,
+        on_demo=on_demo,
+    )
+    print(f"recorded {len(summaries)} demonstration(s) into {args.root}")
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------- helpers
+def _check_repo_id(repo_id: str, revision: str | None = None, hint: str = "") -> None:
+    from huggingface_hub.utils import HFValidationError, validate_repo_id
+
+    try:
+        validate_repo_id(repo_id)
+    except HFValidationError as err:
+        raise UsageError(f"{repo_id!r}: {hint or 'invalid repo id'} ({err})") from err
+    if revision is not None:
+        from fabco_datasets.hub import validate_revision
+
+        try:
+            validate_revision(revision)
+        except ValueError as err:
+            raise UsageError(str(err)) from err
+
+
+def _existing_dir(path: str) -> Path:
+    root = Path(path)
+    if not root.is_dir():
+        raise UsageError(f"{root}: no such folder")
+    return root
+
+
+def _report(name: str, problems: list[str]) -> int:
+    if not problems:
+        print(f"{name}: a valid FABCO dataset")
+        return EXIT_OK
+    for problem in problems:
+        print(problem)
+    print(f"{name}: {len(problems)} problem(s)", file=sys.stderr)
+    return EXIT_PROBLEMS
+
+
+def _size(root: Path) -> str:
+    info = json.loads((root / INFO_PATH).read_text())
+    return f"{info['total_episodes']} episodes, {info['total_frames']} frames"
+
+
+def _mean_speed(episode: dict[str, np.ndarray], fps: float) -> float:
+    """Mean tool-centre-point speed (m/s) over the steps of one episode."""
+    positions = episode["observation.state"][:, :3].astype(float)
+    if len(positions) < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).mean() * fps)
+
+
+def _table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
+    """A plain-text table: right-aligned columns under a header line."""
+    cells = [list(map(str, headers)), *([str(c) for c in row] for row in rows)]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(headers))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)) for row in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    """The ``fabco-dataset`` argument parser (each subparser sets ``handler``)."""
+    parser = argparse.ArgumentParser(
+        prog="fabco-dataset",
+        description="Record, validate, inspect, plot and share FABCO datasets (LeRobot v3.0).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
+
+    def add(
+        name: str, handler: Callable[[argparse.Namespace], int], text: str
+    ) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=text, description=text)
+        p.set_defaults(handler=handler)
+        return p
+
+    endpoint_help = "Hub URL (default: HF_ENDPOINT or https://huggingface.co)"
+    p = add("push", _push, "Push a FABCO dataset to a Hub dataset repo (tagged v3.0).")
+    p.add_argument("--root", required=True, help="the dataset folder")
+    p.add_argument("--repo-id", required=True, help="user/name of the dataset repo")
+    p.add_argument("--private", action="store_true", help="create the repo private")
+    p.add_argument("--endpoint", help=endpoint_help)
+
+    p = add("pull", _pull, "Download a FABCO dataset from a Hub dataset repo.")
+    p.add_argument("--repo-id", required=True, help="user/name of the dataset repo")
+    p.add_argument("--revision", help="branch, tag or commit sha (default: the v3.0 tag)")
+    p.add_argument("--root", required=True, help="new (or empty) folder to pull into")
+    p.add_argument("--endpoint", help=endpoint_help)
+
+    p = add("validate", _validate, "Check a FABCO dataset: one line per problem, exit 0/1.")
+    p.add_argument("target", metavar="ROOT|REPO", help="a dataset folder or a repo user/name")
+    p.add_argument("--revision", help="of a repo (default: the v3.0 tag)")
+    p.add_argument("--endpoint", help=endpoint_help)
+
+    p = add("inspect", _inspect, "Print a table of the dataset's episodes.")
+    p.add_argument("root", metavar="ROOT", help="the dataset folder")
+
+    p = add("plot", _plot, "Save the visual-feedback figure of one demonstration as PNG.")
+    p.add_argument("root", metavar="ROOT", help="the dataset folder")
+    p.add_argument("--episode", type=int, required=True, help="episode index")
+    p.add_argument(
+        "--output", help="PNG path (default: ROOT/../figures/<ROOT name>_episodeNNN.png)"
+    )
+
+    p = add("record", _record, "Record demonstrations with feasibility feedback.")
+    p.add_argument("--env", required=True, help="env id, e.g. fabco/PegInsertion-v0")
+    p.add_argument(
+        "--condition", required=True, help="feedback: none, visual, haptic or visuo-haptic"
+    )
+    p.add_argument(
+        "--demonstrator",
+        required=True,
+        help="sim (simulated subject), replay:FILE_OR_DIR (CSV/NPZ) or lsl:STREAM",
+    )
+    p.add_argument("--subject", type=int, required=True, help="subject id")
+    p.add_argument("--episodes", type=int, required=True, help="demonstrations in the session")
+    p.add_argument("--dynamics", required=True, help="dynamics models: folder or Hub repo id")
+    p.add_argument("--root", required=True, help="dataset folder (created or resumed)")
+    p.add_argument("--repo-id", help="dataset name (default: the folder name)")
+    p.add_argument("--haptics", default="record", help="record (no device) or serial:PORT[@BAUD]")
+    p.add_argument("--figures", help="folder of the feedback PNGs (default: ROOT/../figures)")
+    p.add_argument("--kappa", type=float, default=0.7, help="step-weight threshold on f_t")
+    p.add_argument("--gamma", type=int, default=10, help="episode-weight run length (steps)")
+    p.add_argument("--tau", type=float, default=0.7, help="haptic threshold on 1 - f_t")
+    p.add_argument("--seed", type=int, default=0, help="seed of a simulated demonstrator")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``fabco-dataset`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:  # --help (0) or a usage error (2), already printed
+        return int(exit_.code or 0)
+    try:
+        return args.handler(args)
+    except UsageError as err:
+        print(f"fabco-dataset {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except (ValueError, OSError, RuntimeError, httpx.HTTPError) as err:
+        print(f"fabco-dataset {args.command}: {type(err).__name__}: {err}", file=sys.stderr)
+        return EXIT_PROBLEMS
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""FABCO models (``DynamicsModels``, ``ChunkingPolicy``) on the Hugging Face Hub, or any Hub.
+
+A model repo holds what ``save_pretrained`` writes: ``config.json`` (constructor arguments plus
+``"fabco_class"``, see :mod:`fabco_policies.checkpoint`), ``model.safetensors`` and the model
+card ``README.md``. :func:`load_model` downloads those three files only (``MODEL_FILES``), and
+``config.json`` first: a config that names another class or task is refused before any weights
+are fetched, and nothing executable (``*.py``, pickles such as ``pytorch_model.bin``) is ever
+downloaded or loaded.
+
+Both functions take ``endpoint``: the mixin's own ``push_to_hub`` and ``from_pretrained`` build
+their Hub clients without one (they talk to ``HF_ENDPOINT`` as read when ``huggingface_hub``
+was imported), so a self-hosted Hub or a test server is reached through these instead.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import tempfile
+from pathlib import Path
+
+from huggingface_hub import HfApi, constants, hf_hub_download, snapshot_download
+from huggingface_hub.utils import validate_repo_id
+
+from fabco_policies.checkpoint import CLASS_KEY, SafetensorsModelMixin, check_class
+
+CARD_NAME = "README.md"
+MODEL_FILES = (constants.CONFIG_NAME, constants.SAFETENSORS_SINGLE_FILE, CARD_NAME)
+"""The only files :func:`load_model` downloads."""
+
+_SHA_RE = re.compile(r"^[0-9a-f]{40}$")
+_BAD_REF_CHARS = re.compile(r"[\x00-\x20\x7f~^:?*\[\\]")
+
+
+def validate_revision(revision: str) -> None:
+    """Raise ``ValueError`` unless ``revision`` is a 40-hex commit sha or a valid git ref name.
+
+    Ref names follow ``git check-ref-format``: no spaces, control characters, ``~^:?*[\\``,
+    ``..``, ``@{`` or ``//``; no leading ``/``, ``-`` or ``.``; no trailing ``/``, ``.`` or
+    ``.lock``; at most 255 characters.
+    """
+    if not isinstance(revision, str) or not revision:
+        raise ValueError(f"invalid revision {revision!r}: expected a non-empty string")
+    if _SHA_RE.match(revision):
+        return
+    if (
+        len(revision) > 255
+        or _BAD_REF_CHARS.search(revision)
+        or ".." in revision
+        or "@{" in revision
+        or revision == "@"
+        or revision.startswith("-")
+        or revision.endswith(".lock")
+        or any(not c or c.startswith(".") or c.endswith(".") for c in revision.split("/"))
+    ):
+        raise ValueError(
+            f"invalid revision {revision!r}: expected a branch, a tag or a 40-hex commit sha"
+        )
+
+
+def load_model[M: SafetensorsModelMixin](
+    cls: type[M],
+    path_or_repo_id: str | Path,
+    *,
+    revision: str | None = None,
+    endpoint: str | None = None,
+    expected_task: str | None = None,
+    token: str | bool | None = None,
+    cache_dir: str | Path | None = None,
+) -> M:
+    """Load a ``cls`` model (in eval mode) from a local folder or a Hub repo ``user/name``.
+
+    An existing directory is read as it is; anything else must be a valid repo id (and
+    ``revision`` a valid branch, tag or sha; default ``main``), checked before any network
+    call. From a repo, ``config.json`` is downloaded first and checked, then
+    ``model.safetensors`` and ``README.md`` at the same commit (through the huggingface_hub
+    cache ``cache_dir``, default ``HF_HOME``'s). Raises ``ValueError`` when the config does not
+    name ``cls`` (``"fabco_class"``) or, with ``expected_task``, names another task (a Gymnasium
+    env id), and ``FileNotFoundError`` when there is no ``model.safetensors``.
+    """
+    source = str(path_or_repo_id)
+    folder = Path(source)
+    if folder.is_dir():
+        if revision is not None:
+            raise ValueError(f"{source} is a local folder: a revision applies to Hub repos only")
+        _check_config(folder / constants.CONFIG_NAME, cls, source, expected_task)
+    else:
+        validate_repo_id(source)
+        if revision is not None:
+            validate_revision(revision)
+        where = source if revision is None else f"{source}@{revision}"
+        config_file = Path(
+            hf_hub_download(
+                source,
+                constants.CONFIG_NAME,
+                revision=revision,
+                endpoint=endpoint,
+                token=token,
+                cache_dir=cache_dir,
+            )
+        )
+        _check_config(config_file, cls, where, expected_task)
+        commit = config_file.parent.name  # the cache's snapshots/<commit sha>/config.json
+        folder = Path(
+            snapshot_download(
+                source,
+                revision=commit,
+                endpoint=endpoint,
+                token=token,
+                cache_dir=cache_dir,
+                allow_patterns=list(MODEL_FILES),
+            )
+        )
+    if not (folder / constants.SAFETENSORS_SINGLE_FILE).is_file():
+        raise FileNotFoundError(
+            f"{source}: no {constants.SAFETENSORS_SINGLE_FILE} (pickled weights such as "
+            f"{constants.PYTORCH_WEIGHTS_NAME} are never loaded)"
+        )
+    return cls.from_pretrained(folder)
+
+
+def push_model(
+    model: SafetensorsModelMixin,
+    repo_id: str,
+    *,
+    endpoint: str | None = None,
+    private: bool = False,
+    token: str | bool | None = None,
+) -> str:
+    """Push ``model`` to the model repo ``repo_id`` at ``endpoint``; returns the commit sha.
+
+    The repo is created if needed (``private`` applies only then); branch ``main`` becomes
+    exactly what ``save_pretrained`` writes (``MODEL_FILES``; other remote files but
+    ``.gitattributes`` are deleted), in one commit. Raises ``ValueError`` for an invalid
+    ``repo_id`` before any network call.
+    """
+    validate_repo_id(repo_id)
+    if not isinstance(model, SafetensorsModelMixin):
+        raise TypeError(f"expected a FABCO model, got {type(model).__name__}")
+    api = HfApi(endpoint=endpoint, token=token)
+    api.create_repo(repo_id, private=private, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="fabco-model-") as tmp:
+        model.save_pretrained(tmp)
+        commit = api.upload_folder(
+            repo_id=repo_id,
+            folder_path=tmp,
+            commit_message=f"Upload {type(model).__name__}",
+            delete_patterns="*",
+        )
+    return commit.oid
+
+
+def _check_config(path: Path, cls: type, source: str, expected_task: str | None) -> None:
+    """Refuse (``ValueError``) a ``config.json`` that is not of a FABCO ``cls`` for the task."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{source}: no {constants.CONFIG_NAME}")
+    try:
+        config = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{source}: {constants.CONFIG_NAME} is not valid JSON ({err})") from err
+    if not isinstance(config, dict) or CLASS_KEY not in config:
+        raise ValueError(
+            f"{source} is not a FABCO checkpoint: its {constants.CONFIG_NAME} has no {CLASS_KEY!r}"
+            f" (a folder saved before that key existed: load it with {cls.__name__}"
+            ".from_pretrained and save it again)"
+        )
+    check_class(config, cls, source)
+    if expected_task is not None and config.get("task") != expected_task:
+        raise ValueError(
+            f"{source} is a {cls.__name__} for task {config.get('task')!r}, not {expected_task!r}"
+        )
