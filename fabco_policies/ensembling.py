@@ -12,27 +12,15 @@ with the most recent prediction) and weights [8, 7, ..., 1] for k = 8.
 
 from __future__ import annotations
 
-import operator
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from fabco_policies.feasibility import check_positive_int
 
 __all__ = ["DEFAULT_CHUNK_LENGTH", "TemporalEnsembler", "ensemble_weights"]
 
 DEFAULT_CHUNK_LENGTH = 8
 """Chunk length k (paper, Learning)."""
-
-
-def _check_positive_int(value: int, name: str) -> int:
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    try:
-        as_int = operator.index(value)
-    except TypeError:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}") from None
-    if as_int < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    return as_int
 
 
 def ensemble_weights(
@@ -45,7 +33,7 @@ def ensemble_weights(
     ``newest_first=False`` (LeRobot/ACT's order): ``w = [1, 2, ..., k]``, the oldest weighs
     most.
     """
-    k = _check_positive_int(k, "k")
+    k = check_positive_int(k, "k")
     ages = np.arange(k, dtype=np.float64)
     return k - ages if newest_first else ages + 1.0
 
@@ -69,8 +57,8 @@ class TemporalEnsembler:
     def __init__(
         self, k: int = DEFAULT_CHUNK_LENGTH, action_dim: int = 6, newest_first: bool = True
     ) -> None:
-        self.k = _check_positive_int(k, "k")
-        self.action_dim = _check_positive_int(action_dim, "action_dim")
+        self.k = check_positive_int(k, "k")
+        self.action_dim = check_positive_int(action_dim, "action_dim")
         self.newest_first = newest_first
         self.weights = ensemble_weights(self.k, newest_first)
         self._weights_col = self.weights[:, None]

@@ -21,6 +21,7 @@ from fabco_envs.robot import wrap_angle
 
 __all__ = [
     "DEFAULT_AGGREGATION",
+    "check_positive_int",
     "DEFAULT_GAMMA",
     "DEFAULT_KAPPA",
     "DEFAULT_TAU",
@@ -224,16 +225,22 @@ def longest_zero_run(e: ArrayLike) -> int:
     return int((ends - starts).max()) if starts.size else 0
 
 
-def _check_gamma(gamma: int) -> int:
-    if isinstance(gamma, bool):
-        raise ValueError(f"gamma must be an integer >= 1, got {gamma!r}")
+def check_positive_int(value: int, name: str) -> int:
+    """``value`` as an int if it is an integer >= 1 (not a bool or float), else a
+    ``ValueError`` naming ``name``."""
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     try:
-        value = operator.index(gamma)
+        as_int = operator.index(value)
     except TypeError:
-        raise ValueError(f"gamma must be an integer >= 1, got {gamma!r}") from None
-    if value < 1:
-        raise ValueError(f"gamma must be an integer >= 1, got {gamma!r}")
-    return value
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}") from None
+    if as_int < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    return as_int
+
+
+def _check_gamma(gamma: int) -> int:
+    return check_positive_int(gamma, "gamma")
 
 
 def episode_weight(e: ArrayLike, gamma: int = DEFAULT_GAMMA) -> float:

@@ -82,6 +82,7 @@ def test_demonstration_pose_far_outside_is_refused() -> None:
         ({"render_mode": "ansi"}, "render_mode"),
     ],
 )
+@pytest.mark.filterwarnings("ignore:.*render_mode='ansi'.*:UserWarning")
 def test_bad_constructor_arguments(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         gym.make("fabco/PegInsertion-v0", **kwargs)

@@ -1,0 +1,82 @@
+"""Feasibility estimation speed: online latency per pose and batch labelling throughput.
+
+- Online: :class:`fabco_policies.online.OnlineFeasibility.update` on one pose at a time (as a
+  motion-capture stream delivers them), single-threaded; p50/p99 over the poses. Target:
+  p99 <= 0.5 ms (a 100 Hz mocap frame is 10 ms).
+- Batch: :meth:`DynamicsModels.feasibility` over a long pose sequence (frames/s, torch
+  using both cores). Target: >= 100k frames/s.
+
+Uses trained models if given (``--models DIR``, e.g. ``outputs/dynamics/peg``); the network
+sizes, not the weights, set the speed, so untrained default-size models are used otherwise.
+
+    uv run python benchmarks/feasibility_latency.py [--models DIR] [--poses 5000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from fabco_policies.dynamics import DynamicsModels
+from fabco_policies.online import OnlineFeasibility
+
+
+def _poses(n: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    steps = rng.normal(0.0, [0.004] * 3 + [0.01] * 3, (n, 6))
+    poses = np.cumsum(steps, axis=0)
+    poses[:, :3] = 0.1 * np.tanh(poses[:, :3]) + [0.0, 0.0, 0.1]
+    return poses
+
+
+def online_latency(models: DynamicsModels, n: int) -> tuple[float, float]:
+    """(p50, p99) in ms of one ``update`` call."""
+    torch.set_num_threads(1)
+    estimator = OnlineFeasibility(models)
+    poses = _poses(n + 200)
+    for pose in poses[:200]:
+        estimator.update(pose)
+    times = np.empty(n)
+    for i, pose in enumerate(poses[200:]):
+        start = time.perf_counter()
+        estimator.update(pose)
+        times[i] = time.perf_counter() - start
+    return float(np.percentile(times, 50) * 1e3), float(np.percentile(times, 99) * 1e3)
+
+
+def batch_throughput(models: DynamicsModels, frames: int, repeats: int = 3) -> float:
+    """Best frames/s of ``feasibility`` over a sequence of ``frames`` poses."""
+    torch.set_num_threads(2)
+    poses = _poses(frames)
+    models.feasibility(poses[:1000])
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        models.feasibility(poses)
+        best = min(best, time.perf_counter() - start)
+    return frames / best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--models", help="a folder of trained dynamics models")
+    parser.add_argument("--poses", type=int, default=5000, help="online poses to time")
+    parser.add_argument("--frames", type=int, default=200_000, help="batch sequence length")
+    args = parser.parse_args()
+    if args.models:
+        models = DynamicsModels.from_pretrained(args.models)
+    else:
+        models = DynamicsModels("fabco/PegInsertion-v0").eval()
+    p50, p99 = online_latency(models, args.poses)
+    rate = batch_throughput(models, args.frames)
+    print(f"{'benchmark':32s} {'figure':>16s} {'target':>12s}")
+    print(f"{'online update p50':32s} {p50:13.3f} ms {'':>12s}")
+    print(f"{'online update p99':32s} {p99:13.3f} ms {'<= 0.5 ms':>12s}")
+    print(f"{'batch labelling':32s} {rate:10,.0f} fr/s {'>= 100k':>12s}")
+
+
+if __name__ == "__main__":
+    main()
