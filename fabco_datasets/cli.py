@@ -337,7 +337,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--demonstrator",
         required=True,
-        help="sim (simulated subject), replay:FILE_OR_DIR (CSV/NPZ) or lsl:STREAM",
+        help="sim (simulated subject), scripted (feasible hand-made paths),"
+        " replay:FILE_OR_DIR (CSV/NPZ) or lsl:STREAM",
     )
     p.add_argument("--subject", type=int, required=True, help="subject id")
     p.add_argument("--episodes", type=int, required=True, help="demonstrations in the session")

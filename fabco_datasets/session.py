@@ -17,9 +17,11 @@ demonstration mode under one feedback condition (:data:`CONDITIONS`):
 ``haptic.pwm`` holds s_PWM of every step under every condition (it is a label, like
 ``feasibility``); whether the handle actually vibrated is the condition. Demonstrators:
 ``sim`` (a :class:`fabco_envs.demonstrators.SimulatedDemonstrator` for ``--subject``),
-``replay:FILE_OR_DIR`` (CSV/NPZ files, one per demonstration) and ``lsl:STREAM`` (a live
+``replay:FILE_OR_DIR`` (CSV/NPZ files, one per demonstration), ``lsl:STREAM`` (a live
 motion-capture stream; a demonstration ends when the task is completed or after the
-env's time limit).
+env's time limit) and ``scripted`` (the task's hand-made feasible path with seeded variation,
+:func:`fabco_envs.scripted.scripted_demonstration`: demonstration ``index`` is drawn from
+``(seed, index)``; it ignores feedback).
 
 Resuming: a session on a root that already holds episodes of the same subject, condition
 and demonstrator continues at the next demonstration index. A simulated demonstrator's
@@ -45,6 +47,7 @@ from fabco_envs import ENV_CLASSES
 from fabco_envs.demonstrators import SimulatedDemonstrator
 from fabco_envs.haptics import HapticDevice, open_haptics
 from fabco_envs.pose_sources import LSLSource, ReplaySource
+from fabco_envs.scripted import scripted_demonstration
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.feasibility import (
     DEFAULT_GAMMA,
@@ -113,6 +116,7 @@ class _Performer:
     def __init__(self, spec: str, task: str, subject: int, seed: int, fps: float) -> None:
         kind, _, argument = spec.partition(":")
         self.kind = kind
+        self.task, self.seed, self.fps = task, seed, fps
         if kind == "sim":
             self.sim = SimulatedDemonstrator(task, subject, seed=seed, fps=fps)
         elif kind == "replay":
@@ -124,8 +128,10 @@ class _Performer:
             if not argument:
                 raise ValueError("--demonstrator lsl:STREAM needs a stream name")
             self.stream = LSLSource(argument, fps=fps)
-        else:
-            raise ValueError(f"unknown demonstrator {spec!r}: use sim, replay:PATH or lsl:STREAM")
+        elif kind != "scripted":
+            raise ValueError(
+                f"unknown demonstrator {spec!r}: use sim, scripted, replay:PATH or lsl:STREAM"
+            )
 
     def available(self) -> int | None:
         """How many demonstrations a replay holds (None: unlimited)."""
@@ -140,6 +146,8 @@ class _Performer:
                 pose = self.sim.next_pose(feedback())
         elif self.kind == "replay":
             yield from self.recorded[index]
+        elif self.kind == "scripted":
+            yield from scripted_demonstration(self.task, index, self.seed, self.fps)
         else:
             yield from self.stream.poses()
 

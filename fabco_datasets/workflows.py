@@ -2,6 +2,10 @@
 
 - :func:`train_dynamics_models`: robot data (recorded, or read from a LeRobot dataset) ->
   trained and calibrated dynamics models + ``report.json``.
+- :func:`train_policy_from_dataset`: a labelled demonstration dataset -> a trained
+  :class:`ChunkingPolicy` + loss curve + ``training.json``.
+- :func:`evaluate_policy_dir`: a saved policy (folder or Hub repo) -> robot rollouts +
+  ``eval_info.json`` + path figures, with a demonstration dataset as the reference.
 """
 
 from __future__ import annotations
@@ -10,7 +14,9 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
+
+import numpy as np
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.robot_data import record_robot_data
@@ -18,10 +24,20 @@ from fabco_envs.robot import RobotLimits
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_evaluation import dynamics_report
 from fabco_policies.dynamics_training import RobotEpisode, paper_sigma_f, train_dynamics
+from fabco_policies.evaluation import evaluate_policy
+from fabco_policies.hub_models import load_model
+from fabco_policies.policy import ChunkingPolicy
+from fabco_policies.policy_training import plot_loss_curve, train_policy
 
 ROBOT_DATA_DIR = "robot_data"
 """Where :func:`train_dynamics_models` records robot data inside its output folder."""
 REPORT_FILE = "report.json"
+TRAINING_FILE = "training.json"
+LOSS_FIGURE = "loss.png"
+POLICY_COLUMNS = ("observation.state", "action", "feasibility", "weight")
+"""Columns a demonstration dataset needs for policy learning (the labels come from
+``fabco-dataset record``)."""
+EpisodeSelection = Literal["all", "first-half"] | list[int]
 
 
 @dataclass(frozen=True)
@@ -116,3 +132,188 @@ def train_dynamics_models(
     result.models.save_pretrained(output_dir)
     (output_dir / REPORT_FILE).write_text(json.dumps(report, indent=2))
     return DynamicsRun(result.models, report, output_dir)
+
+
+@dataclass(frozen=True)
+class PolicyRun:
+    """What :func:`train_policy_from_dataset` produced: the policy, ``training.json``'s
+    content and where they were written."""
+
+    policy: ChunkingPolicy
+    report: dict[str, Any]
+    output_dir: Path
+
+
+def _demonstration_sidecar(root: Path) -> dict[str, Any]:
+    sidecar = read_sidecar(root)
+    if sidecar.get("kind") != "demonstrations":
+        raise ValueError(
+            f"{root} is not a demonstration dataset (sidecar kind {sidecar.get('kind')!r})"
+        )
+    return sidecar
+
+
+def select_episodes(sidecar: dict[str, Any], episodes: EpisodeSelection) -> list[int]:
+    """Dataset episode indices chosen by ``episodes`` from a demonstration ``sidecar``.
+
+    ``"all"``: every episode; ``"first-half"``: per session (same condition, subject and
+    demonstrator), the demonstrations with ``demonstration_index`` < ceil(M / 2) of its M (the
+    paper's first-half ablation); a list: those episode indices (each must exist).
+    """
+    entries = {int(k): e for k, e in sidecar["episodes"].items()}
+    if isinstance(episodes, str):
+        if episodes == "all":
+            return sorted(entries)
+        if episodes != "first-half":
+            raise ValueError(f"episodes must be 'all', 'first-half' or a list, got {episodes!r}")
+        sessions: dict[tuple, list[int]] = {}
+        for e in entries.values():
+            key = (e.get("condition"), e.get("subject"), e.get("demonstrator"))
+            sessions.setdefault(key, []).append(int(e["demonstration_index"]))
+        count = {key: len(indices) for key, indices in sessions.items()}
+        return sorted(
+            ix
+            for ix, e in entries.items()
+            if int(e["demonstration_index"])
+            < -(-count[(e.get("condition"), e.get("subject"), e.get("demonstrator"))] // 2)
+        )
+    chosen = sorted({int(i) for i in episodes})
+    if missing := [i for i in chosen if i not in entries]:
+        raise ValueError(f"no episodes {missing} in the dataset (it has 0..{len(entries) - 1})")
+    if not chosen:
+        raise ValueError("the episode list is empty")
+    return chosen
+
+
+def policy_episodes(
+    root: str | Path, episodes: EpisodeSelection = "all"
+) -> list[dict[str, np.ndarray]]:
+    """Training episodes of the labelled demonstration dataset at ``root``.
+
+    Returns one dict per chosen episode (:func:`select_episodes`): ``states`` (T, 6)
+    ``observation.state`` (m, rad), ``actions`` (T, 6) the IDM ``action`` (m/s, rad/s),
+    ``weights`` (T,) ``weight``, ``feasibility`` (T,) and ``episode_index``. Raises
+    ``ValueError`` naming the missing label columns (and ``fabco-dataset record``, which adds
+    them) for an unlabelled dataset, and for a dataset that is not of demonstrations.
+    """
+    root = Path(root)
+    sidecar = _demonstration_sidecar(root)
+    chosen = set(select_episodes(sidecar, episodes))
+    return [
+        {
+            "states": e["observation.state"].astype(np.float64),
+            "actions": e["action"].astype(np.float64),
+            "weights": e["weight"].astype(np.float64),
+            "feasibility": e["feasibility"].astype(np.float64),
+            "episode_index": e["episode_index"],
+        }
+        for e in load_episodes(root, required=POLICY_COLUMNS)
+        if e["episode_index"] in chosen
+    ]
+
+
+def train_policy_from_dataset(
+    dataset_root: str | Path,
+    output_dir: str | Path,
+    *,
+    fpl: bool = True,
+    episodes: EpisodeSelection = "all",
+    seed: int = 0,
+    epochs: int | None = None,
+    progress: bool = True,
+) -> PolicyRun:
+    """Train a policy on a labelled demonstration dataset and save it to ``output_dir``.
+
+    Writes ``config.json`` + ``model.safetensors`` (``save_pretrained``, with the class
+    tag), ``loss.png`` (the loss curve) and ``training.json`` (dataset, task, episodes used,
+    ``fpl``, seed, epochs, share of steps with weight 1, samples, final loss, time). The
+    policy gets the dataset's task, fps and robot limits. ``epochs`` None: the trainer's
+    default. Raises ``ValueError`` before training when every used weight is zero (with
+    ``fpl``) or the dataset lacks labels.
+    """
+    dataset_root, output_dir = Path(dataset_root), Path(output_dir)
+    sidecar = _demonstration_sidecar(dataset_root)
+    data = policy_episodes(dataset_root, episodes)
+    if not data:
+        raise ValueError(f"{dataset_root}: no episodes selected by {episodes!r}")
+    weights = np.concatenate([e["weights"] for e in data])
+    if fpl and not weights.sum() > 0:
+        raise ValueError(
+            f"{dataset_root}: every training weight of the {len(data)} selected episodes is zero "
+            "(feasibility-aware policy learning rejects all of them); record more feasible "
+            "demonstrations, or train without FPL (--no-fpl)"
+        )
+    kwargs: dict[str, Any] = {} if epochs is None else {"epochs": epochs}
+    policy, history = train_policy(
+        data,
+        fpl=fpl,
+        seed=seed,
+        progress=progress,
+        task=sidecar.get("task"),
+        fps=float(sidecar.get("fps", 20.0)),
+        robot_limits=sidecar.get("robot_limits"),
+        **kwargs,
+    )
+    output_dir.mkdir(parents=True, exist_ok=True)
+    policy.save_pretrained(output_dir)
+    plot_loss_curve(history, output_dir / LOSS_FIGURE)
+    report = {
+        "dataset": str(dataset_root),
+        "task": policy.task,
+        "fpl": fpl,
+        "seed": seed,
+        "episodes": episodes if isinstance(episodes, str) else sorted(episodes),
+        "episode_indices": [int(e["episode_index"]) for e in data],
+        "steps": int(weights.size),
+        "weight_one_share": float(np.mean(weights > 0)),
+        "rejected_episodes": int(sum(not e["weights"].any() for e in data)),
+        "mean_feasibility": float(np.concatenate([e["feasibility"] for e in data]).mean()),
+        "epochs": len(history["loss"]),
+        "n_samples": history["n_samples"],
+        "final_loss": history["loss"][-1],
+        "train_time_s": history["train_time_s"],
+    }
+    (output_dir / TRAINING_FILE).write_text(json.dumps(report, indent=2))
+    return PolicyRun(policy, report, output_dir)
+
+
+def reference_paths(root: str | Path, env_id: str | None = None) -> list[np.ndarray]:
+    """The demonstrated tip positions of the demonstration dataset at ``root``, one (T, 3)
+    array (m) per episode; refuses a dataset of another task than ``env_id``."""
+    root = Path(root)
+    sidecar = _demonstration_sidecar(root)
+    if env_id is not None and sidecar.get("task") != env_id:
+        raise ValueError(f"{root} holds demonstrations of {sidecar.get('task')!r}, not {env_id!r}")
+    return [
+        e["observation.state"][:, :3].astype(np.float64)
+        for e in load_episodes(root, required=("observation.state",))
+    ]
+
+
+def evaluate_policy_dir(
+    policy: str | Path,
+    env_id: str,
+    output_dir: str | Path,
+    *,
+    episodes: int = 10,
+    reference_dataset: str | Path | None = None,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Load a policy (folder or Hub repo id, via :func:`load_model`; refused if it is for
+    another task), roll it out (:func:`fabco_policies.evaluation.evaluate_policy`) with the
+    demonstrations of ``reference_dataset`` as reference paths, and write the results to
+    ``output_dir``. Returns the eval info."""
+    model = load_model(ChunkingPolicy, str(policy), expected_task=env_id)
+    references = None
+    if reference_dataset is not None:
+        references = reference_paths(reference_dataset, env_id)
+    return evaluate_policy(
+        model,
+        env_id,
+        episodes,
+        seed=seed,
+        reference_paths=references,
+        output_dir=output_dir,
+        progress=progress,
+    )

@@ -8,7 +8,17 @@ a training input (the paper sums t = 1 … T−k only). The BCO baseline (``fpl=
 same trainer with every weight 1.
 
 Units: states (poses) in m/rad, actions (twists) in m/s, rad/s. The loss is computed on
-normalised actions (``(a − mean) / std`` per component, statistics from the training data).
+normalised actions (``(a − mean) / std`` per component, statistics from the training data,
+std floored in physical units so that a component the demonstrations keep constant — e.g.
+the peg's orientation — does not turn the robot's millimetre-scale deviations into many
+standard deviations).
+
+Corrective augmentation (``corrective_noise``): a policy that only ever sees demonstrated
+states has never seen how to come back from a deviation, and its errors compound (the peg
+ends beside the vial). Because the state is the pose and the action its velocity, a
+deviation ``d`` has a known correction: half of the training inputs are perturbed,
+``s + d`` with ``d ~ N(0, sigma)``, and their target chunk gets ``-gain * d`` added (a pose
+error corrected at ``gain`` per second), in the spirit of DART's noise injection.
 """
 
 from __future__ import annotations
@@ -26,7 +36,13 @@ from tqdm.auto import tqdm
 from fabco_policies.policy import ChunkingPolicy
 
 STD_FLOOR = 1e-3
-"""Smallest normalisation std (m, rad, m/s, rad/s): a constant component is not blown up."""
+"""Smallest normalisation std of components without a physical floor below."""
+POSE_STD_FLOOR = np.array([0.005] * 3 + [0.05] * 3, dtype=np.float32)
+"""Smallest std of pose states (m, rad) and twist actions (m/s, rad/s)."""
+CORRECTIVE_NOISE = (0.005, 0.02)
+"""Default std of the corrective augmentation's pose perturbations (m, rad)."""
+CORRECTION_GAIN = 2.0
+"""Default correction of the augmentation (1/s): velocity per unit pose error."""
 
 
 def make_chunks(
@@ -71,11 +87,13 @@ def make_chunks(
 
 
 def _weighted_stats(x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Weighted mean and std over rows of x (N, D) with weights w (N,); std floored."""
+    """Weighted mean and std over rows of x (N, D) with weights w (N,); std floored (in
+    physical units for 6-D poses and twists)."""
     w = w.astype(np.float64) / w.sum()
     mean = w @ x
     std = np.sqrt(w @ (x - mean) ** 2)
-    return mean.astype(np.float32), np.maximum(std, STD_FLOOR).astype(np.float32)
+    floor = POSE_STD_FLOOR if x.shape[1] == len(POSE_STD_FLOOR) else STD_FLOOR
+    return mean.astype(np.float32), np.maximum(std, floor).astype(np.float32)
 
 
 def train_policy(
@@ -93,6 +111,8 @@ def train_policy(
     task: str | None = None,
     fps: float = 20.0,
     robot_limits: dict[str, Any] | None = None,
+    corrective_noise: tuple[float, float] | None = CORRECTIVE_NOISE,
+    correction_gain: float = CORRECTION_GAIN,
 ) -> tuple[ChunkingPolicy, dict[str, Any]]:
     """Train a :class:`ChunkingPolicy` with the feasibility-weighted chunked L1 loss.
 
@@ -110,6 +130,10 @@ def train_policy(
             and a forked global RNG, so the caller's RNG state is left untouched); same seed,
             same data, same thread count -> bitwise the same parameters.
         progress: show a tqdm bar over the epochs.
+        corrective_noise: std (m, rad) of the corrective augmentation's perturbations of
+            pose states (module docstring); None turns it off. Needs 6-D pose states and
+            twist actions.
+        correction_gain: the augmentation's correction (1/s).
 
     Loss per batch: Σ mask·|ã − π(s)| / (Σ mask · A), in normalised action units (the mean
     absolute error over the weighted entries). Normalisation statistics come from the steps
@@ -163,6 +187,11 @@ def train_policy(
     m_t = torch.from_numpy(m_all[keep])
     n_samples, state_dim = x_t.shape
     action_dim = y_t.shape[2]
+    if corrective_noise is not None:
+        if state_dim != 6 or action_dim != 6:
+            raise ValueError("corrective_noise needs 6-D pose states and twist actions")
+        noise_std = torch.tensor([corrective_noise[0]] * 3 + [corrective_noise[1]] * 3)
+        s_std_t, a_std_t = torch.from_numpy(s_std), torch.from_numpy(a_std)
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
@@ -197,7 +226,13 @@ def train_policy(
         for b in range(steps_per_epoch):
             idx = order[b * batch_size : (b + 1) * batch_size]
             m = m_t[idx]
-            err = (policy(x_t[idx]) - y_t[idx]).abs().sum(dim=-1)  # (B, k) L1 over A
+            x_b, y_b = x_t[idx], y_t[idx]
+            if corrective_noise is not None:
+                perturbed = torch.rand(len(idx), 1, generator=gen) < 0.5
+                offset = torch.randn(len(idx), 6, generator=gen) * noise_std * perturbed
+                x_b = x_b + offset / s_std_t
+                y_b = y_b - (correction_gain * offset / a_std_t).unsqueeze(1)
+            err = (policy(x_b) - y_b).abs().sum(dim=-1)  # (B, k) L1 over A
             weighted = (err * m).sum()
             denom = m.sum() * action_dim
             loss = weighted / denom

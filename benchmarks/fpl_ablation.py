@@ -1,0 +1,144 @@
+"""Does feasibility-aware policy learning (FPL) matter? A reproducible ablation.
+
+For each task, one labelled demonstration dataset mixes feasible scripted demonstrations
+(:mod:`fabco_envs.scripted`) with simulated subjects demonstrating without feedback
+(condition ``none``: too fast, often outside the workspace). The same trainer learns a
+policy with FPL (weights from the feasibility labels) and without it (``fpl=False``, every
+weight 1: BCO), for every seed; each policy is rolled out on the simulated robot. Printed:
+success rate (%) and mean Hausdorff distance (mm, executed tip path vs the demonstrated
+positions) per condition and seed. Also run with ``--sanity``: trained on feasible scripted
+demonstrations only (30 peg / 8 circle), the policy must succeed.
+
+    python benchmarks/fpl_ablation.py                      # both tasks, seeds 0 1 (~10 min)
+    python benchmarks/fpl_ablation.py --sanity --seeds 0
+
+Dynamics models: ``--dynamics-dir`` holds ``peg/`` and ``circle/`` (default
+``outputs/dynamics``, as ``python train.py dynamics`` writes them). Everything else goes to
+``--output-dir`` (datasets, policies, eval_info.json, figures, ``summary.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from fabco_datasets.session import record_session
+from fabco_datasets.workflows import reference_paths, train_policy_from_dataset
+from fabco_policies.dynamics import DynamicsModels
+from fabco_policies.evaluation import evaluate_policy
+
+TASKS = {
+    "peg": {"env": "fabco/PegInsertion-v0", "feasible": 30, "rollouts": 10},
+    "circle": {"env": "fabco/CircleTracing-v0", "feasible": 8, "rollouts": 5},
+}
+MIX = {"peg": {"scripted": 10, "subjects": (1, 2), "per_subject": 10}}
+MIX["circle"] = {"scripted": 4, "subjects": (1, 2), "per_subject": 4}
+"""The mixed datasets: scripted (feasible) demonstrations plus simulated subjects' demos."""
+
+
+def _dynamics(source: Path, out: Path) -> Path:
+    """The dynamics models re-saved with the class tag (folders saved before it existed)."""
+    if not (out / "config.json").is_file():
+        DynamicsModels.from_pretrained(source).save_pretrained(out)
+    return out
+
+
+def _record(env_id: str, root: Path, dynamics: Path, scripted: int, subjects, per_subject):
+    if (root / "meta" / "info.json").is_file():
+        return
+    record_session(
+        env_id, "none", "scripted", subject=0, episodes=scripted, dynamics=dynamics, root=root,
+        progress=False,
+    )  # fmt: skip
+    for subject in subjects:
+        record_session(
+            env_id, "none", "sim", subject=subject, episodes=per_subject, dynamics=dynamics,
+            root=root, seed=subject, progress=False,
+        )  # fmt: skip
+
+
+def _run(root: Path, out: Path, env_id: str, rollouts: int, fpl: bool, seed: int) -> dict:
+    run = train_policy_from_dataset(root, out / "policy", fpl=fpl, seed=seed, progress=False)
+    info = evaluate_policy(
+        run.policy,
+        env_id,
+        rollouts,
+        seed=1000,
+        reference_paths=reference_paths(root, env_id),
+        output_dir=out / "eval",
+    )
+    agg = info["aggregated"]
+    return {
+        "fpl": fpl,
+        "seed": seed,
+        "pc_success": agg["pc_success"],
+        "mean_hausdorff_mm": 1000 * agg["mean_hausdorff"],
+        "failures": agg["failures"],
+        "weight_one_share": run.report["weight_one_share"],
+        "train_time_s": run.report["train_time_s"],
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run the ablation (or ``--sanity``) and print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    parser.add_argument("--dynamics-dir", type=Path, default=Path("outputs/dynamics"))
+    parser.add_argument("--output-dir", type=Path, default=Path("outputs/fpl_ablation"))
+    parser.add_argument("--sanity", action="store_true", help="feasible demonstrations only")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(2)
+    start = time.perf_counter()
+    rows = []
+    for name in args.tasks:
+        task = TASKS[name]
+        env_id = task["env"]
+        dynamics = _dynamics(args.dynamics_dir / name, args.output_dir / f"dynamics_{name}")
+        if args.sanity:
+            root = args.output_dir / f"{name}_feasible"
+            _record(env_id, root, dynamics, task["feasible"], (), 0)
+            conditions = (True,)
+        else:
+            root = args.output_dir / f"{name}_mixed"
+            mix = MIX[name]
+            _record(env_id, root, dynamics, mix["scripted"], mix["subjects"], mix["per_subject"])
+            conditions = (True, False)
+        for seed in args.seeds:
+            for fpl in conditions:
+                label = "fpl" if fpl else "no_fpl"
+                out = args.output_dir / f"{root.name}_{label}_seed{seed}"
+                row = {"task": name, **_run(root, out, env_id, task["rollouts"], fpl, seed)}
+                rows.append(row)
+                print(
+                    f"{name:6s} {'FPL   ' if fpl else 'no FPL'} seed {seed}:"
+                    f" success {row['pc_success']:5.1f} %"
+                    f"  Hausdorff {row['mean_hausdorff_mm']:6.1f} mm"
+                    f"  weight-1 share {row['weight_one_share']:.2f}  failures {row['failures']}",
+                    flush=True,
+                )
+    print("\nmeans over seeds:")
+    for name in args.tasks:
+        for fpl in (True, False):
+            mine = [r for r in rows if r["task"] == name and r["fpl"] == fpl]
+            if mine:
+                print(
+                    f"{name:6s} {'FPL   ' if fpl else 'no FPL'}:"
+                    f" success {np.mean([r['pc_success'] for r in mine]):5.1f} %"
+                    f"  Hausdorff {np.mean([r['mean_hausdorff_mm'] for r in mine]):6.1f} mm"
+                    f"  (seeds {[r['seed'] for r in mine]})"
+                )
+    summary = {"sanity": args.sanity, "rows": rows, "wall_s": time.perf_counter() - start}
+    (args.output_dir / ("sanity.json" if args.sanity else "summary.json")).write_text(
+        json.dumps(summary, indent=2)
+    )
+    print(f"wall time {summary['wall_s']:.0f} s; results in {args.output_dir}")
+
+
+if __name__ == "__main__":
+    main()

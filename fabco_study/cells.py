@@ -1,0 +1,401 @@
+"""The study's stages and cells, and the runner that executes them (resumably, in parallel).
+
+Stages, each depending only on the one before:
+
+1. ``dynamics`` — per task: robot data + FDM/IDM (``train_dynamics_models``), trained once
+   and reused; skipped when its folder already holds models.
+2. ``sessions`` — per (task, subject, condition): a simulated subject's demonstrations
+   (``record_session``), the ``none`` session and the assigned feedback one; the cell keeps
+   per-demonstration facts (mean f_t, vibration share, task checks, mean speed, DTW to the
+   session's mean motion).
+3. ``policies`` — per session: BCO on ``none`` (FPL off, all data); on the assigned
+   condition FABCO (FPL on, all data), FABCO w/o FPL, and both on the first half.
+4. ``evaluations`` — per policy: rollouts on the simulated robot (``evaluate_policy_dir``)
+   with that session's demonstrations as the Hausdorff reference.
+
+Every cell writes its result as a small JSON under ``S/cells/<stage>/<task>/<name>.json``,
+atomically, at its very end; a cell whose JSON exists is never run again, so a study killed
+at any point resumes where it stopped. Cells of a stage run in parallel in a
+``ProcessPoolExecutor`` or as Ray tasks.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from fabco_datasets.episodes import load_episodes, read_sidecar
+from fabco_datasets.session import record_session
+from fabco_datasets.workflows import (
+    evaluate_policy_dir,
+    train_dynamics_models,
+    train_policy_from_dataset,
+)
+from fabco_envs.metrics import dtw_distance
+from fabco_envs.robot import RobotLimits
+from fabco_study.config import TASKS, StudyConfig
+
+STAGES = ("dynamics", "sessions", "policies", "evaluations")
+CONDITION_SEEDS = {"none": 0, "visual": 1, "haptic": 2, "visuo-haptic": 3}
+"""Offset of each condition's demonstrator seed: a subject's sessions differ in their
+demo-to-demo draws, as a person's do."""
+POLICY_VARIANTS: dict[str, tuple[bool, str]] = {
+    "bco": (False, "all"),
+    "fabco": (True, "all"),
+    "fabco-no-fpl": (False, "all"),
+    "fabco-half": (True, "first-half"),
+    "fabco-half-no-fpl": (False, "first-half"),
+}
+"""Variant -> (feasibility-aware policy learning, episodes). ``bco`` learns from the ``none``
+session, the others from the assigned feedback session."""
+DTW_POINTS = 200
+"""Points each demonstration is resampled to (uniform in time) for the DTW variability."""
+STUDY_FILE = "study.json"
+EXECUTORS = ("process", "ray")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One unit of work: a stage applied to a task (and subject, condition, policy variant)."""
+
+    stage: str
+    task: str
+    subject: int | None = None
+    condition: str | None = None
+    variant: str | None = None
+
+    @property
+    def name(self) -> str:
+        """File-safe name, unique within its stage and task."""
+        if self.stage == "dynamics":
+            return "dynamics"
+        if self.stage == "sessions":
+            return f"subject{self.subject:02d}-{self.condition}"
+        return f"subject{self.subject:02d}-{self.variant}"
+
+    def result_path(self, root: Path) -> Path:
+        """Where the cell's JSON result goes in study folder ``root``."""
+        return root / "cells" / self.stage / self.task / f"{self.name}.json"
+
+    def folder(self, root: Path) -> Path:
+        """The cell's own output folder (models, dataset, policy or rollouts)."""
+        if self.stage == "dynamics":
+            return root / "dynamics" / self.task
+        return root / self.stage / self.task / self.name
+
+
+def session_of(cell: Cell) -> Cell:
+    """The session cell whose demonstrations a policy or evaluation cell uses."""
+    condition = "none" if cell.variant == "bco" else cell.condition
+    return Cell("sessions", cell.task, cell.subject, condition)
+
+
+def study_cells(config: StudyConfig) -> dict[str, list[Cell]]:
+    """Every cell of ``config``, per stage (in :data:`STAGES` order)."""
+    cells: dict[str, list[Cell]] = {stage: [] for stage in STAGES}
+    for task in config.tasks:
+        cells["dynamics"].append(Cell("dynamics", task))
+        for subject, condition in config.subject_conditions().items():
+            for session in ("none", condition):
+                cells["sessions"].append(Cell("sessions", task, subject, session))
+            for variant in POLICY_VARIANTS:
+                for stage in ("policies", "evaluations"):
+                    cells[stage].append(Cell(stage, task, subject, condition, variant))
+    return cells
+
+
+def read_result(cell: Cell, root: Path) -> dict[str, Any]:
+    """A finished cell's JSON result."""
+    return json.loads(cell.result_path(root).read_text())
+
+
+def _write_atomic(path: Path, data: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
+    partial.write_text(json.dumps(data, indent=2))
+    os.replace(partial, path)
+
+
+# ---------------------------------------------------------------------- the cell functions
+def _dynamics(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
+    folder = cell.folder(root)
+    trained = (folder / "config.json").is_file() and (folder / "model.safetensors").is_file()
+    if trained and (folder / "report.json").is_file():
+        report = json.loads((folder / "report.json").read_text())
+        return {"reused": True, "report": report}
+    run = train_dynamics_models(
+        TASKS[cell.task],
+        folder,
+        episodes=config.dynamics_episodes,
+        seed=config.seed,
+        epochs=config.dynamics_epochs,
+        progress=False,
+    )
+    return {"reused": False, "report": run.report}
+
+
+def _resample(points: np.ndarray, n: int) -> np.ndarray:
+    """``points`` (T, d) resampled to (n, d), uniformly in normalised time."""
+    old = np.linspace(0.0, 1.0, len(points))
+    new = np.linspace(0.0, 1.0, n)
+    return np.stack([np.interp(new, old, points[:, d]) for d in range(points.shape[1])], axis=1)
+
+
+def demonstration_facts(root: Path) -> list[dict[str, Any]]:
+    """Per demonstration of the session dataset at ``root``, in order: index, length
+    (steps), mean f_t, share of steps with vibration (s_PWM > 0), the env's task checks,
+    mean and peak tip speed (m/s), share of steps above the robot's speed limit, and the exact
+    DTW distance (m, summed along the path) between the demonstration and the session's mean
+    motion, both resampled to :data:`DTW_POINTS` points (the paper's variability measure)."""
+    sidecar = read_sidecar(root)
+    fps = float(sidecar.get("fps", 20.0))
+    limit = RobotLimits.from_dict(sidecar["robot_limits"]).max_linear_speed
+    episodes = load_episodes(root, required=("observation.state", "feasibility", "haptic.pwm"))
+    positions = [e["observation.state"][:, :3].astype(np.float64) for e in episodes]
+    normalised = [_resample(p, DTW_POINTS) for p in positions]
+    mean_motion = np.mean(normalised, axis=0)
+    facts = []
+    for e, p, q in zip(episodes, positions, normalised, strict=True):
+        entry = sidecar["episodes"][str(e["episode_index"])]
+        speed = np.linalg.norm(np.diff(p, axis=0), axis=1) * fps
+        facts.append(
+            {
+                "index": int(entry["demonstration_index"]),
+                "length": len(p),
+                "mean_f": float(e["feasibility"].mean()),
+                "vibration_share": float(np.mean(e["haptic.pwm"] > 0)),
+                "success": bool(entry["success"]),
+                "workspace_violation": bool(entry["workspace_violation"]),
+                "obstacle_contact": bool(entry["obstacle_contact"]),
+                "mean_speed": float(speed.mean()) if len(speed) else 0.0,
+                "peak_speed": float(speed.max()) if len(speed) else 0.0,
+                "over_speed_share": float(np.mean(speed > limit)) if len(speed) else 0.0,
+                "dtw": dtw_distance(mean_motion, q),
+            }
+        )
+    return sorted(facts, key=lambda f: f["index"])
+
+
+def _session(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
+    folder = cell.folder(root)
+    assert cell.subject is not None and cell.condition is not None
+    record_session(
+        TASKS[cell.task],
+        cell.condition,
+        "sim",
+        subject=cell.subject,
+        episodes=config.demonstrations[cell.task],
+        dynamics=Cell("dynamics", cell.task).folder(root),
+        root=folder,
+        figures_dir=folder.parent / "figures",
+        seed=config.seed + CONDITION_SEEDS[cell.condition],
+        progress=False,
+    )
+    return {"dataset": str(folder), "demonstrations": demonstration_facts(folder)}
+
+
+def _policy(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
+    fpl, episodes = POLICY_VARIANTS[str(cell.variant)]
+    session = session_of(cell)
+    try:
+        run = train_policy_from_dataset(
+            session.folder(root),
+            cell.folder(root),
+            fpl=fpl,
+            episodes=episodes,
+            seed=config.seed,
+            epochs=config.policy_epochs,
+            progress=False,
+        )
+    except ValueError as err:
+        # FPL rejecting every selected step is a result of the data, not a crash.
+        if "every training weight" not in str(err):
+            raise
+        return {"trained": False, "reason": str(err), "fpl": fpl, "episodes": episodes}
+    return {"trained": True, "fpl": fpl, "episodes": episodes, "training": run.report}
+
+
+def _evaluation(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
+    policy_cell = Cell("policies", cell.task, cell.subject, cell.condition, cell.variant)
+    policy = read_result(policy_cell, root)
+    rollouts = config.rollouts[cell.task]
+    if not policy["trained"]:
+        per_episode = [
+            {"episode_ix": i, "success": False, "failure": "no_policy", "hausdorff": None}
+            for i in range(rollouts)
+        ]
+        return {"trained": False, "per_episode": per_episode, "aggregated": {"pc_success": 0.0}}
+    folder = cell.folder(root)
+    info = evaluate_policy_dir(
+        policy_cell.folder(root),
+        TASKS[cell.task],
+        folder,
+        episodes=rollouts,
+        reference_dataset=session_of(cell).folder(root),
+        seed=config.seed,
+        progress=False,
+    )
+    paths = info.pop("paths")
+    np.savez_compressed(folder / "paths.npz", *paths)
+    return {"trained": True, "per_episode": info["per_episode"], "aggregated": info["aggregated"]}
+
+
+_STAGE_FUNCTIONS: dict[str, Callable[[Cell, StudyConfig, Path], dict[str, Any]]] = {
+    "dynamics": _dynamics,
+    "sessions": _session,
+    "policies": _policy,
+    "evaluations": _evaluation,
+}
+
+
+def run_cell(cell: Cell, config: StudyConfig, root: str | Path) -> dict[str, Any]:
+    """Run one cell in study folder ``root`` and write its JSON (atomically, at the end).
+
+    The result gets the cell's identity and ``elapsed_s`` (wall time, s)."""
+    root = Path(root)
+    start = time.perf_counter()
+    result = _STAGE_FUNCTIONS[cell.stage](cell, config, root)
+    result = {
+        "cell": {
+            "stage": cell.stage,
+            "task": cell.task,
+            "subject": cell.subject,
+            "condition": cell.condition,
+            "variant": cell.variant,
+        },
+        **result,
+        "elapsed_s": time.perf_counter() - start,
+    }
+    _write_atomic(cell.result_path(root), result)
+    return result
+
+
+# ---------------------------------------------------------------------- executors
+def _init_worker(threads: int) -> None:
+    """Share the cores between workers: one process, ``threads`` torch threads."""
+    import torch
+
+    torch.set_num_threads(threads)
+
+
+class _Runner:
+    """Runs a stage's cells inline (one worker), in one process pool or as Ray tasks, and
+    ticks ``bar`` per finished cell; the pool (or Ray) is started once for all stages."""
+
+    def __init__(self, executor: str, workers: int, bar: tqdm) -> None:
+        self.executor, self.workers, self.bar = executor, workers, bar
+        self.pool: ProcessPoolExecutor | None = None
+        if executor == "ray":
+            try:
+                import ray
+            except ImportError as err:
+                raise RuntimeError(
+                    "--executor ray needs Ray: install the 'ray' extra "
+                    "(pip install 'fabco[ray]', or uv sync --extra ray)"
+                ) from err
+            if not ray.is_initialized():
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            self.ray = ray
+            self.remote = ray.remote(num_cpus=1)(run_cell)
+
+    def run(self, cells: list[Cell], config: StudyConfig, root: Path) -> None:
+        if self.executor == "ray":
+            pending = [self.remote.remote(cell, config, str(root)) for cell in cells]
+            while pending:
+                done, pending = self.ray.wait(pending, num_returns=1)
+                self.ray.get(done)
+                self.bar.update()
+        elif self.workers == 1:
+            for cell in cells:
+                run_cell(cell, config, root)
+                self.bar.update()
+        else:
+            if self.pool is None:
+                threads = max(1, (os.cpu_count() or 1) // self.workers)
+                self.pool = ProcessPoolExecutor(
+                    self.workers,
+                    mp_context=get_context("spawn"),
+                    initializer=_init_worker,
+                    initargs=(threads,),
+                )
+            pending = {self.pool.submit(run_cell, cell, config, root) for cell in cells}
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                for future in done:
+                    if (error := future.exception()) is not None:
+                        raise error
+                    self.bar.update()
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+
+
+def check_study_folder(config: StudyConfig, root: Path) -> None:
+    """Record ``config``'s budget in ``root/study.json``, or refuse a folder whose finished
+    cells were computed with another budget (demonstrations, rollouts, epochs, seed)."""
+    path = root / STUDY_FILE
+    if path.is_file():
+        stored = json.loads(path.read_text())["budget"]
+        if stored != json.loads(json.dumps(config.budget())):
+            raise ValueError(
+                f"{root} holds a study with another budget {stored}; "
+                f"use a new --output-dir for {config.budget()}"
+            )
+    else:
+        _write_atomic(path, {"budget": config.budget()})
+
+
+def run_stages(
+    config: StudyConfig,
+    root: str | Path,
+    *,
+    workers: int = 1,
+    executor: str = "process",
+    progress: bool = True,
+    stages: Iterable[str] = STAGES,
+) -> dict[str, int]:
+    """Run every unfinished cell of ``config`` in ``root``, stage after stage.
+
+    Args:
+        workers: parallel cells (processes, or Ray CPUs).
+        executor: ``process`` (``concurrent.futures.ProcessPoolExecutor``) or ``ray``.
+        progress: a tqdm bar over all cells (finished ones counted from the start).
+        stages: the stages to run (each needs the earlier ones finished).
+
+    Returns:
+        cells run now, per stage.
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    check_study_folder(config, root)
+    cells = study_cells(config)
+    total = sum(len(c) for c in cells.values())
+    finished = sum(c.result_path(root).is_file() for stage in cells.values() for c in stage)
+    ran: dict[str, int] = {}
+    with tqdm(total=total, initial=finished, unit="cell", disable=not progress) as bar:
+        runner = _Runner(executor, workers, bar)
+        try:
+            for stage in stages:
+                todo = [c for c in cells[stage] if not c.result_path(root).is_file()]
+                bar.set_description(stage)
+                if todo:
+                    runner.run(todo, config, root)
+                ran[stage] = len(todo)
+        finally:
+            runner.close()
+    return ran

@@ -1,0 +1,108 @@
+"""What a study runs: tasks, subjects, demonstrations, rollouts and training budgets.
+
+The paper's protocol (DESIGN.md "The study"): 15 subjects, spread evenly over the three
+feedback conditions (subject k gets :data:`FEEDBACK_CONDITIONS` ``[k % 3]``); every subject
+does a ``none`` session first, then one under the assigned condition; 30 demonstrations per
+session (peg insertion) or 8 of five laps (circle tracing); 10 (peg) / 5 (circle) evaluation
+rollouts per policy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from fabco_envs import CIRCLE_TRACING_ID, PEG_INSERTION_ID
+
+TASKS = {"peg": PEG_INSERTION_ID, "circle": CIRCLE_TRACING_ID}
+"""Short task names (CLI, folder names) -> env ids."""
+FEEDBACK_CONDITIONS = ("visual", "haptic", "visuo-haptic")
+"""The assigned conditions; subject k gets ``FEEDBACK_CONDITIONS[k % 3]``."""
+
+
+def assigned_condition(subject: int) -> str:
+    """The feedback condition of subject ``subject`` (>= 0)."""
+    return FEEDBACK_CONDITIONS[subject % len(FEEDBACK_CONDITIONS)]
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """One study.
+
+    Attributes:
+        tasks: short task names (keys of :data:`TASKS`).
+        subjects: subjects 0 … subjects-1.
+        demonstrations: demonstrations per session, per task.
+        rollouts: evaluation rollouts per policy, per task.
+        dynamics_episodes: random robot references recorded per task for the dynamics models.
+        dynamics_epochs: dynamics training epochs.
+        policy_epochs: policy training epochs (None: the library's default).
+        seed: seeds everything (robot data, demonstrators, training, rollouts).
+    """
+
+    tasks: tuple[str, ...] = ("peg", "circle")
+    subjects: int = 15
+    demonstrations: dict[str, int] = field(default_factory=lambda: {"peg": 30, "circle": 8})
+    rollouts: dict[str, int] = field(default_factory=lambda: {"peg": 10, "circle": 5})
+    dynamics_episodes: int = 200
+    dynamics_epochs: int = 100
+    policy_epochs: int | None = None
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if unknown := [t for t in self.tasks if t not in TASKS]:
+            raise ValueError(f"unknown tasks {unknown}; known: {sorted(TASKS)}")
+        if not self.tasks:
+            raise ValueError("no tasks")
+        if self.subjects < 1:
+            raise ValueError(f"subjects must be >= 1, got {self.subjects}")
+        for name in ("demonstrations", "rollouts"):
+            counts = getattr(self, name)
+            if missing := [t for t in self.tasks if t not in counts]:
+                raise ValueError(f"{name} lacks tasks {missing}")
+            if any(counts[t] < 1 for t in self.tasks):
+                raise ValueError(f"{name} must be >= 1 per task, got {counts}")
+        if min(self.demonstrations[t] for t in self.tasks) < 2:
+            raise ValueError("a session needs >= 2 demonstrations (the first-half ablation)")
+        if self.dynamics_episodes < 1 or self.dynamics_epochs < 1 or self.seed < 0:
+            raise ValueError("dynamics_episodes and dynamics_epochs must be >= 1, seed >= 0")
+        if self.policy_epochs is not None and self.policy_epochs < 1:
+            raise ValueError(f"policy_epochs must be >= 1, got {self.policy_epochs}")
+
+    @classmethod
+    def full(
+        cls, tasks: tuple[str, ...] = ("peg", "circle"), subjects: int = 15, seed: int = 0
+    ) -> StudyConfig:
+        """The paper's study (15 subjects, 30 / 8 demonstrations, 10 / 5 rollouts)."""
+        return cls(tasks=tasks, subjects=subjects, seed=seed)
+
+    @classmethod
+    def quick(
+        cls, tasks: tuple[str, ...] = ("peg", "circle"), subjects: int = 3, seed: int = 0
+    ) -> StudyConfig:
+        """A smoke-sized study (one subject per condition, few demonstrations, small budgets):
+        under 15 minutes on a 2-core CPU with ``--workers 2``. Its numbers are not results."""
+        return cls(
+            tasks=tasks,
+            subjects=subjects,
+            demonstrations={"peg": 6, "circle": 2},
+            rollouts={"peg": 5, "circle": 3},
+            dynamics_episodes=80,
+            dynamics_epochs=30,
+            policy_epochs=100,
+            seed=seed,
+        )
+
+    def subject_conditions(self) -> dict[int, str]:
+        """Subject -> assigned feedback condition."""
+        return {k: assigned_condition(k) for k in range(self.subjects)}
+
+    def budget(self) -> dict[str, Any]:
+        """The settings a finished cell depends on (everything but which tasks and subjects)."""
+        data = asdict(self)
+        del data["tasks"], data["subjects"]
+        return data
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON."""
+        return asdict(self) | {"tasks": list(self.tasks)}

@@ -1,0 +1,106 @@
+"""The study runner: a tiny study end to end, resuming, the tests of the report, the CLI."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+from scipy import stats
+
+from fabco_study.cells import check_study_folder, run_stages, study_cells
+from fabco_study.cli import main
+from fabco_study.config import StudyConfig, assigned_condition
+from fabco_study.report import pairwise_fisher, welch_p, write_report
+
+TINY = StudyConfig(
+    tasks=("peg",),
+    subjects=3,
+    demonstrations={"peg": 2},
+    rollouts={"peg": 1},
+    dynamics_episodes=12,
+    dynamics_epochs=2,
+    policy_epochs=2,
+)
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory) -> tuple[Path, dict[str, int], Path]:
+    """A tiny study, run once: its folder, the cells run per stage and report.md."""
+    root = tmp_path_factory.mktemp("study")
+    ran = run_stages(TINY, root, progress=False)
+    return root, ran, write_report(TINY, root)
+
+
+def test_pairwise_fisher_on_known_counts():
+    result = pairwise_fisher({"a": (9, 10), "b": (1, 10), "c": (1, 10)})
+    expected = stats.fisher_exact([[9, 1], [1, 9]])[1]
+    assert result["a"]["b"]["p"] == pytest.approx(expected)
+    assert result["a"]["b"]["p"] == pytest.approx(0.001093, abs=1e-6)
+    assert result["a"]["b"]["sign"] == "+" and result["b"]["a"]["sign"] == "-"
+    assert result["a"]["b"]["significant"] and result["b"]["a"]["significant"]
+    assert result["b"]["c"] == {"p": 1.0, "sign": "=", "significant": False}
+    with pytest.raises(ValueError, match="successes <= trials"):
+        pairwise_fisher({"a": (3, 2), "b": (0, 1)})
+
+
+def test_welch_p_needs_two_values_and_spread():
+    assert welch_p([1.0], [2.0, 3.0]) is None
+    assert welch_p([1.0, 1.0], [1.0, 1.0]) is None
+    assert welch_p([1.0, 1.1, 0.9], [2.0, 2.1, 1.9]) < 0.01
+
+
+def test_subjects_spread_evenly_over_the_feedback_conditions():
+    assert [assigned_condition(k) for k in range(6)] == [
+        "visual",
+        "haptic",
+        "visuo-haptic",
+    ] * 2
+    cells = study_cells(StudyConfig.full())
+    assert len(cells["sessions"]) == 2 * 15 * 2
+    assert len(cells["policies"]) == len(cells["evaluations"]) == 2 * 15 * 5
+    with pytest.raises(ValueError, match="unknown tasks"):
+        StudyConfig(tasks=("cube",))
+
+
+@pytest.mark.slow
+def test_tiny_study_runs_end_to_end(tiny_study):
+    root, ran, report = tiny_study
+    assert ran == {"dynamics": 1, "sessions": 6, "policies": 15, "evaluations": 15}
+    text = report.read_text()
+    assert "Fisher's exact test" in text and "90.0" in text and "76.0 / 32.0" in text
+    results = json.loads((report.parent / "results.json").read_text())
+    peg = results["tasks"]["peg"]
+    assert set(peg["success"]) == {"fabco-visuo-haptic", "fabco-haptic", "fabco-visual", "bco"}
+    assert peg["success"]["bco"]["trials"] == 3 and peg["success"]["bco"]["paper_pc_success"] == 0.0
+    assert set(peg["fpl"]) == {"visuo-haptic", "all feedback"}
+    assert len(peg["feasibility_per_demo"]["none"]["mean"]) == 2
+    for name in ("feasibility_peg", "speed_peg", "dtw_peg", "paths_peg"):
+        png = report.parent / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.slow
+def test_a_second_run_recomputes_nothing(tiny_study):
+    root, _, _ = tiny_study
+    cells = sorted((root / "cells").rglob("*.json"))
+    assert len(cells) == 37
+    before = {p: p.stat().st_mtime_ns for p in cells}
+    assert run_stages(TINY, root, workers=2, progress=False) == {
+        "dynamics": 0,
+        "sessions": 0,
+        "policies": 0,
+        "evaluations": 0,
+    }
+    assert {p: p.stat().st_mtime_ns for p in cells} == before
+    # A finished study folder refuses another budget instead of mixing results.
+    with pytest.raises(ValueError, match="another budget"):
+        check_study_folder(StudyConfig(tasks=("peg",), subjects=3), root)
+
+
+def test_ray_executor_without_ray_names_the_extra(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    status = main(["--quick", "--tasks", "peg", "--output-dir", str(tmp_path), "--executor", "ray"])
+    assert status == 2
+    assert "'ray' extra" in capsys.readouterr().err
