@@ -36,9 +36,13 @@ TASKS = {
     "peg": {"env": "fabco/PegInsertion-v0", "feasible": 30, "rollouts": 10},
     "circle": {"env": "fabco/CircleTracing-v0", "feasible": 8, "rollouts": 5},
 }
-MIX = {"peg": {"scripted": 10, "subjects": (1, 2), "per_subject": 10}}
-MIX["circle"] = {"scripted": 4, "subjects": (1, 2), "per_subject": 4}
-"""The mixed datasets: scripted (feasible) demonstrations plus simulated subjects' demos."""
+MIX = {
+    "peg": {"subjects": (1, 2), "per_subject": 10},
+    "circle": {"subjects": (1, 2), "per_subject": 4},
+}
+"""The mixed datasets: the sanity check's feasible scripted demonstrations (``--scripted``,
+default the sanity sizes 30 / 8) contaminated with simulated subjects' demonstrations
+without feedback (subjects 1 and 2: 10 each for the peg, 4 each for the circle)."""
 
 
 def _dynamics(source: Path, out: Path) -> Path:
@@ -92,6 +96,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--dynamics-dir", type=Path, default=Path("outputs/dynamics"))
     parser.add_argument("--output-dir", type=Path, default=Path("outputs/fpl_ablation"))
     parser.add_argument("--sanity", action="store_true", help="feasible demonstrations only")
+    parser.add_argument(
+        "--scripted",
+        nargs=2,
+        type=int,
+        metavar=("PEG", "CIRCLE"),
+        help="feasible scripted demonstrations in the mixed datasets (default: 30 8)",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(2)
     start = time.perf_counter()
@@ -105,9 +116,12 @@ def main(argv: list[str] | None = None) -> None:
             _record(env_id, root, dynamics, task["feasible"], (), 0)
             conditions = (True,)
         else:
-            root = args.output_dir / f"{name}_mixed"
+            scripted = (
+                task["feasible"] if args.scripted is None else args.scripted[name == "circle"]
+            )
+            root = args.output_dir / f"{name}_mixed_{scripted}"
             mix = MIX[name]
-            _record(env_id, root, dynamics, mix["scripted"], mix["subjects"], mix["per_subject"])
+            _record(env_id, root, dynamics, scripted, mix["subjects"], mix["per_subject"])
             conditions = (True, False)
         for seed in args.seeds:
             for fpl in conditions:
