@@ -16,9 +16,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
-from matplotlib.patches import Rectangle
 
 from fabco_datasets.schema import POSE_NAMES
+from fabco_policies.rollout_plots import workspace_patch
 
 CMAP = "RdYlGn"
 """Colour map of f_t: 0 red, 0.5 yellow, 1 green."""
@@ -67,17 +67,7 @@ def feedback_figure(
         ax.scatter(*points[-1], marker="s", s=40, color="black", zorder=3, label="end")
         if workspace is not None:
             low, high = (np.asarray(b, dtype=float) for b in workspace)
-            ax.add_patch(
-                Rectangle(
-                    (low[h], low[v]),
-                    high[h] - low[h],
-                    high[v] - low[v],
-                    fill=False,
-                    linestyle="--",
-                    edgecolor="0.3",
-                    label="workspace",
-                )
-            )
+            ax.add_patch(workspace_patch(low, high, (h, v), edgecolor="0.3"))
         ax.autoscale_view()
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel(f"{POSE_NAMES[h]} (m)")

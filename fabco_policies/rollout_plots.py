@@ -26,21 +26,27 @@ _PEG_BOXES = {
 }
 
 
+def workspace_patch(
+    low: np.ndarray, high: np.ndarray, axes: tuple[int, int], edgecolor: str = "black"
+) -> Rectangle:
+    """The workspace box (corners ``low``, ``high``, m) projected on the plane of ``axes``
+    (two of 0, 1, 2 for x, y, z), as a dashed outline labelled "workspace"."""
+    a, b = axes
+    return Rectangle(
+        (low[a], low[b]),
+        high[a] - low[a],
+        high[b] - low[b],
+        fill=False,
+        linestyle="--",
+        edgecolor=edgecolor,
+        label="workspace",
+    )
+
+
 def _draw_scene(ax, env_id: str, axes: tuple[int, int]) -> None:
     env_class = ENV_CLASSES[env_id]
-    low, high = env_class.workspace_low, env_class.workspace_high
+    ax.add_patch(workspace_patch(env_class.workspace_low, env_class.workspace_high, axes))
     a, b = axes
-    ax.add_patch(
-        Rectangle(
-            (low[a], low[b]),
-            high[a] - low[a],
-            high[b] - low[b],
-            fill=False,
-            linestyle="--",
-            edgecolor="black",
-            label="workspace",
-        )
-    )
     if env_id == PEG_INSERTION_ID:
         for name, (centre, half) in _PEG_BOXES.items():
             ax.add_patch(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -109,15 +110,7 @@ def test_ray_executor_without_ray_names_the_extra(tmp_path, capsys, monkeypatch)
 @pytest.mark.slow
 def test_cells_run_as_ray_tasks(tmp_path):
     pytest.importorskip("ray", reason="the ray extra is not installed")
-    config = StudyConfig(
-        tasks=("peg",),
-        subjects=1,
-        demonstrations={"peg": 2},
-        rollouts={"peg": 1},
-        dynamics_episodes=12,
-        dynamics_epochs=2,
-        policy_epochs=2,
-    )
+    config = dataclasses.replace(TINY, subjects=1)
     ran = run_stages(config, tmp_path, workers=2, executor="ray", progress=False)
     assert ran == {"dynamics": 1, "sessions": 2, "policies": 5, "evaluations": 5}
     assert len(list((tmp_path / "cells" / "evaluations" / "peg").glob("*.json"))) == 5
