@@ -17,7 +17,6 @@ INSERTION_DEPTH = 0.03
 RIGHT_VIAL = np.array([0.15, 0.0])
 LEFT_VIAL = np.array([-0.15, 0.0])
 OBSTACLE_HEIGHT = 0.15
-SCENE_GEOMS = ("obstacle",) + tuple(f"{side}_vial" for side in ("left", "right"))
 
 
 class PegInsertionEnv(FabcoTaskEnv):
