@@ -1,7 +1,7 @@
 """Does feasibility-aware policy learning (FPL) matter? A reproducible ablation.
 
 For each task, one labelled demonstration dataset mixes feasible scripted demonstrations
-(:mod:`fabco_envs.scripted`) with simulated subjects demonstrating without feedback
+(:mod:`fabco_demonstrators.scripted`) with simulated subjects demonstrating without feedback
 (condition ``none``: too fast, often outside the workspace). The same trainer learns a
 policy with FPL (weights from the feasibility labels) and without it (``fpl=False``, every
 weight 1: BCO), for every seed; each policy is rolled out on the simulated robot. Printed:
@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from fabco_datasets.session import record_session
-from fabco_datasets.workflows import reference_paths, train_policy_from_dataset
+from fabco_pipelines.recording import record_session
+from fabco_pipelines.workflows import reference_paths, train_policy_from_dataset
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.evaluation import evaluate_policy
 

@@ -35,14 +35,14 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
-from fabco_datasets.session import record_session
-from fabco_datasets.workflows import (
+from fabco_envs.metrics import dtw_distance
+from fabco_envs.robot import RobotLimits
+from fabco_pipelines.recording import record_session
+from fabco_pipelines.workflows import (
     evaluate_policy_dir,
     train_dynamics_models,
     train_policy_from_dataset,
 )
-from fabco_envs.metrics import dtw_distance
-from fabco_envs.robot import RobotLimits
 from fabco_study.config import TASKS, StudyConfig
 
 STAGES = ("dynamics", "sessions", "policies", "evaluations")

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from fabco_envs.demonstrators import (
+from fabco_demonstrators.simulated import (
     SUBJECT_PRIORS,
     TASK_CODES,
     SimulatedDemonstrator,

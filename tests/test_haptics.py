@@ -11,7 +11,7 @@ import pytest
 import serial
 from serial.urlhandler import protocol_loop
 
-from fabco_envs.haptics import (
+from fabco_demonstrators.haptics import (
     HapticDevice,
     HapticDeviceLostWarning,
     RecordingHaptics,

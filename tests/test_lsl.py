@@ -10,7 +10,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from fabco_envs.pose_sources import LSLSource, wrap_angle
+from fabco_demonstrators.pose_sources import LSLSource, wrap_angle
 
 try:
     import pylsl

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
-from types import ModuleType
 
 import gymnasium as gym
 import numpy as np
@@ -15,33 +13,21 @@ from lerobot.datasets import LeRobotDataset
 
 from fabco_datasets.episodes import read_sidecar
 from fabco_datasets.schema import DEMO_FEATURES
-from fabco_datasets.session import record_session
-from fabco_datasets.workflows import (
+from fabco_demonstrators import scripted
+from fabco_envs.metrics import hausdorff_distance
+from fabco_pipelines import eval_cli, train_cli
+from fabco_pipelines.recording import record_session
+from fabco_pipelines.workflows import (
     policy_episodes,
     reference_paths,
     select_episodes,
     train_policy_from_dataset,
 )
-from fabco_envs import scripted
-from fabco_envs.metrics import hausdorff_distance
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.policy import ChunkingPolicy
 
 PEG = "fabco/PegInsertion-v0"
 CIRCLE = "fabco/CircleTracing-v0"
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _cli(name: str) -> ModuleType:
-    """The repo-root CLI ``name.py`` (the installed copy of train.py may be older)."""
-    spec = importlib.util.spec_from_file_location(f"fabco_cli_{name}", REPO / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-train_cli = _cli("train")
-eval_cli = _cli("eval")
 
 
 @pytest.fixture(scope="module")

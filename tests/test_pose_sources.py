@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fabco_envs.pose_sources import (
+from fabco_demonstrators.pose_sources import (
     PoseSource,
     ReplayFileError,
     ReplaySource,

@@ -16,9 +16,9 @@ from lerobot.datasets import LeRobotDataset
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.robot_data import record_robot_data
-from fabco_datasets.session import record_session
 from fabco_datasets.validation import validate_dataset
 from fabco_envs import peg_insertion
+from fabco_pipelines.recording import record_session
 
 PEG = "fabco/PegInsertion-v0"
 CIRCLE = "fabco/CircleTracing-v0"
@@ -154,7 +154,7 @@ def test_sigkill_mid_recording_keeps_saved_episodes_and_resumes(tmp_path, peg_dy
     root = tmp_path / "demos"
     script = (
         "import os; os.environ.setdefault('MUJOCO_GL', 'egl')\n"
-        "from fabco_datasets.session import record_session\n"
+        "from fabco_pipelines.recording import record_session\n"
         f"record_session({PEG!r}, 'haptic', 'sim', subject=0, episodes=50,"
         f" dynamics={peg_dynamics_dir!r}, root=__import__('pathlib').Path({str(root)!r}),"
         " progress=False)\n"

@@ -14,7 +14,7 @@ Exit status: 0 success, 1 a problem with the data, the Hub or the files (reporte
 or one line per problem for ``validate``), 2 a usage error (bad arguments, an invalid repo id
 or revision). The commands are thin: the work is done by :mod:`fabco_datasets.hub`,
 :mod:`fabco_datasets.validation`, :mod:`fabco_datasets.episodes`, :mod:`fabco_datasets.plots`
-and :mod:`fabco_datasets.session`; lerobot (slow to import) is imported only by the
+and :mod:`fabco_pipelines.recording`; lerobot (slow to import) is imported only by the
 subcommands that talk to a Hub or record.
 """
 
@@ -186,7 +186,7 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _record(args: argparse.Namespace) -> int:
-    from fabco_datasets.session import DemoSummary, record_session
+    from fabco_pipelines.recording import DemoSummary, record_session
 
     if args.repo_id is not None:
         _check_repo_id(args.repo_id)

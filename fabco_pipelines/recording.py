@@ -16,11 +16,11 @@ demonstration mode under one feedback condition (:data:`CONDITIONS`):
 
 ``haptic.pwm`` holds s_PWM of every step under every condition (it is a label, like
 ``feasibility``); whether the handle actually vibrated is the condition. Demonstrators:
-``sim`` (a :class:`fabco_envs.demonstrators.SimulatedDemonstrator` for ``--subject``),
+``sim`` (a :class:`fabco_demonstrators.simulated.SimulatedDemonstrator` for ``--subject``),
 ``replay:FILE_OR_DIR`` (CSV/NPZ files, one per demonstration), ``lsl:STREAM`` (a live
 motion-capture stream; a demonstration ends when the task is completed or after the
 env's time limit) and ``scripted`` (the task's hand-made feasible path with seeded variation,
-:func:`fabco_envs.scripted.scripted_demonstration`: demonstration ``index`` is drawn from
+:func:`fabco_demonstrators.scripted.scripted_demonstration`: demonstration ``index`` is drawn from
 ``(seed, index)``; it ignores feedback).
 
 Resuming: a session on a root that already holds episodes of the same subject, condition
@@ -43,11 +43,11 @@ from tqdm.auto import tqdm
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.plots import plot_feedback
 from fabco_datasets.writer import FabcoDatasetWriter
+from fabco_demonstrators.haptics import HapticDevice, open_haptics
+from fabco_demonstrators.pose_sources import LSLSource, ReplaySource
+from fabco_demonstrators.scripted import scripted_demonstration
+from fabco_demonstrators.simulated import SimulatedDemonstrator
 from fabco_envs import ENV_CLASSES
-from fabco_envs.demonstrators import SimulatedDemonstrator
-from fabco_envs.haptics import HapticDevice, open_haptics
-from fabco_envs.pose_sources import LSLSource, ReplaySource
-from fabco_envs.scripted import scripted_demonstration
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.feasibility import (
     DEFAULT_GAMMA,
