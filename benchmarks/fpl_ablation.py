@@ -27,15 +27,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fabco_envs.tasks import task_spec
 from fabco_pipelines.recording import record_session
 from fabco_pipelines.workflows import reference_paths, train_policy_from_dataset
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.evaluation import evaluate_policy
 
-TASKS = {
-    "peg": {"env": "fabco/PegInsertion-v0", "feasible": 30, "rollouts": 10},
-    "circle": {"env": "fabco/CircleTracing-v0", "feasible": 8, "rollouts": 5},
-}
+TASKS = {"peg": {"feasible": 30, "rollouts": 10}, "circle": {"feasible": 8, "rollouts": 5}}
 MIX = {
     "peg": {"subjects": (1, 2), "per_subject": 10},
     "circle": {"subjects": (1, 2), "per_subject": 4},
@@ -109,7 +107,7 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     for name in args.tasks:
         task = TASKS[name]
-        env_id = task["env"]
+        env_id = task_spec(name).env_id
         dynamics = _dynamics(args.dynamics_dir / name, args.output_dir / f"dynamics_{name}")
         if args.sanity:
             root = args.output_dir / f"{name}_feasible"

@@ -1,4 +1,4 @@
-"""Visual feedback after a demonstration (DESIGN.md "Feedback"): one PNG per demonstration.
+"""Visual feedback after a demonstration: one PNG per demonstration.
 
 Top row: the tip path in two projections (x–z and x–y), each segment coloured by the overall
 feasibility f_t (0 red … 1 green), with the task workspace drawn as a box. Below: the
@@ -18,7 +18,7 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
 from fabco_datasets.schema import POSE_NAMES
-from fabco_policies.rollout_plots import workspace_patch
+from fabco_envs.scene import workspace_patch
 
 CMAP = "RdYlGn"
 """Colour map of f_t: 0 red, 0.5 yellow, 1 green."""

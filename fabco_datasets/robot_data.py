@@ -17,9 +17,9 @@ from tqdm.auto import tqdm
 
 from fabco_datasets.episodes import read_sidecar
 from fabco_datasets.writer import FabcoDatasetWriter
-from fabco_envs import ENV_CLASSES
 from fabco_envs.robot import RobotLimits
 from fabco_envs.robot_data import episode_rng, make_robot_env, track_episode
+from fabco_envs.tasks import task_spec
 
 TASK_TEXT = "track random reference"
 """LeRobot task string of robot-data episodes."""
@@ -51,7 +51,7 @@ def record_robot_data(
         fps = round(1.0 / dt)
         if not np.isclose(fps * dt, 1.0):
             raise ValueError(f"{env_id}: control period {dt} s is not 1/integer")
-        target = np.asarray(ENV_CLASSES[env_id].target, dtype=np.float32)
+        target = np.asarray(task_spec(env_id).env_class.target, dtype=np.float32)
         with FabcoDatasetWriter.open(
             root, repo_id or root.name, "robot", task=env_id, robot_limits=limits, fps=fps
         ) as writer:

@@ -8,7 +8,7 @@ policy was trained and are not tuned to policy results.
 
 Session protocol (what a session runner does per demonstration)::
 
-    demonstrator = SimulatedDemonstrator("peg_insertion", subject=3, seed=0)
+    demonstrator = SimulatedDemonstrator("peg", subject=3, seed=0)
     pose = demonstrator.begin(demo_index)        # first pose: reset the env there,
     env.reset(options={"initial_pose": pose})    # e.g. as the initial pose
     pwm = 0.0
@@ -69,11 +69,11 @@ Without feedback nothing moves the preferences; only ``practice_speedup`` makes 
 demonstrations slightly faster, away from feasibility. :meth:`SimulatedDemonstrator.begin`
 closes the previous demonstration (haptic memory, pace return) before planning the next.
 
-Randomness: subject parameters from ``SeedSequence([subject, task_code])``; everything per
-demonstration (variability, tremor phases, drift, wobble, adaptation noise) from
-``SeedSequence([subject, task_code, MOTION_TAG, seed, demo_index])``, so the same
-``(task, subject, seed)`` and the same calls give the same poses bit for bit, and a demo's
-draws do not depend on how long earlier demos ran.
+Randomness: subject parameters from ``SeedSequence([subject, seed_code])`` (the task
+spec's ``seed_code``); everything per demonstration (variability, tremor phases, drift,
+wobble, adaptation noise) from ``SeedSequence([subject, seed_code, MOTION_TAG, seed,
+demo_index])``, so the same ``(task, subject, seed)`` and the same calls give the same poses
+bit for bit, and a demo's draws do not depend on how long earlier demos ran.
 """
 
 from __future__ import annotations
@@ -84,6 +84,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from fabco_envs import circle_tracing, peg_insertion
 from fabco_envs.circle_tracing import CIRCLE_CENTER, CIRCLE_RADIUS, LAPS_REQUIRED, CircleTracingEnv
 from fabco_envs.peg_insertion import (
     LEFT_VIAL,
@@ -93,12 +94,10 @@ from fabco_envs.peg_insertion import (
     PegInsertionEnv,
 )
 from fabco_envs.robot import RobotLimits
+from fabco_envs.tasks import task_spec
 
-PEG = "peg_insertion"
-CIRCLE = "circle_tracing"
-TASK_CODES: dict[str, int] = {PEG: 1, CIRCLE: 2}
-"""The integer that stands for a task in the seeds."""
-_TASK_ALIASES = {PegInsertionEnv.task_id: PEG, CircleTracingEnv.task_id: CIRCLE}
+PEG = peg_insertion.SPEC.name
+CIRCLE = circle_tracing.SPEC.name
 MOTION_TAG = 0x6D6F74
 """Third seed word of the per-demonstration generators (keeps them apart from the draws)."""
 
@@ -149,10 +148,18 @@ TREMOR_FREQUENCY_SD = 0.3
 
 
 def task_name(task: str) -> str:
-    """The task's name (``"peg_insertion"`` or ``"circle_tracing"``) for a name or env id."""
-    name = _TASK_ALIASES.get(task, task)
-    if name not in TASK_CODES:
-        raise ValueError(f"unknown task {task!r}; known: {sorted(TASK_CODES | _TASK_ALIASES)}")
+    """The task's short name (``"peg"`` or ``"circle"``) for a short name or env id.
+
+    Raises:
+        ValueError: an unknown task, or one that has no simulated subjects (a task of your
+            own: use the scripted or replay demonstrators).
+    """
+    name = task_spec(task).name
+    if name not in SUBJECT_PRIORS:
+        raise ValueError(
+            f"no simulated subjects for task {task!r} (they exist for {sorted(SUBJECT_PRIORS)});"
+            " use the scripted or replay demonstrators"
+        )
     return name
 
 
@@ -368,11 +375,13 @@ class SubjectParams:
 
     @classmethod
     def draw(cls, task: str, subject: int) -> SubjectParams:
-        """Draw subject ``subject`` (>= 0) of ``task`` (name or env id) from
-        :data:`SUBJECT_PRIORS`, with ``SeedSequence([subject, task_code])``."""
+        """Draw subject ``subject`` (>= 0) of ``task`` (short name or env id) from
+        :data:`SUBJECT_PRIORS`, with ``SeedSequence([subject, seed_code])`` (the task spec's
+        ``seed_code``)."""
         name = task_name(task)
         _check_index(subject, "subject")
-        rng = np.random.default_rng(np.random.SeedSequence([subject, TASK_CODES[name]]))
+        code = task_spec(name).seed_code
+        rng = np.random.default_rng(np.random.SeedSequence([subject, code]))
         priors = SUBJECT_PRIORS[name]
         return cls(**{f.name: priors[f.name].draw(rng) for f in fields(cls)})
 
@@ -428,6 +437,8 @@ class _SmoothNoise:
 
 class _PegPlan:
     """One planned peg demonstration: segments in phase time (s) and their via points."""
+
+    on_table = False
 
     def __init__(self, p: SubjectParams, speed: float, rng: np.random.Generator) -> None:
         self.clearance = max(MIN_APEX, p.clearance + p.clearance_variability * rng.normal())
@@ -506,6 +517,9 @@ class _PegPlan:
 class _CirclePlan:
     """One planned circle demonstration in phase time (s)."""
 
+    on_table = True
+    """The tip slides on the table, which stops it."""
+
     def __init__(self, p: SubjectParams, speed: float, rng: np.random.Generator) -> None:
         self.radius = CIRCLE_RADIUS + p.radius_error * rng.normal()
         self.centre = CIRCLE_CENTER + p.centre_error * rng.normal(size=2)
@@ -550,11 +564,15 @@ class _CirclePlan:
         return np.array([x, y, z]), np.array([weight, weight, 0.0])
 
 
+PLANS: dict[str, type[_PegPlan | _CirclePlan]] = {PEG: _PegPlan, CIRCLE: _CirclePlan}
+"""How a simulated subject plans a demonstration, per task (short name)."""
+
+
 class SimulatedDemonstrator:
     """A simulated subject demonstrating one task, with its response to feedback.
 
     Args:
-        task: ``"peg_insertion"`` / ``"circle_tracing"`` or the env id.
+        task: ``"peg"`` / ``"circle"`` or the env id.
         subject: subject number (>= 0); draws :class:`SubjectParams` unless ``params``.
         params: the subject's parameters, to override the draw.
         seed: seed (>= 0) of the per-demonstration randomness; None means 0.
@@ -580,8 +598,7 @@ class SimulatedDemonstrator:
         self.fps = float(fps)
         self.dt = 1.0 / self.fps
         self.params = params if params is not None else SubjectParams.draw(self.task, subject)
-        env = PegInsertionEnv if self.task == PEG else CircleTracingEnv
-        self._workspace = (env.workspace_low, env.workspace_high)
+        self._workspace = task_spec(self.task).workspace
         self._speed = self.params.speed
         self._clearance = self.params.clearance
         self._lateral = self.params.lateral_offset
@@ -606,7 +623,7 @@ class SimulatedDemonstrator:
             if not (self._vibrated or self._red):
                 self._speed += p.pace_return * (p.speed - self._speed)
         sequence = np.random.SeedSequence(
-            [self.subject, TASK_CODES[self.task], MOTION_TAG, self.seed, int(demo_index)]
+            [self.subject, task_spec(self.task).seed_code, MOTION_TAG, self.seed, int(demo_index)]
         )
         motion, review = sequence.spawn(2)
         rng = np.random.default_rng(motion)
@@ -615,7 +632,7 @@ class SimulatedDemonstrator:
         practice = 1.0 + p.practice_speedup * (1.0 - math.exp(-demo_index / PRACTICE_DEMOS))
         speed = self._speed * practice * math.exp(p.speed_variability * rng.normal())
         planned = replace(p, clearance=self._clearance, lateral_offset=self._lateral)
-        self._plan = (_PegPlan if self.task == PEG else _CirclePlan)(planned, speed, rng)
+        self._plan = PLANS[self.task](planned, speed, rng)
         self._tremor_frequency = p.tremor_frequency + TREMOR_FREQUENCY_SD * rng.normal()
         self._tremor_phase = rng.uniform(0.0, 2.0 * math.pi, 3)
         self._drift = _SmoothNoise(p.drift_std, p.drift_time, self.dt, 3, rng)
@@ -685,7 +702,7 @@ class SimulatedDemonstrator:
         phase = 2.0 * math.pi * self._tremor_frequency * self._time + self._tremor_phase
         tremor = self.params.tremor_amplitude * np.sin(phase)
         position = position + weight * self._drift.value + tremor
-        if self.task == CIRCLE:
+        if self._plan.on_table:
             position[2] = max(position[2], 0.0)  # the table stops the tip
         return np.concatenate([position, self._wobble.value])
 
@@ -751,11 +768,12 @@ class SimulatedDemonstrator:
         def step(change: float) -> float:
             return p.learning_rate * change * max(1.0 + p.adaptation_noise * rng.normal(), 0.0)
 
-        if self.task == PEG and (red & too_high).any():
+        steerable = isinstance(self._plan, _PegPlan)
+        if steerable and (red & too_high).any():
             target = high[2] - p.margin
             if target < self._clearance:
                 self._clearance = max(self._clearance + step(target - self._clearance), MIN_APEX)
-        if self.task == PEG and (red & too_wide).any():
+        if steerable and (red & too_wide).any():
             target = high[1] - p.margin  # the peg workspace is symmetric about y = 0
             if target < abs(self._lateral):
                 self._lateral = math.copysign(

@@ -1,39 +1,38 @@
 """Gymnasium + MuJoCo environments of the FABCO tasks, with a robot that has real limits.
 
-``import fabco_envs`` registers ``fabco/PegInsertion-v0`` and ``fabco/CircleTracing-v0``;
-``gymnasium.make("fabco_envs:fabco/PegInsertion-v0")`` imports it on demand.
+``import fabco_envs`` registers every task the package ships (one :class:`TaskSpec` per
+task module, see :mod:`fabco_envs.tasks`): ``fabco/PegInsertion-v0`` and
+``fabco/CircleTracing-v0``; ``gymnasium.make("fabco_envs:fabco/PegInsertion-v0")`` imports
+it on demand.
 """
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import register, registry
-
+from fabco_envs import circle_tracing, peg_insertion
 from fabco_envs.circle_tracing import CircleTracingEnv
 from fabco_envs.peg_insertion import PegInsertionEnv
 from fabco_envs.robot import RobotLimits
+from fabco_envs.tasks import TASKS, TaskSpec, register_task, task_ids, task_spec
 from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy, random_reference
 
-PEG_INSERTION_ID = "fabco/PegInsertion-v0"
-CIRCLE_TRACING_ID = "fabco/CircleTracing-v0"
+PEG_INSERTION_ID = peg_insertion.SPEC.env_id
+CIRCLE_TRACING_ID = circle_tracing.SPEC.env_id
 ENV_IDS = (PEG_INSERTION_ID, CIRCLE_TRACING_ID)
-ENV_CLASSES = {PEG_INSERTION_ID: PegInsertionEnv, CIRCLE_TRACING_ID: CircleTracingEnv}
-
-for _env_id, _entry, _steps in (
-    (PEG_INSERTION_ID, "fabco_envs.peg_insertion:PegInsertionEnv", 300),
-    (CIRCLE_TRACING_ID, "fabco_envs.circle_tracing:CircleTracingEnv", 600),
-):
-    if _env_id not in registry:
-        register(id=_env_id, entry_point=_entry, max_episode_steps=_steps)
+"""The tasks this package ships (:func:`task_ids` also lists tasks registered later)."""
 
 __all__ = [
     "CIRCLE_TRACING_ID",
-    "ENV_CLASSES",
     "ENV_IDS",
     "PEG_INSERTION_ID",
+    "TASKS",
     "CircleTracingEnv",
     "PegInsertionEnv",
     "ReferenceTrajectory",
     "RobotLimits",
+    "TaskSpec",
     "TrackingPolicy",
     "random_reference",
+    "register_task",
+    "task_ids",
+    "task_spec",
 ]

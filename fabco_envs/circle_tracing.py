@@ -8,6 +8,7 @@ import numpy as np
 
 from fabco_envs.metrics import hausdorff_distance
 from fabco_envs.task_env import FabcoTaskEnv
+from fabco_envs.tasks import TaskSpec, register_task
 from fabco_envs.tracking import ReferenceTrajectory
 
 CIRCLE_CENTER = np.array([0.0, 0.0])
@@ -16,6 +17,8 @@ LAPS_REQUIRED = 5
 HAUSDORFF_LIMIT = 0.03
 TRACING_BAND = 0.03
 """Laps count only while the tip is this close (m) to the circle and this low above the table."""
+SCRIPTED_SPEED = (0.12, 0.18)
+"""Range of a scripted demonstration's tracing speed (m/s)."""
 
 
 def drawn_circle(points: int = 360) -> np.ndarray:
@@ -58,7 +61,6 @@ class CircleTracingEnv(FabcoTaskEnv):
     """
 
     scene_file = "circle_tracing.xml"
-    task_id = "fabco/CircleTracing-v0"
     workspace_low = np.array([-0.125, -0.125, 0.0])
     workspace_high = np.array([0.125, 0.125, 0.25])
     initial_pose = np.array([CIRCLE_CENTER[0] + CIRCLE_RADIUS, CIRCLE_CENTER[1], 0.01, 0, 0, 0])
@@ -145,3 +147,26 @@ def feasible_reference(speed: float = 0.15, laps: int = LAPS_REQUIRED) -> Refere
     lift[2] = 0.03
     waypoints = np.vstack([start, ring, lift])
     return ReferenceTrajectory.through(waypoints, speed=speed, kind="cubic")
+
+
+def scripted_poses(rng: np.random.Generator, fps: float) -> np.ndarray:
+    """One careful feasible demonstration (T, 6) at ``fps``: :func:`feasible_reference` of
+    five laps at a speed ~ U(:data:`SCRIPTED_SPEED`)."""
+    return feasible_reference(speed=rng.uniform(*SCRIPTED_SPEED), laps=LAPS_REQUIRED).sample(fps)
+
+
+SPEC = register_task(
+    TaskSpec(
+        name="circle",
+        env_id="fabco/CircleTracing-v0",
+        entry_point="fabco_envs.circle_tracing:CircleTracingEnv",
+        max_episode_steps=600,
+        text="trace the circle five times with the peg tip",
+        seed_code=2,
+        feasible_reference=feasible_reference,
+        scripted_poses=scripted_poses,
+        reference_paths_kwarg="reference_paths",
+        scene_curve=drawn_circle,
+        figure_views=((0, 1), (0, 2)),
+    )
+)

@@ -36,7 +36,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.envs.utils import NEW_ROLLOUT_OPTION
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
-from fabco_envs import ENV_IDS
+from fabco_envs.tasks import task_ids
 
 NAMESPACE = "fabco"
 CAMERA = "front"
@@ -93,8 +93,8 @@ class FabcoEnv(EnvConfig):
     )
 
     def __post_init__(self) -> None:
-        if self.gym_id not in ENV_IDS:
-            names = [env_id.removeprefix(f"{NAMESPACE}/") for env_id in ENV_IDS]
+        if self.gym_id not in task_ids():
+            names = [env_id.removeprefix(f"{NAMESPACE}/") for env_id in task_ids()]
             raise ValueError(f"unknown FABCO task {self.task!r}; known: {names}")
         if self.obs_type not in OBS_TYPES:
             raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {self.obs_type!r}")

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from fabco_envs.task_env import FabcoTaskEnv
+from fabco_envs.tasks import TaskSpec, register_task
 from fabco_envs.tracking import ReferenceTrajectory
 
 VIAL_INNER_HALF_WIDTH = 0.006
@@ -17,6 +18,14 @@ INSERTION_DEPTH = 0.03
 RIGHT_VIAL = np.array([0.15, 0.0])
 LEFT_VIAL = np.array([-0.15, 0.0])
 OBSTACLE_HEIGHT = 0.15
+
+SCRIPTED_SPEED = (0.10, 0.16)
+"""Range of a scripted demonstration's mean speed (m/s); its PCHIP peaks at ~1.45x that,
+0.23 m/s at most (a mean of 0.18 m/s would peak at 0.26 m/s, past the 0.25 m/s limit)."""
+SCRIPTED_CLEARANCE = (0.17, 0.21)
+"""Range of a scripted demonstration's tip height over the obstacle wall (m)."""
+SCRIPTED_START_NOISE = 0.002
+"""Half-width of the uniform start shift in x and y of a scripted demonstration (m)."""
 
 
 class PegInsertionEnv(FabcoTaskEnv):
@@ -65,7 +74,6 @@ class PegInsertionEnv(FabcoTaskEnv):
     """
 
     scene_file = "peg_insertion.xml"
-    task_id = "fabco/PegInsertion-v0"
     workspace_low = np.array([-0.25, -0.15, 0.0])
     workspace_high = np.array([0.25, 0.15, 0.23])
     initial_pose = np.array([RIGHT_VIAL[0], RIGHT_VIAL[1], 0.02, 0.0, 0.0, 0.0])
@@ -139,3 +147,34 @@ def feasible_reference(speed: float = 0.15, clearance_height: float = 0.19) -> R
         ]
     )
     return ReferenceTrajectory.through(waypoints, speed=speed, min_segment=0.4)
+
+
+def scripted_poses(rng: np.random.Generator, fps: float) -> np.ndarray:
+    """One careful feasible demonstration (T, 6) at ``fps``: :func:`feasible_reference` with
+    speed ~ U(:data:`SCRIPTED_SPEED`), clearance ~ U(:data:`SCRIPTED_CLEARANCE`) and the start
+    shifted by ~ U(+-2 mm) in x and y, the shift fading out before the peg leaves the vial."""
+    reference = feasible_reference(
+        speed=rng.uniform(*SCRIPTED_SPEED), clearance_height=rng.uniform(*SCRIPTED_CLEARANCE)
+    )
+    start_shift = np.zeros(6)
+    start_shift[:2] = rng.uniform(-SCRIPTED_START_NOISE, SCRIPTED_START_NOISE, 2)
+    poses = reference.sample(fps)
+    fade = np.clip(1.0 - np.arange(len(poses)) / (0.4 * fps), 0.0, 1.0)
+    return poses + fade[:, None] * start_shift
+
+
+SPEC = register_task(
+    TaskSpec(
+        name="peg",
+        env_id="fabco/PegInsertion-v0",
+        entry_point="fabco_envs.peg_insertion:PegInsertionEnv",
+        max_episode_steps=300,
+        text="insert the peg into the left vial without touching the obstacle",
+        seed_code=1,
+        feasible_reference=feasible_reference,
+        scripted_poses=scripted_poses,
+        robot_data_kwargs={"with_obstacles": False},
+        scene_objects=("obstacle", "left_vial", "right_vial"),
+        figure_views=((0, 2), (0, 1)),
+    )
+)

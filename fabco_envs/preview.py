@@ -15,24 +15,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import gymnasium as gym  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 
-from fabco_envs import (  # noqa: E402  # noqa: E402
-    CIRCLE_TRACING_ID,
-    PEG_INSERTION_ID,
-    TrackingPolicy,
-    circle_tracing,
-    peg_insertion,
-)
-
-REFERENCES = {
-    PEG_INSERTION_ID: peg_insertion.feasible_reference,
-    CIRCLE_TRACING_ID: circle_tracing.feasible_reference,
-}
+from fabco_envs import TASKS, TrackingPolicy  # noqa: E402
 
 
 def preview(env_id: str, output_dir: Path, seed: int = 0) -> dict:
     """Track the task's feasible reference; save the last frame; return the final info."""
     env = gym.make(env_id, render_mode="rgb_array", width=480, height=360)
-    policy = TrackingPolicy(REFERENCES[env_id]())
+    policy = TrackingPolicy(TASKS[env_id].feasible_reference())
     obs, info = env.reset(seed=seed)
     steps, terminated, truncated = 0, False, False
     while not (terminated or truncated):
@@ -50,7 +39,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     args.output_dir.mkdir(parents=True, exist_ok=True)
-    for env_id in REFERENCES:
+    for env_id in TASKS:
         result = preview(env_id, args.output_dir, args.seed)
         flags = {k: v for k, v in result.items() if k not in ("steps", "seconds", "image")}
         print(f"{env_id}: {result['steps']} steps ({result['seconds']:.2f} s) {flags}")

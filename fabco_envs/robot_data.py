@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from fabco_envs.robot import RobotLimits
+from fabco_envs.tasks import task_spec
 from fabco_envs.tracking import TrackingPolicy, random_reference
 
 SETTLE_STEPS = 10
@@ -37,10 +38,9 @@ class TrackedEpisode:
 def make_robot_env(env_id: str, robot_limits: RobotLimits | None = None) -> gym.Env:
     """The task's robot env set up for recording robot data (no obstacles, no time limit)."""
     kwargs: dict = {"max_episode_steps": None, "reset_noise_scale": 0.0}
+    kwargs.update(task_spec(env_id).robot_data_kwargs)
     if robot_limits is not None:
         kwargs["robot_limits"] = robot_limits
-    if env_id == "fabco/PegInsertion-v0":
-        kwargs["with_obstacles"] = False
     return gym.make(env_id, **kwargs)
 
 

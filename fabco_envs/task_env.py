@@ -60,7 +60,6 @@ class FabcoTaskEnv(MujocoEnv, ABC):
     workspace_high: np.ndarray
     initial_pose: np.ndarray
     target: np.ndarray
-    task_id: str
 
     def __init__(
         self,

@@ -143,7 +143,7 @@ def _inspect(args: argparse.Namespace) -> int:
 
 def _plot(args: argparse.Namespace) -> int:
     from fabco_datasets.plots import plot_feedback
-    from fabco_envs import ENV_CLASSES
+    from fabco_envs.tasks import TASKS
 
     root = _existing_dir(args.root)
     sidecar = read_sidecar(root)
@@ -158,8 +158,7 @@ def _plot(args: argparse.Namespace) -> int:
     ep = episodes[args.episode]
     entry = sidecar["episodes"].get(str(args.episode), {})
     task = sidecar.get("task")
-    env_class = ENV_CLASSES.get(task)
-    workspace = None if env_class is None else (env_class.workspace_low, env_class.workspace_high)
+    workspace = TASKS[task].workspace if task in TASKS else None
     output = (
         Path(args.output)
         if args.output is not None

@@ -47,7 +47,7 @@ from fabco_demonstrators.haptics import HapticDevice, open_haptics
 from fabco_demonstrators.pose_sources import LSLSource, ReplaySource
 from fabco_demonstrators.scripted import scripted_demonstration
 from fabco_demonstrators.simulated import SimulatedDemonstrator
-from fabco_envs import ENV_CLASSES
+from fabco_envs.tasks import task_spec
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.feasibility import (
     DEFAULT_GAMMA,
@@ -234,8 +234,7 @@ def record_session(
     """
     if condition not in CONDITIONS:
         raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
-    if env_id not in ENV_CLASSES:
-        raise ValueError(f"unknown env {env_id!r}; known: {sorted(ENV_CLASSES)}")
+    spec = task_spec(env_id)
     models = load_model(DynamicsModels, str(dynamics), expected_task=env_id)
     env = gym.make(env_id, mode="demonstration", max_episode_steps=DEMONSTRATION_STEPS)
     fps = round(env.metadata["render_fps"])
@@ -260,7 +259,7 @@ def record_session(
         "estimator": models.estimator,
         "dynamics": str(dynamics),
     }
-    workspace = (ENV_CLASSES[env_id].workspace_low, ENV_CLASSES[env_id].workspace_high)
+    workspace = spec.workspace
     device = open_haptics(haptics) if condition in HAPTIC_CONDITIONS else None
     summaries: list[DemoSummary] = []
     try:
@@ -305,7 +304,7 @@ def record_session(
                 }
                 writer.write_episode(
                     _frames(poses, labels, env_id),
-                    _task_text(env_id),
+                    spec.text,
                     {**meta_base, "demonstration_index": index, **checks},
                 )
                 summary = DemoSummary(
@@ -326,15 +325,8 @@ def record_session(
     return summaries
 
 
-def _task_text(env_id: str) -> str:
-    return {
-        "fabco/PegInsertion-v0": "insert the peg into the left vial without touching the obstacle",
-        "fabco/CircleTracing-v0": "trace the circle five times with the peg tip",
-    }[env_id]
-
-
 def _frames(poses: np.ndarray, labels: Labels, env_id: str) -> dict[str, np.ndarray]:
-    target = np.asarray(ENV_CLASSES[env_id].target, dtype=np.float32)
+    target = np.asarray(task_spec(env_id).env_class.target, dtype=np.float32)
     return {
         "observation.state": poses.astype(np.float32),
         "observation.environment_state": np.broadcast_to(target, (len(poses), 3)),

@@ -52,8 +52,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from fabco_envs import ENV_CLASSES
 from fabco_envs.robot import RobotLimits
+from fabco_envs.tasks import task_spec
 from fabco_policies.checkpoint import SafetensorsModelMixin
 from fabco_policies.feasibility import (
     check_finite_poses,
@@ -137,8 +137,7 @@ class DynamicsModels(
         operating_box: list[list[float]] | None = None,
     ) -> None:
         super().__init__()
-        if task not in ENV_CLASSES:
-            raise ValueError(f"unknown task {task!r}; known: {sorted(ENV_CLASSES)}")
+        workspace = task_spec(task).workspace
         if estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
         if not fps > 0:
@@ -158,9 +157,8 @@ class DynamicsModels(
         self.idm_hidden, self.fdm_hidden = idm_hidden, fdm_hidden
         self.fdm_velocity = bool(fdm_velocity)
         self.sigma_f = sigma_f  # validated by the setter
-        env_class = ENV_CLASSES[task]
         if operating_box is None:
-            box = self.robot_limits.reach(env_class.workspace_low, env_class.workspace_high)
+            box = self.robot_limits.reach(*workspace)
         else:
             box = np.asarray(operating_box, dtype=float)
             if box.shape != (2, 3) or not np.all(box[0] <= box[1]):

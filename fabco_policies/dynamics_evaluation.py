@@ -10,7 +10,7 @@ Three kinds of test motion are built from robot episodes never used in training:
   the steps whose pose lies past the operating box (the robot data's extent, here the
   workspace; beyond its 2 mm tolerance) are infeasible.
 
-For each, the figures the issue asks for: the median f_t, the share of steps with weight 1
+For each: the median f_t, the share of steps with weight 1
 (f_t >= kappa) and with vibration (s_PWM > 0, i.e. 1 - f_t >= tau), and the AUROC of f_t
 between feasible and infeasible steps, plus the IDM/FDM errors in mm and mrad.
 """
@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import mannwhitneyu
 
-from fabco_envs import ENV_CLASSES
+from fabco_envs.tasks import task_spec
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_training import RobotEpisode, transitions
 from fabco_policies.feasibility import (
@@ -119,7 +119,7 @@ def evaluate_feasibility(
 ) -> dict[str, Any]:
     """Feasibility figures of ``models`` on held-out robot ``episodes`` (see module docstring)."""
     rng = np.random.default_rng(seed)
-    env_class = ENV_CLASSES[models.task]
+    low, high = task_spec(models.task).workspace
     feasible, overspeed, excursion = [], [], []
     for episode in episodes:
         feasible.append(models.feasibility(episode.poses).f_t)
@@ -128,9 +128,7 @@ def evaluate_feasibility(
         )
         if len(replay) >= 2:
             overspeed.append(models.feasibility(replay).f_t)
-        detour = excursion_path(
-            episode.poses, env_class.workspace_low, env_class.workspace_high, rng, models.dt
-        )
+        detour = excursion_path(episode.poses, low, high, rng, models.dt)
         past_reach = np.any(reach_excess(detour[:, :3], models.operating_box) > 0, axis=1)
         excursion.append(models.feasibility(detour).f_t[past_reach])
     feasible_f = np.concatenate(feasible)

@@ -4,7 +4,8 @@ Robot episodes are split by episode into training, calibration and test sets. Th
 the six FDMs are trained together (one optimiser, the sum of their L1 losses on normalised
 targets; their parameters are disjoint, so they learn independently). sigma_f is then
 calibrated on the calibration episodes (:func:`calibrate`): the smallest per-component scales
-under which feasible motion scores as the issue's bars require, with a margin.
+under which held-out feasible motion keeps a median f_t of 0.94 and at most 5 % of steps
+below 0.75 (``docs/estimator.md``).
 """
 
 from __future__ import annotations

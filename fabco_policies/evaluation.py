@@ -24,9 +24,9 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
-from fabco_envs import CIRCLE_TRACING_ID, ENV_CLASSES
 from fabco_envs.metrics import hausdorff_distance
 from fabco_envs.robot import RobotLimits
+from fabco_envs.tasks import task_spec
 from fabco_policies.policy import ChunkingPolicy
 from fabco_policies.rollout_plots import plot_rollouts
 
@@ -41,9 +41,7 @@ path too far from the demonstrations (circle), or the time limit ran out."""
 
 def check_policy_fits(policy: ChunkingPolicy, env_id: str) -> None:
     """Raise ``ValueError`` unless ``policy`` was trained for ``env_id`` at the env's rate."""
-    if env_id not in ENV_CLASSES:
-        raise ValueError(f"unknown env {env_id!r}; known: {sorted(ENV_CLASSES)}")
-    fps = ENV_CLASSES[env_id].metadata["render_fps"]
+    fps = task_spec(env_id).fps
     problems = []
     if policy.task != env_id:
         problems.append(f"it was trained for task {policy.task!r}, not {env_id!r}")
@@ -107,8 +105,8 @@ def evaluate_policy(
     make_kwargs: dict[str, Any] = {"mode": "robot"}
     if policy.robot_limits is not None:
         make_kwargs["robot_limits"] = RobotLimits.from_dict(policy.robot_limits)
-    if env_id == CIRCLE_TRACING_ID:
-        make_kwargs["reference_paths"] = references
+    if (kwarg := task_spec(env_id).reference_paths_kwarg) is not None:
+        make_kwargs[kwarg] = references
     env = gym.make(env_id, **make_kwargs)
     all_references = None if references is None else np.concatenate(references)
 

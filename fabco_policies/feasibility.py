@@ -1,6 +1,6 @@
 """Feasibility estimation and feasibility-aware weights (pure numpy).
 
-Equation references are to the paper in ``paper/fabco-multimodal-feedback.tex`` (sections
+Equation references are to the FABCO paper (Takahashi, Sasaki and Matsubara; sections
 "Feasibility estimation", "Multimodal feasibility feedback", "Feasibility-aware policy
 learning"). A pose is ``[x, y, z, roll, pitch, yaw]`` in metres and radians; every angle
 difference is wrapped to (-pi, pi].
@@ -53,7 +53,7 @@ DEFAULT_KAPPA = 0.7
 DEFAULT_GAMMA = 10
 """Episode-wise threshold gamma, in steps (paper, Learning)."""
 DEFAULT_AGGREGATION: Aggregation = "min"
-"""Default overall feasibility: the minimum over components (DESIGN.md, FABCO math).
+"""Default overall feasibility: the minimum over components (``docs/estimator.md``).
 
 With the paper's mean, one failing axis lowers f_t by at most 1/6, so tau = kappa = 0.7 would
 only fire when about five components fail together; the minimum catches any single axis.

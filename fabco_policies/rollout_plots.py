@@ -1,8 +1,8 @@
 """Figures of robot rollouts: executed tip paths in the task scene (x-z and x-y views).
 
-Like the paper's robot-motion figures: the workspace box (dashed), the obstacles (peg
-insertion: the wall, grey), the drawn circle (circle tracing), the demonstrated paths (thin,
-grey) and the executed paths (green: success, red: failure). Matplotlib ``Figure`` objects
+Like the paper's robot-motion figures: the workspace box (dashed), the scene's objects and
+drawn curve (:func:`fabco_envs.scene.draw_scene`), the demonstrated paths (thin, grey) and
+the executed paths (green: success, red: failure). Matplotlib ``Figure`` objects
 with the Agg canvas only (no pyplot, no display).
 """
 
@@ -13,55 +13,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Rectangle
 
-from fabco_envs import CIRCLE_TRACING_ID, ENV_CLASSES, PEG_INSERTION_ID
-from fabco_envs.circle_tracing import drawn_circle
-
-# Peg insertion's wall and vials as (x, y, z) centre and half sizes (m), from its scene file.
-_PEG_BOXES = {
-    "obstacle": ((0.0, 0.0, 0.075), (0.01, 0.2, 0.075)),
-    "vial": ((-0.15, 0.0, 0.03), (0.008, 0.008, 0.03)),
-    "start vial": ((0.15, 0.0, 0.03), (0.008, 0.008, 0.03)),
-}
-
-
-def workspace_patch(
-    low: np.ndarray, high: np.ndarray, axes: tuple[int, int], edgecolor: str = "black"
-) -> Rectangle:
-    """The workspace box (corners ``low``, ``high``, m) projected on the plane of ``axes``
-    (two of 0, 1, 2 for x, y, z), as a dashed outline labelled "workspace"."""
-    a, b = axes
-    return Rectangle(
-        (low[a], low[b]),
-        high[a] - low[a],
-        high[b] - low[b],
-        fill=False,
-        linestyle="--",
-        edgecolor=edgecolor,
-        label="workspace",
-    )
-
-
-def _draw_scene(ax, env_id: str, axes: tuple[int, int]) -> None:
-    env_class = ENV_CLASSES[env_id]
-    ax.add_patch(workspace_patch(env_class.workspace_low, env_class.workspace_high, axes))
-    a, b = axes
-    if env_id == PEG_INSERTION_ID:
-        for name, (centre, half) in _PEG_BOXES.items():
-            ax.add_patch(
-                Rectangle(
-                    (centre[a] - half[a], centre[b] - half[b]),
-                    2 * half[a],
-                    2 * half[b],
-                    color="0.5" if name == "obstacle" else "0.75",
-                    alpha=0.6,
-                    label=name if name == "obstacle" else None,
-                )
-            )
-    elif env_id == CIRCLE_TRACING_ID:
-        circle = drawn_circle()
-        ax.plot(circle[:, a], circle[:, b], color="tab:blue", lw=1, ls=":", label="drawn circle")
+from fabco_envs.scene import draw_scene
+from fabco_envs.tasks import task_spec
 
 
 def plot_rollouts(
@@ -79,12 +33,13 @@ def plot_rollouts(
     """
     if len(paths) != len(successes):
         raise ValueError(f"{len(paths)} paths but {len(successes)} success flags")
-    fig = Figure(figsize=(11, 4.5), dpi=100)
+    spec = task_spec(env_id)
+    fig = Figure(figsize=(5.5 * len(spec.figure_views), 4.5), dpi=100)
     FigureCanvasAgg(fig)
-    views = (("x", "z", (0, 2)), ("x", "y", (0, 1)))
-    for n, (xa, ya, axes) in enumerate(views):
-        ax = fig.add_subplot(1, 2, n + 1)
-        _draw_scene(ax, env_id, axes)
+    for n, axes in enumerate(spec.figure_views):
+        xa, ya = ("xyz"[axes[0]], "xyz"[axes[1]])
+        ax = fig.add_subplot(1, len(spec.figure_views), n + 1)
+        draw_scene(ax, spec, axes)
         for i, ref in enumerate(references or []):
             ax.plot(
                 ref[:, axes[0]],

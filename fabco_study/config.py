@@ -1,6 +1,6 @@
 """What a study runs: tasks, subjects, demonstrations, rollouts and training budgets.
 
-The paper's protocol (DESIGN.md "The study"): 15 subjects, spread evenly over the three
+The paper's protocol (``docs/study.md``): 15 subjects, spread evenly over the three
 feedback conditions (subject k gets :data:`FEEDBACK_CONDITIONS` ``[k % 3]``); every subject
 does a ``none`` session first, then one under the assigned condition; 30 demonstrations per
 session (peg insertion) or 8 of five laps (circle tracing); 10 (peg) / 5 (circle) evaluation
@@ -12,10 +12,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from fabco_envs import CIRCLE_TRACING_ID, PEG_INSERTION_ID
+import fabco_envs
 
-TASKS = {"peg": PEG_INSERTION_ID, "circle": CIRCLE_TRACING_ID}
-"""Short task names (CLI, folder names) -> env ids."""
+TASKS = {spec.name: spec.env_id for spec in fabco_envs.TASKS.values()}
+"""Short task names (the tasks' specs: CLI, folder names) -> env ids of the shipped tasks."""
 FEEDBACK_CONDITIONS = ("visual", "haptic", "visuo-haptic")
 """The assigned conditions; subject k gets ``FEEDBACK_CONDITIONS[k % 3]``."""
 

@@ -21,12 +21,12 @@ from typing import Any
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Rectangle
 from matplotlib.ticker import MaxNLocator
 from scipy import stats
 
-from fabco_envs import ENV_CLASSES
 from fabco_envs.robot import RobotLimits
+from fabco_envs.scene import draw_scene
+from fabco_envs.tasks import task_spec
 from fabco_study.cells import Cell, read_result
 from fabco_study.config import FEEDBACK_CONDITIONS, TASKS, StudyConfig
 
@@ -280,17 +280,12 @@ def _paths_figure(config: StudyConfig, root: Path, task: str, path: Path) -> Pat
         ("fabco-half", ("visuo-haptic",), "FABCO, first half, visuo-haptic"),
         ("fabco-half-no-fpl", ("visuo-haptic",), "FABCO w/o FPL, first half, visuo-haptic"),
     ]
-    env = ENV_CLASSES[TASKS[task]]
-    h, v = (0, 2) if task == "peg" else (0, 1)
+    spec = task_spec(task)
+    h, v = spec.figure_views[0]
     figure = _new_figure((16, 7))
     for n, (variant, conditions, title) in enumerate(panels):
         ax = figure.add_subplot(2, 4, n + 1)
-        low, high = env.workspace_low, env.workspace_high
-        ax.add_patch(
-            Rectangle(
-                (low[h], low[v]), high[h] - low[h], high[v] - low[v], fill=False, ls="--", ec="k"
-            )
-        )
+        draw_scene(ax, spec, (h, v))
         for subject, condition in config.subject_conditions().items():
             if condition not in conditions:
                 continue
@@ -481,7 +476,8 @@ def write_report(config: StudyConfig, root: str | Path) -> Path:
             "",
         ]
     lines += [
-        "The subjects are simulated demonstrators (DESIGN.md), not people: what follows is "
+        "The subjects are simulated demonstrators (`fabco_demonstrators.simulated`), not "
+        "people: what follows is "
         "what this simulation shows, compared with the paper's numbers; where they differ, "
         "the simulation does not reproduce the paper.",
         "",

@@ -17,15 +17,15 @@ import pytest
 
 from fabco_demonstrators.simulated import (
     SUBJECT_PRIORS,
-    TASK_CODES,
     SimulatedDemonstrator,
     SubjectParams,
 )
 from fabco_envs.peg_insertion import LEFT_VIAL
 from fabco_envs.robot import RobotLimits
+from fabco_envs.tasks import task_spec
 
-TASKS = ("peg_insertion", "circle_tracing")
-ENV_IDS = {"peg_insertion": "fabco/PegInsertion-v0", "circle_tracing": "fabco/CircleTracing-v0"}
+TASKS = ("peg", "circle")
+ENV_IDS = {"peg": "fabco/PegInsertion-v0", "circle": "fabco/CircleTracing-v0"}
 FEEDBACK = {"none": (False, False), "visual": (False, True), "haptic": (True, False)}
 FEEDBACK["visuo-haptic"] = (True, True)
 SUBJECTS = tuple(range(6))
@@ -138,7 +138,7 @@ def session(task: str, feedback: str, seed: int = 0) -> dict[str, np.ndarray]:
             out["f"][i, k] = f_t.mean()
             out["violation"][i, k] = info["workspace_violation"]
             out["ended"][i, k] = terminated
-            out["speed"][i, k] = tracing_speed(poses) if task == "circle_tracing" else np.nan
+            out["speed"][i, k] = tracing_speed(poses) if task == "circle" else np.nan
     env.close()
     return out
 
@@ -152,7 +152,9 @@ def test_params_are_seeded_documented_and_in_range() -> None:
         assert all(prior.models and prior.low <= prior.high for prior in priors.values())
         draws = [SubjectParams.draw(task, s) for s in range(40)]
         for subject, params in enumerate(draws):
-            rng = np.random.default_rng(np.random.SeedSequence([subject, TASK_CODES[task]]))
+            rng = np.random.default_rng(
+                np.random.SeedSequence([subject, task_spec(task).seed_code])
+            )
             assert params == SubjectParams(**{n: priors[n].draw(rng) for n in priors})
             assert params == SubjectParams.draw(ENV_IDS[task], subject)
             for name in names:
@@ -160,21 +162,19 @@ def test_params_are_seeded_documented_and_in_range() -> None:
             assert params.direction in (-1.0, 1.0)
         assert len(set(draws)) == len(draws)
         speeds = np.array([p.speed for p in draws])
-        assert np.mean(speeds > LIMITS.max_linear_speed) > (
-            0.9 if task == "circle_tracing" else 0.5
-        )
-    peg = [SubjectParams.draw("peg_insertion", s) for s in range(40)]
+        assert np.mean(speeds > LIMITS.max_linear_speed) > (0.9 if task == "circle" else 0.5)
+    peg = [SubjectParams.draw("peg", s) for s in range(40)]
     assert np.mean([p.clearance > 0.23 for p in peg]) > 0.6  # the workspace top
-    assert SubjectParams.draw("peg_insertion", 3) != SubjectParams.draw("circle_tracing", 3)
+    assert SubjectParams.draw("peg", 3) != SubjectParams.draw("circle", 3)
 
 
 def test_bad_arguments_are_refused() -> None:
     with pytest.raises(ValueError, match="unknown task"):
         SimulatedDemonstrator("juggling", 0)
     with pytest.raises(ValueError, match="subject"):
-        SubjectParams.draw("peg_insertion", -1)
+        SubjectParams.draw("peg", -1)
     demonstrator = SimulatedDemonstrator("fabco/PegInsertion-v0", 0)
-    assert demonstrator.task == "peg_insertion"
+    assert demonstrator.task == "peg"
     with pytest.raises(RuntimeError, match="begin"):
         demonstrator.next_pose(0.0)
     demonstrator.begin(0)
@@ -192,7 +192,7 @@ def test_a_demonstration_completes_the_task(task: str) -> None:
         demonstrator = SimulatedDemonstrator(task, subject)
         poses, _, info, terminated, truncated = demonstrate(env, demonstrator, 0, False, False)
         assert terminated and not truncated
-        if task == "peg_insertion":
+        if task == "peg":
             assert info["inserted"] and not info["obstacle_contact"]
             assert np.all(np.abs(poses[-1, :2] - LEFT_VIAL) <= 0.002)  # accurate insertion
         else:
@@ -209,10 +209,10 @@ def test_a_demonstration_completes_the_task(task: str) -> None:
 
 
 def test_same_seed_same_poses() -> None:
-    env = gym.make(ENV_IDS["circle_tracing"], mode="demonstration")
+    env = gym.make(ENV_IDS["circle"], mode="demonstration")
 
     def run(seed: int) -> list[np.ndarray]:
-        demonstrator = SimulatedDemonstrator("circle_tracing", 2, seed=seed)
+        demonstrator = SimulatedDemonstrator("circle", 2, seed=seed)
         return [demonstrate(env, demonstrator, k, True, True)[0] for k in range(3)]
 
     first, again, other = run(5), run(5), run(6)
@@ -223,7 +223,7 @@ def test_same_seed_same_poses() -> None:
 
 # ---------------------------------------------------------------------- feedback
 def test_without_feedback_demonstrations_are_mostly_infeasible() -> None:
-    peg, circle = session("peg_insertion", "none"), session("circle_tracing", "none")
+    peg, circle = session("peg", "none"), session("circle", "none")
     assert peg["ended"].all() and circle["ended"].all()
     assert peg["violation"].mean() > 0.5  # peg: leaving the workspace
     assert np.mean(circle["speed"] > LIMITS.max_linear_speed) > 0.8  # circle: too fast
@@ -249,7 +249,7 @@ def test_vibration_slows_after_the_reaction_delay(task: str) -> None:
     params = demonstrator.params
     free = demonstrate(env, demonstrator, 0, False, False)[0]
     # Vibration from the rise over the wall (peg) or from steady tracing (circle) onward.
-    onset = int(np.argmax(free[:, 2] > 0.12)) if task == "peg_insertion" else 60
+    onset = int(np.argmax(free[:, 2] > 0.12)) if task == "peg" else 60
     schedule = {call: 0.8 for call in range(onset, 10 * len(free))}
     demonstrator = SimulatedDemonstrator(task, subject)
     buzzed = demonstrate(env, demonstrator, 0, False, False, schedule)[0]
@@ -261,7 +261,7 @@ def test_vibration_slows_after_the_reaction_delay(task: str) -> None:
     speed_buzzed = np.linalg.norm(np.diff(buzzed[:, :3], axis=0), axis=1) * FPS
     window = slice(react + 4, react + 14)
     assert speed_buzzed[window].mean() < 0.8 * speed_free[window].mean()
-    if task == "peg_insertion":
+    if task == "peg":
         assert params.clearance > params.safe_clearance
         assert buzzed[:, 2].max() < free[:, 2].max() - 0.005  # lowers toward the workspace
     env.close()
@@ -269,11 +269,11 @@ def test_vibration_slows_after_the_reaction_delay(task: str) -> None:
 
 def test_circle_tracing_speed_falls_under_feedback() -> None:
     limit = LIMITS.max_linear_speed
-    control = session("circle_tracing", "none")["speed"].mean(axis=0)  # per demo
+    control = session("circle", "none")["speed"].mean(axis=0)  # per demo
     assert control[-3:].mean() >= control[0] - 0.01  # no slowing without feedback
     natural = control[0]  # the feedback sessions' first plans are the same
     for feedback in ("visual", "haptic", "visuo-haptic"):
-        speed = session("circle_tracing", feedback)["speed"].mean(axis=0)
+        speed = session("circle", feedback)["speed"].mean(axis=0)
         assert speed[-3:].mean() < min(natural - 0.05, limit), feedback
         assert speed[-3:].mean() < control[-3:].mean() - 0.05, feedback
         if feedback == "visual":  # between demonstrations only

@@ -2,7 +2,7 @@
 
 The full-scale figures (200 references, 100 epochs) are in each ``report.json`` written by
 ``python train.py dynamics``; here the same bars are checked on a model trained in seconds,
-with the thresholds the issue sets.
+with the documented thresholds (``docs/estimator.md``).
 """
 
 from __future__ import annotations

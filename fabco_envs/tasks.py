@@ -1,0 +1,131 @@
+"""One spec per task: everything task-specific that the rest of the toolkit looks up.
+
+A task lives in one module: its env class (a :class:`fabco_envs.task_env.FabcoTaskEnv`) and
+a :class:`TaskSpec`, handed to :func:`register_task`, which also registers the Gymnasium id.
+Robot data, scripted demonstrations, recording sessions, evaluation, figures and the study
+find what they need with :func:`task_spec`; nothing else branches on the task. The two
+tasks the package ships are in :mod:`fabco_envs.peg_insertion` and
+:mod:`fabco_envs.circle_tracing`; a third one is a module of the same shape.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from gymnasium.envs.registration import register, registry
+
+if TYPE_CHECKING:
+    from fabco_envs.task_env import FabcoTaskEnv
+    from fabco_envs.tracking import ReferenceTrajectory
+
+
+@dataclass(frozen=True, eq=False)
+class TaskSpec:
+    """What the toolkit knows about one task.
+
+    Attributes:
+        name: the one short name (CLI flags, folder names, study tables), e.g. ``"peg"``.
+        env_id: the Gymnasium id, e.g. ``"fabco/PegInsertion-v0"``.
+        entry_point: ``"module:Class"`` of the env class.
+        max_episode_steps: the registered time limit (steps at 20 Hz).
+        text: the task description LeRobot stores with every frame.
+        seed_code: the task's word in the seeds of simulated subjects (keeps tasks apart).
+        feasible_reference: ``(**kwargs) -> ReferenceTrajectory``, a hand-made path that
+            solves the task within the robot's limits.
+        scripted_poses: ``(rng, fps) -> (T, 6) poses``: one careful, feasible demonstration
+            with per-demonstration variation (:mod:`fabco_demonstrators.scripted` adds the
+            motion-capture noise).
+        robot_data_kwargs: env kwargs of the robot env that records robot data (e.g. the
+            obstacles out of collision).
+        reference_paths_kwarg: the env kwarg through which success is judged against the
+            demonstrated paths (circle tracing: ``"reference_paths"``), or None.
+        scene_objects: bodies or geoms of the MJCF that figures draw (their box geoms,
+            with the model's colours; geometry read from the compiled model, never retyped).
+        scene_curve: ``() -> (N, 3)`` positions of a drawn curve figures show, or None.
+        figure_views: the planes (pairs of 0, 1, 2 for x, y, z) of the path figures, the
+            most telling first.
+    """
+
+    name: str
+    env_id: str
+    entry_point: str
+    max_episode_steps: int
+    text: str
+    seed_code: int
+    feasible_reference: Callable[..., ReferenceTrajectory]
+    scripted_poses: Callable[[np.random.Generator, float], np.ndarray]
+    robot_data_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    reference_paths_kwarg: str | None = None
+    scene_objects: tuple[str, ...] = ()
+    scene_curve: Callable[[], np.ndarray] | None = None
+    figure_views: tuple[tuple[int, int], ...] = ((0, 2), (0, 1))
+
+    @cached_property
+    def env_class(self) -> type[FabcoTaskEnv]:
+        """The env class named by ``entry_point``."""
+        module, _, attr = self.entry_point.partition(":")
+        return getattr(importlib.import_module(module), attr)
+
+    @property
+    def workspace(self) -> tuple[np.ndarray, np.ndarray]:
+        """The task workspace's corners ``(low, high)``, each (3,) in m."""
+        return self.env_class.workspace_low, self.env_class.workspace_high
+
+    @property
+    def fps(self) -> float:
+        """The control and dataset rate (Hz)."""
+        return float(self.env_class.metadata["render_fps"])
+
+
+_TASKS: dict[str, TaskSpec] = {}
+TASKS: Mapping[str, TaskSpec] = MappingProxyType(_TASKS)
+"""Registered tasks by env id (read-only view; add with :func:`register_task`)."""
+
+
+def register_task(spec: TaskSpec) -> TaskSpec:
+    """Register ``spec`` (and its Gymnasium id, unless registered); return it.
+
+    Raises:
+        ValueError: another task has the same name, env id or seed code.
+    """
+    for other in _TASKS.values():
+        if other.env_id == spec.env_id:
+            if other is spec:
+                return spec
+            raise ValueError(f"task {spec.env_id!r} is already registered")
+        if other.name == spec.name or other.seed_code == spec.seed_code:
+            raise ValueError(
+                f"task {spec.env_id!r} shares its name or seed code with {other.env_id!r}"
+            )
+    _TASKS[spec.env_id] = spec
+    if spec.env_id not in registry:
+        register(
+            id=spec.env_id, entry_point=spec.entry_point, max_episode_steps=spec.max_episode_steps
+        )
+    return spec
+
+
+def task_spec(task: str) -> TaskSpec:
+    """The spec of ``task``: its env id or its short name.
+
+    Raises:
+        ValueError: no such task, naming the known ones.
+    """
+    if task in _TASKS:
+        return _TASKS[task]
+    for spec in _TASKS.values():
+        if spec.name == task:
+            return spec
+    known = ", ".join(f"{s.name} ({s.env_id})" for s in _TASKS.values())
+    raise ValueError(f"unknown task {task!r}; known: {known}")
+
+
+def task_ids() -> tuple[str, ...]:
+    """The env ids of every registered task."""
+    return tuple(_TASKS)
