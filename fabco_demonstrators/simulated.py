@@ -100,6 +100,8 @@ PEG = peg_insertion.SPEC.name
 CIRCLE = circle_tracing.SPEC.name
 MOTION_TAG = 0x6D6F74
 """Third seed word of the per-demonstration generators (keeps them apart from the draws)."""
+POPULATION_TAG = 0x706F70
+"""Third seed word of the subject draws of populations other than 0."""
 
 FEASIBLE = 0.7
 """Steps with f_t below this are what the subject notices in the visual review."""
@@ -374,14 +376,22 @@ class SubjectParams:
     direction: float
 
     @classmethod
-    def draw(cls, task: str, subject: int) -> SubjectParams:
-        """Draw subject ``subject`` (>= 0) of ``task`` (short name or env id) from
-        :data:`SUBJECT_PRIORS`, with ``SeedSequence([subject, seed_code])`` (the task spec's
-        ``seed_code``)."""
+    def draw(cls, task: str, subject: int, population: int = 0) -> SubjectParams:
+        """Draw subject ``subject`` (>= 0) of population ``population`` (>= 0) of ``task``
+        (short name or env id) from :data:`SUBJECT_PRIORS`.
+
+        Population 0 is ``SeedSequence([subject, seed_code])`` (the task spec's
+        ``seed_code``): the population every earlier study used, so their results
+        reproduce; population n > 0 is ``SeedSequence([subject, seed_code,
+        POPULATION_TAG, n])``, another draw of people from the same distributions.
+        """
         name = task_name(task)
         _check_index(subject, "subject")
-        code = task_spec(name).seed_code
-        rng = np.random.default_rng(np.random.SeedSequence([subject, code]))
+        _check_index(population, "population")
+        words = [subject, task_spec(name).seed_code]
+        if population:
+            words += [POPULATION_TAG, population]
+        rng = np.random.default_rng(np.random.SeedSequence(words))
         priors = SUBJECT_PRIORS[name]
         return cls(**{f.name: priors[f.name].draw(rng) for f in fields(cls)})
 
@@ -577,6 +587,7 @@ class SimulatedDemonstrator:
         params: the subject's parameters, to override the draw.
         seed: seed (>= 0) of the per-demonstration randomness; None means 0.
         fps: pose rate (Hz); ``next_pose`` is called once per ``1 / fps``.
+        population: the population the subject is drawn from (:meth:`SubjectParams.draw`).
     """
 
     def __init__(
@@ -586,6 +597,7 @@ class SimulatedDemonstrator:
         params: SubjectParams | None = None,
         seed: int | None = None,
         fps: float = 20.0,
+        population: int = 0,
     ) -> None:
         self.task = task_name(task)
         _check_index(subject, "subject")
@@ -597,7 +609,9 @@ class SimulatedDemonstrator:
         self.seed = int(seed)
         self.fps = float(fps)
         self.dt = 1.0 / self.fps
-        self.params = params if params is not None else SubjectParams.draw(self.task, subject)
+        self.params = (
+            params if params is not None else SubjectParams.draw(self.task, subject, population)
+        )
         self._workspace = task_spec(self.task).workspace
         self._speed = self.params.speed
         self._clearance = self.params.clearance

@@ -113,12 +113,16 @@ def label_demonstration(
 class _Performer:
     """Turns a demonstrator spec into demonstrations performed one pose at a time."""
 
-    def __init__(self, spec: str, task: str, subject: int, seed: int, fps: float) -> None:
+    def __init__(
+        self, spec: str, task: str, subject: int, seed: int, fps: float, population: int = 0
+    ) -> None:
         kind, _, argument = spec.partition(":")
         self.kind = kind
         self.task, self.seed, self.fps = task, seed, fps
         if kind == "sim":
-            self.sim = SimulatedDemonstrator(task, subject, seed=seed, fps=fps)
+            self.sim = SimulatedDemonstrator(
+                task, subject, seed=seed, fps=fps, population=population
+            )
         elif kind == "replay":
             if not argument:
                 raise ValueError("--demonstrator replay:FILE_OR_DIR needs a path")
@@ -209,6 +213,7 @@ def record_session(
     gamma: int = DEFAULT_GAMMA,
     tau: float = DEFAULT_TAU,
     seed: int = 0,
+    population: int = 0,
     progress: bool = True,
     on_demo: Callable[[DemoSummary], None] | None = None,
 ) -> list[DemoSummary]:
@@ -229,6 +234,8 @@ def record_session(
         figures_dir: where the visual feedback PNGs go (default ``root/../figures``).
         kappa, gamma, tau: FABCO thresholds of the labels.
         seed: seeds a simulated demonstrator's motion.
+        population: which population the simulated subjects come from
+            (:meth:`fabco_demonstrators.simulated.SubjectParams.draw`).
         progress: a tqdm bar over demonstrations.
         on_demo: called with each demonstration's summary as soon as it is saved.
     """
@@ -239,7 +246,7 @@ def record_session(
     env = gym.make(env_id, mode="demonstration", max_episode_steps=DEMONSTRATION_STEPS)
     fps = round(env.metadata["render_fps"])
     models.check_compatible(env_id, fps, env.unwrapped.robot_limits)
-    performer = _Performer(demonstrator, env_id, subject, seed, fps)
+    performer = _Performer(demonstrator, env_id, subject, seed, fps, population)
     if performer.available() is not None and performer.available() < episodes:
         raise ValueError(
             f"{demonstrator} holds {performer.available()} demonstrations, {episodes} requested"
@@ -251,6 +258,7 @@ def record_session(
         "condition": condition,
         "subject": subject,
         "demonstrator": demonstrator,
+        "population": population,
         "sigma_f": models.sigma_f.tolist(),
         "kappa": kappa,
         "gamma": gamma,

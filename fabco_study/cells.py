@@ -199,6 +199,7 @@ def _session(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
         root=folder,
         figures_dir=folder.parent / "figures",
         seed=config.seed + CONDITION_SEEDS[cell.condition],
+        population=config.seed,
         progress=False,
     )
     return {"dataset": str(folder), "demonstrations": demonstration_facts(folder)}

@@ -14,7 +14,7 @@ import sys
 
 from fabco_study.cells import EXECUTORS, run_stages
 from fabco_study.config import TASKS, StudyConfig
-from fabco_study.report import write_report
+from fabco_study.report import headline_decidable, write_report
 
 
 def _tasks(text: str) -> tuple[str, ...]:
@@ -57,6 +57,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fabco-study: {err}", file=sys.stderr)
         return 2
     report = write_report(config, args.output_dir)
+    decidable, floor = headline_decidable(config)
+    if not decidable:
+        print(
+            f"this sample cannot decide the paper's claims (smallest subject-level p {floor:.2g});"
+            " the committed full study is results/study/report.md"
+        )
     print(f"report: {report}")
     print(f"results: {report.parent / 'results.json'}")
     return 0

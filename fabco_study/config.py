@@ -37,7 +37,9 @@ class StudyConfig:
         dynamics_episodes: random robot references recorded per task for the dynamics models.
         dynamics_epochs: dynamics training epochs.
         policy_epochs: policy training epochs (None: the library's default).
-        seed: seeds everything (robot data, demonstrators, training, rollouts).
+        seed: seeds everything (robot data, demonstrators, training, rollouts) and is the
+            population the simulated subjects are drawn from (seed 0: the population of the
+            committed study; each other seed, another 15 people from the same distributions).
     """
 
     tasks: tuple[str, ...] = ("peg", "circle")

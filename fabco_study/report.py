@@ -1,14 +1,11 @@
 """The study's results (``results.json``), figures (PNG) and report (``report.md``).
 
 Everything is read back from the finished cells' JSON (and the rollouts' ``paths.npz``), so a
-report can be rebuilt at any time. Tests:
-
-- success rates: two-sided Fisher's exact test on the 2x2 table of successes and failures of
-  two methods (``scipy.stats.fisher_exact``); the paper's tables say "pairwise t-test" in the
-  caption and "Wald test" in the text, both approximations that break down at rates of 0 or
-  100 % and a few dozen trials, where Fisher's test is exact;
-- Hausdorff and DTW distances: Welch's two-sample t-test (``scipy.stats.ttest_ind`` with
-  ``equal_var=False``), the paper's "pairwise t-test" without assuming equal variances.
+report can be rebuilt at any time. The statistics are at the level of the subject
+(:mod:`fabco_study.statistics`): one outcome per policy (its success fraction and mean
+Hausdorff distance over its rollouts), permutation tests across subjects and effect sizes
+with 95 % bootstrap intervals; nothing treats the rollouts of one policy as independent.
+Every claim of the paper gets a verdict (:mod:`fabco_study.verdicts`).
 """
 
 from __future__ import annotations
@@ -22,13 +19,14 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
-from scipy import stats
 
 from fabco_envs.robot import RobotLimits
 from fabco_envs.scene import draw_scene
 from fabco_envs.tasks import task_spec
 from fabco_study.cells import Cell, read_result
 from fabco_study.config import FEEDBACK_CONDITIONS, TASKS, StudyConfig
+from fabco_study.statistics import compare, mean_interval, paired, smallest_p, subject_outcomes
+from fabco_study.verdicts import verdicts
 
 ALPHA = 0.05
 METHODS = ("fabco-visuo-haptic", "fabco-haptic", "fabco-visual", "bco")
@@ -72,42 +70,6 @@ REPORT_DIR = "report"
 
 
 # ---------------------------------------------------------------------- statistics
-def pairwise_fisher(
-    counts: Mapping[str, tuple[int, int]], alpha: float = ALPHA
-) -> dict[str, dict[str, dict[str, Any]]]:
-    """Two-sided Fisher's exact test for every ordered pair of methods.
-
-    Args:
-        counts: method -> (successes, trials).
-        alpha: significance level.
-
-    Returns:
-        ``result[a][b]`` for a != b: ``p`` (two-sided), ``sign`` (``+`` when a's success rate
-        is higher than b's, ``-`` lower, ``=`` equal) and ``significant`` (p < alpha).
-    """
-    for name, (successes, trials) in counts.items():
-        if not 0 <= successes <= trials:
-            raise ValueError(f"{name}: need 0 <= successes <= trials, got {successes}/{trials}")
-    result: dict[str, dict[str, dict[str, Any]]] = {a: {} for a in counts}
-    for a, (sa, na) in counts.items():
-        for b, (sb, nb) in counts.items():
-            if a == b:
-                continue
-            p = 1.0 if na == 0 or nb == 0 else stats.fisher_exact([[sa, na - sa], [sb, nb - sb]])[1]
-            ra, rb = (sa / na if na else 0.0), (sb / nb if nb else 0.0)
-            sign = "+" if ra > rb else "-" if ra < rb else "="
-            result[a][b] = {"p": float(p), "sign": sign, "significant": bool(p < alpha)}
-    return result
-
-
-def welch_p(a: Sequence[float], b: Sequence[float]) -> float | None:
-    """Two-sided p of Welch's t-test between samples a and b; None when either has fewer than
-    two values or both are constant."""
-    if len(a) < 2 or len(b) < 2 or (np.ptp(a) == 0 and np.ptp(b) == 0):
-        return None
-    return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
-
-
 def _summary(values: Sequence[float]) -> dict[str, Any]:
     arr = np.asarray(values, dtype=float)
     return {
@@ -152,18 +114,19 @@ def _method_rollouts(config: StudyConfig, root: Path, task: str) -> dict[str, li
     return {m: methods[m] for m in METHODS if methods[m]}
 
 
-def _sessions(config: StudyConfig, root: Path, task: str) -> dict[str, list[list[dict]]]:
-    """Condition -> per subject, the facts of each demonstration."""
-    sessions: dict[str, list[list[dict]]] = {c: [] for c in CONDITION_ORDER}
+def _sessions(config: StudyConfig, root: Path, task: str) -> dict[str, dict[int, list[dict]]]:
+    """Condition -> subject -> the facts of each demonstration of that session."""
+    sessions: dict[str, dict[int, list[dict]]] = {c: {} for c in CONDITION_ORDER}
     for subject, condition in config.subject_conditions().items():
         for session in ("none", condition):
             result = read_result(Cell("sessions", task, subject, session), root)
-            sessions[session].append(result["demonstrations"])
+            sessions[session][subject] = result["demonstrations"]
     return {c: s for c, s in sessions.items() if s}
 
 
-def _per_index(sessions: list[list[dict]], key: str) -> dict[str, list[float | None]]:
+def _per_index(sessions: dict[int, list[dict]], key: str) -> dict[str, list[float | None]]:
     """Mean and sd over subjects of ``key`` at each demonstration index."""
+    sessions = list(sessions.values())
     length = max(len(s) for s in sessions)
     columns = [[s[i][key] for s in sessions if i < len(s)] for i in range(length)]
     return {
@@ -172,16 +135,79 @@ def _per_index(sessions: list[list[dict]], key: str) -> dict[str, list[float | N
     }
 
 
+def _values(outcomes: dict[int, dict[str, Any]], key: str) -> list[float]:
+    return [o[key] for o in outcomes.values() if o[key] is not None]
+
+
+def _by_subject(outcomes: dict[int, dict[str, Any]], key: str) -> dict[int, float | None]:
+    return {subject: o[key] for subject, o in outcomes.items()}
+
+
+def _group(outcomes: dict[int, dict[str, Any]], seed: int) -> dict[str, Any]:
+    """Subject-level summary of one method: mean success fraction and mean Hausdorff over
+    its subjects' policies, each with a 95 % interval."""
+    return {
+        "success": mean_interval(_values(outcomes, "success"), seed=seed),
+        "hausdorff": mean_interval(_values(outcomes, "hausdorff"), seed=seed),
+        "per_subject": {str(k): v for k, v in outcomes.items()},
+    }
+
+
+def _within_policy(outcomes: Mapping[str, dict[int, dict[str, Any]]], rollouts) -> dict[str, Any]:
+    """How much the rollouts of one policy differ: the share of policies whose rollouts had
+    both successes and failures, and the largest Hausdorff spread (m) within a policy."""
+    mixed = total = 0
+    for runs in rollouts.values():
+        by_subject: dict[int, set[bool]] = {}
+        for e in runs:
+            by_subject.setdefault(int(e["subject"]), set()).add(bool(e["success"]))
+        total += len(by_subject)
+        mixed += sum(len(v) == 2 for v in by_subject.values())
+    spreads = [
+        o["hausdorff_spread"]
+        for per in outcomes.values()
+        for o in per.values()
+        if o["hausdorff_spread"] is not None
+    ]
+    return {
+        "policies": total,
+        "mixed_outcome_share": mixed / total if total else None,
+        "max_hausdorff_spread": max(spreads) if spreads else None,
+    }
+
+
 def collect_results(config: StudyConfig, root: str | Path) -> dict[str, Any]:
     """The study's results (what ``results.json`` holds), from the finished cells."""
     root = Path(root)
+    seed = config.seed
     tasks: dict[str, Any] = {}
     for task in config.tasks:
         methods = _method_rollouts(config, root, task)
+        outcomes = {m: subject_outcomes(r) for m, r in methods.items()}
         success = {
-            m: _rate(r) | {"paper_pc_success": PAPER_SUCCESS[task][m]} for m, r in methods.items()
+            m: _rate(r) | _group(outcomes[m], seed) | {"paper_pc_success": PAPER_SUCCESS[task][m]}
+            for m, r in methods.items()
         }
-        pairwise = pairwise_fisher({m: (s["successes"], s["trials"]) for m, s in success.items()})
+        pairwise = {
+            key: {
+                a: {
+                    b: compare(_values(outcomes[a], key), _values(outcomes[b], key), seed=seed)
+                    for b in outcomes
+                    if b != a
+                }
+                for a in outcomes
+            }
+            for key in ("success", "hausdorff")
+        }
+        paired_vs_bco = {
+            m: paired(
+                _by_subject(outcomes[m], "success"),
+                _by_subject(outcomes["bco"], "success"),
+                seed=seed,
+            )
+            for m in outcomes
+            if m != "bco" and "bco" in outcomes
+        }
         fpl: dict[str, Any] = {}
         for group, conditions in FPL_GROUPS.items():
             rows = {}
@@ -190,42 +216,94 @@ def collect_results(config: StudyConfig, root: str | Path) -> dict[str, Any]:
                 b = _evaluations(config, root, task, without, conditions)
                 if not a:
                     continue
-                ra, rb = _rate(a), _rate(b)
+                oa, ob = subject_outcomes(a), subject_outcomes(b)
                 rows[data] = {
-                    "fabco": ra,
-                    "fabco-no-fpl": rb,
-                    "fisher_p": pairwise_fisher(
-                        {"a": (ra["successes"], ra["trials"]), "b": (rb["successes"], rb["trials"])}
-                    )["a"]["b"]["p"],
-                    "hausdorff_welch_p": welch_p(
-                        [e["hausdorff"] for e in a if e["hausdorff"] is not None],
-                        [e["hausdorff"] for e in b if e["hausdorff"] is not None],
+                    "fabco": _rate(a) | _group(oa, seed),
+                    "fabco-no-fpl": _rate(b) | _group(ob, seed),
+                    "success_paired": paired(
+                        _by_subject(oa, "success"), _by_subject(ob, "success"), seed=seed
+                    ),
+                    "hausdorff_paired": paired(
+                        _by_subject(oa, "hausdorff"), _by_subject(ob, "hausdorff"), seed=seed
                     ),
                     "paper_pc_success": PAPER_FPL[task][data],
                 }
             if rows:
                 fpl[group] = rows
         sessions = _sessions(config, root, task)
-        dtw = {c: [d["dtw"] for s in ss for d in s] for c, ss in sessions.items()}
+        dtw = {
+            c: {k: float(np.mean([d["dtw"] for d in demos])) for k, demos in ss.items()}
+            for c, ss in sessions.items()
+        }
+        last_f = {
+            c: {k: demos[-1]["mean_f"] for k, demos in ss.items()} for c, ss in sessions.items()
+        }
         tasks[task] = {
             "env_id": TASKS[task],
             "success": success,
-            "pairwise_fisher": pairwise,
+            "pairwise": pairwise,
+            "paired_vs_bco": paired_vs_bco,
+            "within_policy": _within_policy(outcomes, methods),
             "fpl": fpl,
             "feasibility_per_demo": {c: _per_index(s, "mean_f") for c, s in sessions.items()},
             "speed_per_demo": {c: _per_index(s, "mean_speed") for c, s in sessions.items()},
+            "last_demo_feasibility": {
+                c: mean_interval(list(v.values()), seed=seed) for c, v in last_f.items()
+            },
+            "feasibility_gain_vs_none": {
+                c: paired(last_f[c], last_f["none"], seed=seed) for c in last_f if c != "none"
+            },
             "demo_success": {
-                c: _summary([float(d["success"]) for s in ss for d in s])
+                c: _summary([float(d["success"]) for s in ss.values() for d in s])
                 for c, ss in sessions.items()
             },
-            "dtw": {c: _summary(v) for c, v in dtw.items()},
-            "dtw_welch_p": {
-                f"{a} vs {b}": welch_p(dtw[a], dtw[b])
-                for i, a in enumerate(dtw)
-                for b in list(dtw)[i + 1 :]
+            "dtw": {c: mean_interval(list(v.values()), seed=seed) for c, v in dtw.items()},
+            "dtw_vs_none": {c: paired(dtw[c], dtw["none"], seed=seed) for c in dtw if c != "none"},
+            "dtw_between": {
+                f"{a} vs {b}": compare(list(dtw[a].values()), list(dtw[b].values()), seed=seed)
+                for i, a in enumerate(FEEDBACK_CONDITIONS)
+                for b in FEEDBACK_CONDITIONS[i + 1 :]
+                if a in dtw and b in dtw
             },
+            "per_subject": _per_subject_table(config, outcomes, last_f, dtw),
         }
-    return {"config": config.to_dict(), "tasks": tasks}
+    results = {"config": config.to_dict(), "tasks": tasks}
+    results["verdicts"] = verdicts(results, ALPHA)
+    return results
+
+
+def _per_subject_table(
+    config: StudyConfig,
+    outcomes: dict[str, dict[int, dict[str, Any]]],
+    last_f: dict[str, dict[int, float]],
+    dtw: dict[str, dict[int, float]],
+) -> dict[str, dict[str, Any]]:
+    """Subject -> condition, BCO and FABCO success fraction and Hausdorff, last-demo f_t and
+    mean DTW of both sessions."""
+    table = {}
+    for subject, condition in config.subject_conditions().items():
+        fabco = outcomes.get(f"fabco-{condition}", {}).get(subject, {})
+        bco = outcomes.get("bco", {}).get(subject, {})
+        table[str(subject)] = {
+            "condition": condition,
+            "bco_success": bco.get("success"),
+            "fabco_success": fabco.get("success"),
+            "bco_hausdorff": bco.get("hausdorff"),
+            "fabco_hausdorff": fabco.get("hausdorff"),
+            "last_f_none": last_f.get("none", {}).get(subject),
+            "last_f_feedback": last_f.get(condition, {}).get(subject),
+            "dtw_none": dtw.get("none", {}).get(subject),
+            "dtw_feedback": dtw.get(condition, {}).get(subject),
+        }
+    return table
+
+
+def headline_decidable(config: StudyConfig) -> tuple[bool, float]:
+    """Whether a study of this size can decide the headline (FABCO visuo-haptic vs BCO at
+    subject level, p < 0.05), and the smallest p it can reach."""
+    arm = sum(c == "visuo-haptic" for c in config.subject_conditions().values())
+    floor = smallest_p(arm, config.subjects)
+    return floor < ALPHA, floor
 
 
 # ---------------------------------------------------------------------- figures
@@ -263,7 +341,9 @@ def _dtw_figure(config: StudyConfig, root: Path, task: str, path: Path) -> Path:
     figure = _new_figure((7, 4))
     ax = figure.add_subplot()
     names = list(sessions)
-    ax.boxplot([[d["dtw"] for s in sessions[c] for d in s] for c in names], tick_labels=names)
+    ax.boxplot(
+        [[d["dtw"] for s in sessions[c].values() for d in s] for c in names], tick_labels=names
+    )
     ax.set_ylabel("DTW to the session's mean motion (m)")
     ax.set_title(f"{TASKS[task]}: variability of demonstrations")
     ax.grid(True, alpha=0.3)
@@ -333,20 +413,46 @@ def _order(rates: dict[str, float]) -> str:
     return text
 
 
+def _ci(summary: dict[str, Any] | None, scale: float = 100.0, digits: int = 0) -> str:
+    if not summary or summary.get("mean") is None:
+        return "–"
+    text = f"{scale * summary['mean']:.{digits}f}"
+    if summary.get("ci95"):
+        lo, hi = summary["ci95"]
+        text += f" [{scale * lo:.{digits}f}, {scale * hi:.{digits}f}]"
+    return text
+
+
+def _diff(test: dict[str, Any] | None, scale: float = 100.0, digits: int = 0) -> str:
+    if not test or test.get("difference") is None:
+        return "–"
+    lo, hi = test["ci95"]
+    return (
+        f"{scale * test['difference']:+.{digits}f} [{scale * lo:+.{digits}f}, "
+        f"{scale * hi:+.{digits}f}], p {_p(test['p'])}"
+    )
+
+
 def _task_section(task: str, r: dict[str, Any], figures: dict[str, str]) -> list[str]:
-    success, pairwise = r["success"], r["pairwise_fisher"]
-    lines = [f"## {TASKS[task]}", "", "### Success rates of the learned policies", ""]
-    lines += ["| method | simulation: % (successes/trials) | paper % |", "|---|---|---|"]
+    success = r["success"]
+    lines = [f"## {TASKS[task]}", "", "### Success of the learned policies", ""]
+    lines += [
+        "One outcome per subject's policy (its success fraction over its rollouts); the mean "
+        "over subjects with its 95 % bootstrap interval. Rollout counts for reference.",
+        "",
+        "| method | subjects | success % [95 % CI] | rollouts | paper % |",
+        "|---|---|---|---|---|",
+    ]
     for m, s in success.items():
         lines.append(
-            f"| {LABELS[m]} | {_pc(s['pc_success'])} ({s['successes']}/{s['trials']}) "
-            f"| {s['paper_pc_success']:.1f} |"
+            f"| {LABELS[m]} | {s['success']['n']} | {_ci(s['success'])} "
+            f"| {s['successes']}/{s['trials']} | {s['paper_pc_success']:.1f} |"
         )
     lines += [
         "",
-        "Pairwise two-sided Fisher's exact tests on success counts: row vs column, `+`/`-`: "
-        "the row's rate is higher/lower, `*`: p < 0.05, `n.s.`: not significant; in brackets "
-        "the paper's verdict.",
+        "Pairwise, row minus column: difference of mean success (percentage points) with its "
+        "95 % interval and the two-sided permutation p across subjects; in brackets the "
+        "paper's verdict (`+*`/`-*`: significantly higher/lower, `n.s.`).",
         "",
         "| | " + " | ".join(LABELS[m] for m in success) + " |",
         "|---" * (len(success) + 1) + "|",
@@ -357,33 +463,31 @@ def _task_section(task: str, r: dict[str, Any], figures: dict[str, str]) -> list
             if a == b:
                 row.append("")
                 continue
-            t = pairwise[a][b]
-            ours = f"{t['sign']}*" if t["significant"] else "n.s."
             paper_sig = frozenset({a, b}) not in PAPER_NOT_SIGNIFICANT[task]
             paper_sign = "+" if PAPER_SUCCESS[task][a] > PAPER_SUCCESS[task][b] else "-"
-            row.append(f"{ours} p={t['p']:.3g} ({paper_sign + '*' if paper_sig else 'n.s.'})")
+            paper = paper_sign + "*" if paper_sig else "n.s."
+            row.append(f"{_diff(r['pairwise']['success'][a][b])} ({paper})")
         lines.append(f"| {LABELS[a]} | " + " | ".join(row) + " |")
-    ours = {m: s["pc_success"] for m, s in success.items()}
+    if r["paired_vs_bco"]:
+        lines += ["", "The same subjects' FABCO policy against their own BCO policy (paired):", ""]
+        for m, t in r["paired_vs_bco"].items():
+            lines.append(f"- {LABELS[m]} − BCO: {_diff(t)} (n {t['n']})")
+    ours = {m: s["success"]["mean"] for m, s in success.items()}
     paper = {m: PAPER_SUCCESS[task][m] for m in success}
+    wp = r["within_policy"]
+    spread = wp["max_hausdorff_spread"]
+    mixed = None if wp["mixed_outcome_share"] is None else 100 * wp["mixed_outcome_share"]
     lines += [
         "",
         f"- Order in the simulation: {_order(ours)}.",
         f"- Order in the paper: {_order(paper)}.",
+        f"- Within one policy: {_pc(mixed)} % of the {wp['policies']} policies had both "
+        "successes and failures among their rollouts; the largest Hausdorff spread within a "
+        f"policy was {'–' if spread is None else f'{1000 * spread:.1f} mm'}.",
+        "",
+        "Failure reasons of the rollouts:",
+        "",
     ]
-    if "fabco-visuo-haptic" in success and "bco" in success:
-        vh, bco = success["fabco-visuo-haptic"], success["bco"]
-        verdict = (
-            "reproduces the paper's direction"
-            if vh["pc_success"] > bco["pc_success"]
-            else "does NOT reproduce the paper's direction"
-        )
-        lines.append(
-            f"- Headline: FABCO with visuo-haptic feedback {_pc(vh['pc_success'])} % vs BCO "
-            f"{_pc(bco['pc_success'])} % (paper {PAPER_SUCCESS[task]['fabco-visuo-haptic']:.1f} "
-            f"vs {PAPER_SUCCESS[task]['bco']:.1f}): the simulation {verdict} "
-            f"(Fisher p = {pairwise['fabco-visuo-haptic']['bco']['p']:.3g})."
-        )
-    lines += ["", "Failure reasons of the rollouts:", ""]
     for m, s in success.items():
         reasons = ", ".join(f"{k} {v}" for k, v in sorted(s["failures"].items())) or "none"
         lines.append(f"- {LABELS[m]}: {reasons}")
@@ -392,50 +496,68 @@ def _task_section(task: str, r: dict[str, Any], figures: dict[str, str]) -> list
         lines.append("No visuo-haptic or feedback subjects in this study: no ablation.")
     for group, rows in r["fpl"].items():
         lines += [
-            f"Subjects: {group}{' (as in the paper)' if group == 'visuo-haptic' else ''}.",
+            f"Subjects: {group}{' (as in the paper)' if group == 'visuo-haptic' else ''}. "
+            "Paired: each subject's FPL policy against the same subject's policy without FPL.",
             "",
-            "| data | FABCO % | FABCO w/o FPL % | Fisher p | paper FABCO / w/o FPL % "
-            "| Hausdorff FABCO (mm) | Hausdorff w/o FPL (mm) | Welch p |",
+            "| data | FABCO % [CI] | w/o FPL % [CI] | paired Δ pp [CI], p | paper % "
+            "| Hausdorff FABCO (mm) | w/o FPL (mm) | paired Δ mm [CI], p |",
             "|---|---|---|---|---|---|---|---|",
         ]
         for data, row in rows.items():
             a, b = row["fabco"], row["fabco-no-fpl"]
             pa, pb = row["paper_pc_success"]
             lines.append(
-                f"| {data} | {_pc(a['pc_success'])} ({a['successes']}/{a['trials']}) "
-                f"| {_pc(b['pc_success'])} ({b['successes']}/{b['trials']}) "
-                f"| {_p(row['fisher_p'])} "
-                f"| {pa:.1f} / {pb:.1f} | {_mean_sd(a['hausdorff'], 1000)} "
-                f"| {_mean_sd(b['hausdorff'], 1000)} | {_p(row['hausdorff_welch_p'])} |"
+                f"| {data} | {_ci(a['success'])} | {_ci(b['success'])} "
+                f"| {_diff(row['success_paired'])} | {pa:.1f} / {pb:.1f} "
+                f"| {_ci(a['hausdorff'], 1000, 1)} | {_ci(b['hausdorff'], 1000, 1)} "
+                f"| {_diff(row['hausdorff_paired'], 1000, 1)} |"
             )
         lines.append("")
     lines += [
-        "Paper: FPL raises first-half success (significant in both tasks), makes no significant "
-        "difference with full data, and gives significantly smaller Hausdorff distances in both "
-        "conditions (a figure; no numbers in the text).",
-        "",
         "### Hausdorff distance of the robot paths to the demonstrations (mm)",
         "",
-        "| method | Hausdorff (mm), mean ± sd |",
+        "| method | mean over subjects [95 % CI] |",
         "|---|---|",
     ]
     for m, s in success.items():
-        lines.append(f"| {LABELS[m]} | {_mean_sd(s['hausdorff'], 1000)} |")
+        lines.append(f"| {LABELS[m]} | {_ci(s['hausdorff'], 1000, 1)} |")
     lines += ["", "### Demonstrations", ""]
     lines += [
-        "| condition | mean f_t, first demo | mean f_t, last demo | demos successful (%) "
-        "| DTW to mean motion (m) |",
+        "| condition | mean f_t, first demo | mean f_t, last demo [CI] | demos successful (%) "
+        "| DTW to mean motion (m) [CI] |",
         "|---|---|---|---|---|",
     ]
     for c, series in r["feasibility_per_demo"].items():
         lines.append(
-            f"| {c} | {series['mean'][0]:.3f} | {series['mean'][-1]:.3f} "
-            f"| {_mean_sd(r['demo_success'][c], 100)} | {_mean_sd(r['dtw'][c], 1, 3)} |"
+            f"| {c} | {series['mean'][0]:.3f} | {_ci(r['last_demo_feasibility'][c], 1, 3)} "
+            f"| {_mean_sd(r['demo_success'][c], 100)} | {_ci(r['dtw'][c], 1, 3)} |"
         )
-    tests = ", ".join(f"{k}: {_p(p)}" for k, p in r["dtw_welch_p"].items())
+    tests = "; ".join(f"{k}: {_diff(t, 1, 3)}" for k, t in r["dtw_between"].items())
     lines += [
         "",
-        f"DTW (Welch's t-test p): {tests}.",
+        f"DTW between feedback arms (subject means, difference m [CI], permutation p): "
+        f"{tests or '–'}.",
+        "",
+        "Per subject (success fractions of the subject's policies, last-demonstration f_t, "
+        "mean DTW in m):",
+        "",
+        "| subject | condition | BCO | FABCO | f_t none | f_t feedback | DTW none | DTW feedback |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for subject, row in r["per_subject"].items():
+        cells = [
+            "–" if row[k] is None else f"{row[k]:.2f}" if "success" in k else f"{row[k]:.3f}"
+            for k in (
+                "bco_success",
+                "fabco_success",
+                "last_f_none",
+                "last_f_feedback",
+                "dtw_none",
+                "dtw_feedback",
+            )
+        ]
+        lines.append(f"| {subject} | {row['condition']} | " + " | ".join(cells) + " |")
+    lines += [
         "",
         f"![feasibility per demonstration]({figures['feasibility']})",
         "",
@@ -449,6 +571,20 @@ def _task_section(task: str, r: dict[str, Any], figures: dict[str, str]) -> list
     return lines
 
 
+def verdict_table(rows: list[dict[str, str]]) -> list[str]:
+    """The Markdown table of every claim's verdict."""
+    lines = [
+        "| RQ | task | claim | paper | simulation | verdict |",
+        "|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {v['rq']} | {v['task']} | {v['claim']} | {v['paper']} | {v['simulation']} "
+        f"| **{v['verdict']}** |"
+        for v in rows
+    ]
+    return lines
+
+
 def write_report(config: StudyConfig, root: str | Path) -> Path:
     """Write ``results.json``, the figures and ``report.md`` under ``root/report``; return the
     path of ``report.md``."""
@@ -457,9 +593,16 @@ def write_report(config: StudyConfig, root: str | Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     results = collect_results(config, root)
     limit = RobotLimits().max_linear_speed
-    lines = [
-        "# FABCO study in simulation",
-        "",
+    lines = ["# FABCO study in simulation", ""]
+    decidable, floor = headline_decidable(config)
+    if not decidable:
+        lines += [
+            f"**This sample cannot decide the paper's claims**: with its subjects per arm the "
+            f"smallest subject-level p it can reach is {floor:.2g} (≥ {ALPHA}). The committed "
+            "full study is `results/study/report.md`.",
+            "",
+        ]
+    lines += [
         f"{config.subjects} simulated subjects (subject k: condition "
         f"{', '.join(f'{i}: {c}' for i, c in enumerate(FEEDBACK_CONDITIONS))} for k mod 3), "
         "each doing a No FB session, then the assigned feedback session; demonstrations per "
@@ -503,20 +646,26 @@ def write_report(config: StudyConfig, root: str | Path) -> Path:
         }
         r["figures"] = figures
         lines += _task_section(task, r, figures)
+    lines += ["## Verdicts on the paper's claims", "", *verdict_table(results["verdicts"]), ""]
     lines += [
         "## Methods of the tables",
         "",
-        "- Success: each policy's rollouts on the simulated robot (`evaluate_policy`); a rate "
-        "pools every rollout of every subject of a method. A FABCO policy that FPL could not "
-        "train (every selected step below the thresholds) counts its rollouts as failures "
-        "(`no_policy`).",
-        "- Pairwise tests: two-sided Fisher's exact test on success counts "
-        "(`scipy.stats.fisher_exact`); the paper reports pairwise t-/Wald tests.",
+        "- Unit of replication: the subject. Each policy's rollouts on the simulated robot "
+        "(`evaluate_policy`) give one outcome: its success fraction and mean Hausdorff "
+        "distance. A FABCO policy that FPL could not train (every selected step below the "
+        "thresholds) counts its rollouts as failures (`no_policy`).",
+        "- Tests (`fabco_study.statistics`): two-sided permutation tests of the difference in "
+        "mean subject outcomes (exact up to 200k splits), sign-flip permutation tests for "
+        "paired outcomes of the same subjects; 95 % percentile bootstrap intervals resampling "
+        "subjects. The paper reports pairwise t-/Wald tests on pooled trials.",
         "- Hausdorff: exact symmetric Hausdorff distance between a rollout's tip path and all "
-        "demonstrations of the session its policy learnt from; Welch's t-test.",
+        "demonstrations of the session its policy learnt from.",
         "- DTW: exact DTW (`fabco_envs.metrics.dtw_distance`) between each demonstration and "
-        "the session's mean motion, both resampled uniformly in time to 200 points; Welch's "
-        "t-test.",
+        "the session's mean motion, both resampled uniformly in time to 200 points; one mean "
+        "per subject and session.",
+        "- Verdicts (`fabco_study.verdicts`): reproduced = the paper's direction and, where "
+        "the paper reports significance, p < 0.05 at subject level; partly = the direction "
+        "only; not reproduced = the opposite direction.",
         "",
     ]
     (out / "results.json").write_text(json.dumps(results, indent=2))

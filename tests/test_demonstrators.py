@@ -280,3 +280,16 @@ def test_circle_tracing_speed_falls_under_feedback() -> None:
             assert speed[0] == natural and speed[-3:].mean() < speed[0] - 0.05
         else:  # online slowing already in the first demonstration
             assert speed[0] < natural - 0.05, feedback
+
+
+def test_each_population_is_another_draw_of_people_and_population_0_is_unchanged():
+    spec = task_spec("peg")
+    rng = np.random.default_rng(np.random.SeedSequence([3, spec.seed_code]))
+    priors = SUBJECT_PRIORS["peg"]
+    legacy = SubjectParams(**{n: priors[n].draw(rng) for n in priors})
+    assert SubjectParams.draw("peg", 3) == legacy == SubjectParams.draw("peg", 3, population=0)
+    others = {SubjectParams.draw("peg", 3, population=p).speed for p in range(1, 6)}
+    assert len(others) == 5 and legacy.speed not in others
+    assert SubjectParams.draw("peg", 3, 2) == SubjectParams.draw("fabco/PegInsertion-v0", 3, 2)
+    with pytest.raises(ValueError, match="population"):
+        SubjectParams.draw("peg", 3, population=-1)

@@ -8,12 +8,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from scipy import stats
 
 from fabco_study.cells import check_study_folder, run_stages, study_cells
 from fabco_study.cli import main
 from fabco_study.config import StudyConfig, assigned_condition
-from fabco_study.report import pairwise_fisher, welch_p, write_report
+from fabco_study.report import collect_results, headline_decidable, write_report
 
 TINY = StudyConfig(
     tasks=("peg",),
@@ -34,24 +33,6 @@ def tiny_study(tmp_path_factory) -> tuple[Path, dict[str, int], Path]:
     return root, ran, write_report(TINY, root)
 
 
-def test_pairwise_fisher_on_known_counts():
-    result = pairwise_fisher({"a": (9, 10), "b": (1, 10), "c": (1, 10)})
-    expected = stats.fisher_exact([[9, 1], [1, 9]])[1]
-    assert result["a"]["b"]["p"] == pytest.approx(expected)
-    assert result["a"]["b"]["p"] == pytest.approx(0.001093, abs=1e-6)
-    assert result["a"]["b"]["sign"] == "+" and result["b"]["a"]["sign"] == "-"
-    assert result["a"]["b"]["significant"] and result["b"]["a"]["significant"]
-    assert result["b"]["c"] == {"p": 1.0, "sign": "=", "significant": False}
-    with pytest.raises(ValueError, match="successes <= trials"):
-        pairwise_fisher({"a": (3, 2), "b": (0, 1)})
-
-
-def test_welch_p_needs_two_values_and_spread():
-    assert welch_p([1.0], [2.0, 3.0]) is None
-    assert welch_p([1.0, 1.0], [1.0, 1.0]) is None
-    assert welch_p([1.0, 1.1, 0.9], [2.0, 2.1, 1.9]) < 0.01
-
-
 def test_subjects_spread_evenly_over_the_feedback_conditions():
     assert [assigned_condition(k) for k in range(6)] == [
         "visual",
@@ -70,12 +51,23 @@ def test_tiny_study_runs_end_to_end(tiny_study):
     root, ran, report = tiny_study
     assert ran == {"dynamics": 1, "sessions": 6, "policies": 15, "evaluations": 15}
     text = report.read_text()
-    assert "Fisher's exact test" in text and "90.0" in text and "76.0 / 32.0" in text
+    assert "permutation" in text and "90.0" in text and "76.0 / 32.0" in text
+    assert "This sample cannot decide" in text.splitlines()[2]
+    assert "## Verdicts on the paper's claims" in text and "not simulated" in text
     results = json.loads((report.parent / "results.json").read_text())
     peg = results["tasks"]["peg"]
     assert set(peg["success"]) == {"fabco-visuo-haptic", "fabco-haptic", "fabco-visual", "bco"}
     assert peg["success"]["bco"]["trials"] == 3 and peg["success"]["bco"]["paper_pc_success"] == 0.0
     assert set(peg["fpl"]) == {"visuo-haptic", "all feedback"}
+    assert peg["success"]["bco"]["success"]["n"] == 3  # one outcome per subject
+    assert set(peg["per_subject"]) == {"0", "1", "2"}
+    assert {v["verdict"] for v in results["verdicts"]} <= {
+        "reproduced",
+        "partly",
+        "not reproduced",
+        "not simulated",
+        "not measured",
+    }
     assert len(peg["feasibility_per_demo"]["none"]["mean"]) == 2
     for name in ("feasibility_peg", "speed_peg", "dtw_peg", "paths_peg"):
         png = report.parent / f"{name}.png"
@@ -114,3 +106,30 @@ def test_cells_run_as_ray_tasks(tmp_path):
     ran = run_stages(config, tmp_path, workers=2, executor="ray", progress=False)
     assert ran == {"dynamics": 1, "sessions": 2, "policies": 5, "evaluations": 5}
     assert len(list((tmp_path / "cells" / "evaluations" / "peg").glob("*.json"))) == 5
+
+
+@pytest.mark.slow
+def test_duplicating_every_rollout_changes_no_statistic(tiny_study):
+    """The statistics are per subject: a policy's rollouts counted twice change nothing."""
+    root, _, _ = tiny_study
+    before = collect_results(TINY, root)
+    for path in (root / "cells" / "evaluations").rglob("*.json"):
+        data = json.loads(path.read_text())
+        data["per_episode"] = data["per_episode"] * 2
+        path.write_text(json.dumps(data))
+    after = collect_results(TINY, root)
+    peg_a, peg_b = before["tasks"]["peg"], after["tasks"]["peg"]
+    assert peg_b["success"]["bco"]["trials"] == 2 * peg_a["success"]["bco"]["trials"]
+    for key in ("pairwise", "paired_vs_bco", "per_subject"):
+        assert peg_a[key] == peg_b[key]
+    for group in peg_a["fpl"]:
+        for data in peg_a["fpl"][group]:
+            for test in ("success_paired", "hausdorff_paired"):
+                assert peg_a["fpl"][group][data][test] == peg_b["fpl"][group][data][test]
+    assert before["verdicts"] == after["verdicts"]
+
+
+def test_only_a_large_enough_study_can_decide_the_headline():
+    assert headline_decidable(StudyConfig.quick()) == (False, 0.25)
+    decidable, floor = headline_decidable(StudyConfig.full())
+    assert decidable and floor == pytest.approx(1 / 15504)
