@@ -18,6 +18,7 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
 from fabco_datasets.schema import POSE_NAMES
+from fabco_policies.feasibility import DEFAULT_KAPPA
 from fabco_policies.rollout_plots import workspace_patch
 
 CMAP = "RdYlGn"
@@ -34,7 +35,7 @@ def feedback_figure(
     workspace: tuple[np.ndarray, np.ndarray] | None = None,
     title: str = "",
     fps: int = 20,
-    kappa: float = 0.7,
+    kappa: float = DEFAULT_KAPPA,
 ) -> Figure:
     """The feedback figure of one demonstration.
 
@@ -105,7 +106,7 @@ def plot_feedback(
     workspace: tuple[np.ndarray, np.ndarray] | None = None,
     title: str = "",
     fps: int = 20,
-    kappa: float = 0.7,
+    kappa: float = DEFAULT_KAPPA,
 ) -> Path:
     """Save :func:`feedback_figure` of one demonstration as a PNG at ``path``; returns it."""
     figure = feedback_figure(

@@ -19,7 +19,7 @@ from fabco_datasets.episodes import read_sidecar
 from fabco_datasets.writer import FabcoDatasetWriter
 from fabco_envs import ENV_CLASSES
 from fabco_envs.robot import RobotLimits
-from fabco_envs.robot_data import episode_rng, make_robot_env, track_episode
+from fabco_envs.robot_data import RobotDataConfig, episode_rng, make_robot_env, track_episode
 
 TASK_TEXT = "track random reference"
 """LeRobot task string of robot-data episodes."""
@@ -28,8 +28,8 @@ TASK_TEXT = "track random reference"
 def record_robot_data(
     env_id: str,
     root: str | Path,
-    episodes: int = 120,
-    seed: int = 0,
+    episodes: int = RobotDataConfig.episodes,
+    seed: int = RobotDataConfig.seed,
     repo_id: str | None = None,
     robot_limits: RobotLimits | None = None,
     progress: bool = True,

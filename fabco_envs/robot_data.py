@@ -10,7 +10,7 @@ pose observed before the action and the action commanded at ``t``, so
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
@@ -20,6 +20,18 @@ from fabco_envs.tracking import TrackingPolicy, random_reference
 
 SETTLE_STEPS = 10
 """Steps recorded after a reference ends, so the data show the robot coming to rest."""
+
+
+@dataclass(frozen=True)
+class RobotDataConfig:
+    """How much robot data is recorded, and from which seed: the one home of these defaults
+    (``record_robot_data``, ``train_dynamics_models``, ``train.py dynamics`` and the study
+    read them from here)."""
+
+    episodes: int = field(
+        default=200, metadata={"help": "random references recorded (one episode each)"}
+    )
+    seed: int = field(default=0, metadata={"help": "episode i is drawn from (seed, i)"})
 
 
 @dataclass(frozen=True)
@@ -74,8 +86,8 @@ def episode_rng(seed: int, index: int) -> np.random.Generator:
 
 def robot_data_episodes(
     env_id: str,
-    episodes: int,
-    seed: int,
+    episodes: int = RobotDataConfig.episodes,
+    seed: int = RobotDataConfig.seed,
     robot_limits: RobotLimits | None = None,
     start: int = 0,
 ) -> Iterator[TrackedEpisode]:

@@ -32,7 +32,7 @@ demonstrations without writing, which also checks that they reproduce the saved 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +64,23 @@ HAPTIC_CONDITIONS = ("haptic", "visuo-haptic")
 VISUAL_CONDITIONS = ("visual", "visuo-haptic")
 DEMONSTRATION_STEPS = 600
 """Time limit of one demonstration (steps; 30 s at 20 Hz): people take longer than robots."""
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    """How a session is recorded and labelled: the one home of these defaults
+    (:func:`record_session` and ``fabco-dataset record`` read them from here; kappa, gamma
+    and tau are :mod:`fabco_policies.feasibility`'s)."""
+
+    haptics: str = field(
+        default="record", metadata={"help": "record (no device) or serial:PORT[@BAUD]"}
+    )
+    kappa: float = field(default=DEFAULT_KAPPA, metadata={"help": "step-weight threshold on f_t"})
+    gamma: int = field(
+        default=DEFAULT_GAMMA, metadata={"help": "episode-weight run length (steps)"}
+    )
+    tau: float = field(default=DEFAULT_TAU, metadata={"help": "haptic threshold on 1 - f_t"})
+    seed: int = field(default=0, metadata={"help": "seed of a simulated or scripted demonstrator"})
 
 
 @dataclass(frozen=True)
@@ -203,17 +220,18 @@ def record_session(
     dynamics: str | Path,
     root: Path,
     repo_id: str | None = None,
-    haptics: str = "record",
+    haptics: str = SessionConfig.haptics,
     figures_dir: Path | None = None,
-    kappa: float = DEFAULT_KAPPA,
-    gamma: int = DEFAULT_GAMMA,
-    tau: float = DEFAULT_TAU,
-    seed: int = 0,
+    kappa: float = SessionConfig.kappa,
+    gamma: int = SessionConfig.gamma,
+    tau: float = SessionConfig.tau,
+    seed: int = SessionConfig.seed,
     progress: bool = True,
     on_demo: Callable[[DemoSummary], None] | None = None,
 ) -> list[DemoSummary]:
     """Record ``episodes`` demonstrations (in total for this subject, condition and
-    demonstrator at ``root``) and return a summary of each one recorded now.
+    demonstrator at ``root``) and return a summary of each one recorded now (defaults:
+    :class:`SessionConfig`).
 
     Args:
         env_id: the task env (its demonstration mode is used).

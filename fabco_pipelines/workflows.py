@@ -21,13 +21,24 @@ import numpy as np
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.robot_data import record_robot_data
 from fabco_envs.robot import RobotLimits
+from fabco_envs.robot_data import RobotDataConfig
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_evaluation import dynamics_report
-from fabco_policies.dynamics_training import RobotEpisode, paper_sigma_f, train_dynamics
-from fabco_policies.evaluation import evaluate_policy
+from fabco_policies.dynamics_training import (
+    DynamicsTrainingConfig,
+    RobotEpisode,
+    paper_sigma_f,
+    train_dynamics,
+)
+from fabco_policies.evaluation import EvaluationConfig, evaluate_policy
 from fabco_policies.hub_models import load_model
 from fabco_policies.policy import ChunkingPolicy
-from fabco_policies.policy_training import plot_loss_curve, train_policy
+from fabco_policies.policy_training import (
+    NoFeasibleStepsError,
+    PolicyTrainingConfig,
+    plot_loss_curve,
+    train_policy,
+)
 
 ROBOT_DATA_DIR = "robot_data"
 """Where :func:`train_dynamics_models` records robot data inside its output folder."""
@@ -68,15 +79,16 @@ def train_dynamics_models(
     env_id: str,
     output_dir: str | Path,
     *,
-    episodes: int = 200,
-    seed: int = 0,
+    episodes: int = RobotDataConfig.episodes,
+    seed: int = DynamicsTrainingConfig.seed,
     dataset_root: str | Path | None = None,
-    epochs: int = 100,
+    epochs: int = DynamicsTrainingConfig.epochs,
     robot_limits: RobotLimits | None = None,
     progress: bool = True,
 ) -> DynamicsRun:
     """Record (or read) robot data, train and calibrate the dynamics models, write them and
-    ``report.json`` to ``output_dir``.
+    ``report.json`` to ``output_dir``. Defaults: :class:`RobotDataConfig`,
+    :class:`DynamicsTrainingConfig`.
 
     Args:
         env_id: the task env.
@@ -216,10 +228,10 @@ def train_policy_from_dataset(
     dataset_root: str | Path,
     output_dir: str | Path,
     *,
-    fpl: bool = True,
+    fpl: bool = PolicyTrainingConfig.fpl,
     episodes: EpisodeSelection = "all",
-    seed: int = 0,
-    epochs: int | None = None,
+    seed: int = PolicyTrainingConfig.seed,
+    epochs: int | None = PolicyTrainingConfig.epochs,
     progress: bool = True,
 ) -> PolicyRun:
     """Train a policy on a labelled demonstration dataset and save it to ``output_dir``.
@@ -227,9 +239,10 @@ def train_policy_from_dataset(
     Writes ``config.json`` + ``model.safetensors`` (``save_pretrained``, with the class
     tag), ``loss.png`` (the loss curve) and ``training.json`` (dataset, task, episodes used,
     ``fpl``, seed, epochs, share of steps with weight 1, samples, final loss, time). The
-    policy gets the dataset's task, fps and robot limits. ``epochs`` None: the trainer's
-    default. Raises ``ValueError`` before training when every used weight is zero (with
-    ``fpl``) or the dataset lacks labels.
+    policy gets the dataset's task, fps and robot limits. Defaults:
+    :class:`PolicyTrainingConfig` (``epochs`` None: its default too). Raises
+    :class:`NoFeasibleStepsError` (a ``ValueError``) before training when every used weight
+    is zero (with ``fpl``), ``ValueError`` when the dataset lacks labels.
     """
     dataset_root, output_dir = Path(dataset_root), Path(output_dir)
     sidecar = _demonstration_sidecar(dataset_root)
@@ -238,7 +251,7 @@ def train_policy_from_dataset(
         raise ValueError(f"{dataset_root}: no episodes selected by {episodes!r}")
     weights = np.concatenate([e["weights"] for e in data])
     if fpl and not weights.sum() > 0:
-        raise ValueError(
+        raise NoFeasibleStepsError(
             f"{dataset_root}: every training weight of the {len(data)} selected episodes is zero "
             "(feasibility-aware policy learning rejects all of them); record more feasible "
             "demonstrations, or train without FPL (--no-fpl)"
@@ -295,9 +308,9 @@ def evaluate_policy_dir(
     env_id: str,
     output_dir: str | Path,
     *,
-    episodes: int = 10,
+    episodes: int = EvaluationConfig.episodes,
     reference_dataset: str | Path | None = None,
-    seed: int = 0,
+    seed: int = EvaluationConfig.seed,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Load a policy (folder or Hub repo id, via :func:`load_model`; refused if it is for

@@ -11,11 +11,13 @@ than the default endpoint, see :mod:`fabco_policies.hub_models`.
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import safetensors.torch
 from huggingface_hub import PyTorchModelHubMixin, constants, hf_hub_download
 
@@ -34,9 +36,32 @@ def check_class(config: dict, cls: type, source: str) -> None:
         )
 
 
+def _plain(value: Any) -> Any:
+    """A constructor argument as JSON: arrays and tuples as lists, objects with ``to_dict``
+    (robot limits) as that dict."""
+    if hasattr(value, "to_dict"):
+        return value.to_dict()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, tuple):
+        return list(value)
+    return value
+
+
 class SafetensorsModelMixin(PyTorchModelHubMixin):
     """``PyTorchModelHubMixin`` that tags ``config.json`` with the class name and whose
-    ``from_pretrained`` checks that tag and reads ``model.safetensors`` only."""
+    ``from_pretrained`` checks that tag and reads ``model.safetensors`` only.
+
+    A model keeps each constructor argument as the attribute of the same name; ``config``
+    reads them back (the constructor's signature is the one list of them).
+    """
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The constructor arguments as plain JSON (what ``config.json`` holds): the current
+        value of the attribute named after each parameter of ``__init__``."""
+        names = list(inspect.signature(type(self).__init__).parameters)[1:]
+        return {name: _plain(getattr(self, name)) for name in names}
 
     def save_pretrained(
         self,

@@ -199,26 +199,9 @@ class DynamicsModels(
         """How f_t aggregates the components: ``"min"`` (fabco) or ``"mean"`` (paper)."""
         return "min" if self.estimator == "fabco" else "mean"
 
-    @property
-    def config(self) -> dict[str, Any]:
-        """The constructor arguments (what ``config.json`` holds)."""
-        return {
-            "task": self.task,
-            "fps": self.fps,
-            "robot_limits": self.robot_limits.to_dict(),
-            "sigma_f": self._sigma_f.tolist(),
-            "estimator": self.estimator,
-            "idm_hidden": self.idm_hidden,
-            "fdm_hidden": self.fdm_hidden,
-            "slack": self.slack,
-            "sigma_reach": self.sigma_reach,
-            "sigma_limit": list(self.sigma_limit),
-            "operating_box": self.operating_box.tolist(),
-            "fdm_velocity": self.fdm_velocity,
-        }
-
     def _save_pretrained(self, save_directory: Any) -> None:
-        # sigma_f is calibrated after construction: keep config.json in step with it.
+        # sigma_f is calibrated after construction: config.json is written from ``config``
+        # (the current attributes), not from the constructor's arguments.
         super()._save_pretrained(save_directory)
         (save_directory / "config.json").write_text(json.dumps(self.config, indent=2))
 

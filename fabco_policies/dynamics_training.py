@@ -9,6 +9,7 @@ under which feasible motion scores as the issue's bars require, with a margin.
 
 from __future__ import annotations
 
+import inspect
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -26,6 +27,33 @@ CALIBRATION_MEDIAN = 0.94
 """Calibration target: feasible held-out motion has at least this median f_t ..."""
 CALIBRATION_LOW_QUANTILE = (0.05, 0.75)
 """... and at most 5 % of its steps score below 0.75 (weight 1 needs f_t >= kappa = 0.7)."""
+
+
+def _model_default(name: str) -> Any:
+    """The default of a :class:`DynamicsModels` constructor argument (its one definition)."""
+    return inspect.signature(DynamicsModels).parameters[name].default
+
+
+@dataclass(frozen=True)
+class DynamicsTrainingConfig:
+    """How the dynamics models are trained: the one home of these defaults
+    (:func:`train_dynamics`, ``train_dynamics_models``, ``train.py dynamics`` and the study
+    read them from here; the network sizes are :class:`DynamicsModels`' own)."""
+
+    epochs: int = field(default=100, metadata={"help": "training epochs"})
+    batch_size: int = field(default=512, metadata={"help": "transitions per Adam step"})
+    lr: float = field(default=2e-3, metadata={"help": "initial (cosine-decayed) learning rate"})
+    idm_hidden: int = field(
+        default=_model_default("idm_hidden"), metadata={"help": "IDM hidden width"}
+    )
+    fdm_hidden: int = field(
+        default=_model_default("fdm_hidden"), metadata={"help": "hidden width of each FDM"}
+    )
+    fdm_velocity: bool = field(
+        default=_model_default("fdm_velocity"),
+        metadata={"help": "the FDMs also see the previous step's pose change"},
+    )
+    seed: int = field(default=0, metadata={"help": "seeds the split and the training"})
 
 
 @dataclass(frozen=True)
@@ -97,13 +125,13 @@ def train_dynamics(
     fps: float = 20.0,
     robot_limits: RobotLimits | None = None,
     *,
-    epochs: int = 60,
-    batch_size: int = 512,
-    lr: float = 2e-3,
-    idm_hidden: int = 128,
-    fdm_hidden: int = 64,
-    fdm_velocity: bool = True,
-    seed: int = 0,
+    epochs: int = DynamicsTrainingConfig.epochs,
+    batch_size: int = DynamicsTrainingConfig.batch_size,
+    lr: float = DynamicsTrainingConfig.lr,
+    idm_hidden: int = DynamicsTrainingConfig.idm_hidden,
+    fdm_hidden: int = DynamicsTrainingConfig.fdm_hidden,
+    fdm_velocity: bool = DynamicsTrainingConfig.fdm_velocity,
+    seed: int = DynamicsTrainingConfig.seed,
     progress: bool = True,
 ) -> TrainingResult:
     """Train IDM + FDM on robot episodes and calibrate sigma_f on held-out episodes.
@@ -111,7 +139,7 @@ def train_dynamics(
     The operating box is the bounding box of the training positions. Returns the models
     (estimator ``"fabco"``, calibrated sigma_f), the episode split and a
     history with per-epoch training losses (``idm_loss``, ``fdm_loss``) and ``train_time_s``.
-    Seeded: same data and seed, same models.
+    Seeded: same data and seed, same models. Defaults: :class:`DynamicsTrainingConfig`.
     """
     if epochs < 1 or batch_size < 1 or not lr > 0:
         raise ValueError("epochs and batch_size must be >= 1 and lr > 0")

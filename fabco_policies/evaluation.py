@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,15 @@ EPISODE_FIGURES = "episodes"
 FAILURE_REASONS = ("workspace_violation", "obstacle_contact", "hausdorff", "timeout")
 """Why an episode failed: left the workspace, touched the obstacle, five laps done but the
 path too far from the demonstrations (circle), or the time limit ran out."""
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    """How a policy is evaluated: the one home of these defaults (``evaluate_policy_dir``
+    and ``eval.py`` read them from here)."""
+
+    episodes: int = field(default=10, metadata={"help": "evaluation rollouts"})
+    seed: int = field(default=0, metadata={"help": "episode i resets with seed + i"})
 
 
 def check_policy_fits(policy: ChunkingPolicy, env_id: str) -> None:
@@ -68,9 +78,9 @@ def _failure(info: dict[str, Any], truncated: bool) -> str | None:
 def evaluate_policy(
     policy: ChunkingPolicy,
     env_id: str,
-    episodes: int,
+    episodes: int = EvaluationConfig.episodes,
     *,
-    seed: int = 0,
+    seed: int = EvaluationConfig.seed,
     reference_paths: list[np.ndarray] | None = None,
     output_dir: str | Path | None = None,
     progress: bool = False,

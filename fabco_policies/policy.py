@@ -85,20 +85,6 @@ class ChunkingPolicy(
 
         self._ensembler = TemporalEnsembler(k, action_dim, newest_first=newest_first)
 
-    @property
-    def config(self) -> dict[str, Any]:
-        """The constructor arguments (what ``config.json`` holds)."""
-        return {
-            "state_dim": self.state_dim,
-            "action_dim": self.action_dim,
-            "k": self.k,
-            "hidden": self.hidden,
-            "newest_first": self.newest_first,
-            "fps": self.fps,
-            "task": self.task,
-            "robot_limits": self.robot_limits,
-        }
-
     def set_normalization(
         self,
         state_mean: np.ndarray,

@@ -23,7 +23,9 @@ error corrected at ``gain`` per second), in the spirit of DART's noise injection
 
 from __future__ import annotations
 
+import inspect
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +45,49 @@ CORRECTIVE_NOISE = (0.005, 0.02)
 """Default std of the corrective augmentation's pose perturbations (m, rad)."""
 CORRECTION_GAIN = 2.0
 """Default correction of the augmentation (1/s): velocity per unit pose error."""
+
+
+def _policy_default(name: str) -> Any:
+    """The default of a :class:`ChunkingPolicy` constructor argument (its one definition)."""
+    return inspect.signature(ChunkingPolicy).parameters[name].default
+
+
+class NoFeasibleStepsError(ValueError):
+    """Feasibility-aware policy learning has nothing to learn from: every training weight of
+    the selected demonstrations is zero (a result of the data, not a bug)."""
+
+
+@dataclass(frozen=True)
+class PolicyTrainingConfig:
+    """How a policy is trained: the one home of these defaults (:func:`train_policy`,
+    ``train_policy_from_dataset``, ``train.py policy`` read them from here; the network's
+    are :class:`ChunkingPolicy`'s own)."""
+
+    k: int = field(
+        default=_policy_default("k"), metadata={"help": "chunk length (actions per prediction)"}
+    )
+    fpl: bool = field(
+        default=True,
+        metadata={"help": "feasibility-aware policy learning (--no-fpl: every weight 1, BCO)"},
+    )
+    epochs: int = field(default=150, metadata={"help": "training epochs"})
+    batch_size: int = field(default=256, metadata={"help": "training inputs per Adam step"})
+    lr: float = field(default=1e-3, metadata={"help": "initial (cosine-decayed) learning rate"})
+    hidden: int = field(
+        default=_policy_default("hidden"), metadata={"help": "width of the hidden layers"}
+    )
+    newest_first: bool = field(
+        default=_policy_default("newest_first"),
+        metadata={"help": "temporal ensembling weighs the newest prediction most"},
+    )
+    seed: int = field(default=0, metadata={"help": "seeds the weights and the batch order"})
+    corrective_noise: tuple[float, float] | None = field(
+        default=CORRECTIVE_NOISE,
+        metadata={"help": "std (m, rad) of the corrective augmentation's pose perturbations"},
+    )
+    correction_gain: float = field(
+        default=CORRECTION_GAIN, metadata={"help": "the augmentation's correction (1/s)"}
+    )
 
 
 def make_chunks(
@@ -99,22 +144,23 @@ def _weighted_stats(x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarra
 def train_policy(
     episodes: list[dict[str, np.ndarray]],
     *,
-    k: int = 8,
-    fpl: bool = True,
-    epochs: int = 150,
-    batch_size: int = 256,
-    lr: float = 1e-3,
-    hidden: int = 256,
-    newest_first: bool = True,
-    seed: int = 0,
+    k: int = PolicyTrainingConfig.k,
+    fpl: bool = PolicyTrainingConfig.fpl,
+    epochs: int = PolicyTrainingConfig.epochs,
+    batch_size: int = PolicyTrainingConfig.batch_size,
+    lr: float = PolicyTrainingConfig.lr,
+    hidden: int = PolicyTrainingConfig.hidden,
+    newest_first: bool = PolicyTrainingConfig.newest_first,
+    seed: int = PolicyTrainingConfig.seed,
     progress: bool = True,
     task: str | None = None,
     fps: float = 20.0,
     robot_limits: dict[str, Any] | None = None,
-    corrective_noise: tuple[float, float] | None = CORRECTIVE_NOISE,
-    correction_gain: float = CORRECTION_GAIN,
+    corrective_noise: tuple[float, float] | None = PolicyTrainingConfig.corrective_noise,
+    correction_gain: float = PolicyTrainingConfig.correction_gain,
 ) -> tuple[ChunkingPolicy, dict[str, Any]]:
-    """Train a :class:`ChunkingPolicy` with the feasibility-weighted chunked L1 loss.
+    """Train a :class:`ChunkingPolicy` with the feasibility-weighted chunked L1 loss
+    (defaults: :class:`PolicyTrainingConfig`).
 
     Args:
         episodes: one dict per demonstration with ``states`` (T, S) in m/rad, ``actions``
@@ -145,7 +191,8 @@ def train_policy(
         ``train_time_s``.
 
     Raises:
-        ValueError: no episodes, inconsistent shapes, or (with ``fpl``) all weights zero.
+        NoFeasibleStepsError: (with ``fpl``) all weights zero.
+        ValueError: no episodes, inconsistent shapes.
     """
     if not episodes:
         raise ValueError("no episodes to train on")
@@ -172,7 +219,7 @@ def train_policy(
 
     w_all = np.concatenate(step_w)
     if not w_all.sum() > 0:
-        raise ValueError(
+        raise NoFeasibleStepsError(
             "no feasible steps to learn from: every training weight is zero "
             "(all demonstrations were rejected by feasibility-aware policy learning)"
         )

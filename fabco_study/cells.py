@@ -43,6 +43,7 @@ from fabco_pipelines.workflows import (
     train_dynamics_models,
     train_policy_from_dataset,
 )
+from fabco_policies.policy_training import NoFeasibleStepsError
 from fabco_study.config import TASKS, StudyConfig
 
 STAGES = ("dynamics", "sessions", "policies", "evaluations")
@@ -217,10 +218,8 @@ def _policy(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
             epochs=config.policy_epochs,
             progress=False,
         )
-    except ValueError as err:
+    except NoFeasibleStepsError as err:
         # FPL rejecting every selected step is a result of the data, not a crash.
-        if "every training weight" not in str(err):
-            raise
         return {"trained": False, "reason": str(err), "fpl": fpl, "episodes": episodes}
     return {"trained": True, "fpl": fpl, "episodes": episodes, "training": run.report}
 

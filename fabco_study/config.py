@@ -13,6 +13,8 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from fabco_envs import CIRCLE_TRACING_ID, PEG_INSERTION_ID
+from fabco_envs.robot_data import RobotDataConfig
+from fabco_policies.dynamics_training import DynamicsTrainingConfig
 
 TASKS = {"peg": PEG_INSERTION_ID, "circle": CIRCLE_TRACING_ID}
 """Short task names (CLI, folder names) -> env ids."""
@@ -44,10 +46,13 @@ class StudyConfig:
     subjects: int = 15
     demonstrations: dict[str, int] = field(default_factory=lambda: {"peg": 30, "circle": 8})
     rollouts: dict[str, int] = field(default_factory=lambda: {"peg": 10, "circle": 5})
-    dynamics_episodes: int = 200
-    dynamics_epochs: int = 100
+    dynamics_episodes: int = RobotDataConfig.episodes
+    dynamics_epochs: int = DynamicsTrainingConfig.epochs
     policy_epochs: int | None = None
-    seed: int = 0
+    seed: int = field(
+        default=0,
+        metadata={"help": "seeds everything (robot data, demonstrators, training, rollouts)"},
+    )
 
     def __post_init__(self) -> None:
         if unknown := [t for t in self.tasks if t not in TASKS]:
