@@ -10,9 +10,10 @@ Subcommands (``fabco-dataset SUBCOMMAND --help`` for each one's options)::
     fabco-dataset push     --root OUT --repo-id user/name [--private] [--endpoint URL]
     fabco-dataset pull     --repo-id user/name [--revision R] --root DIR [--endpoint URL]
 
-Exit status: 0 success, 1 a problem with the data, the Hub or the files (reported on stderr,
-or one line per problem for ``validate``), 2 a usage error (bad arguments, an invalid repo id
-or revision). The commands are thin: the work is done by :mod:`fabco_datasets.hub`,
+Exit status (:func:`fabco_pipelines.cli_support.run_cli`): 0 success, 1 a problem with the
+data, the Hub or the files (one line on stderr, or one line per problem for ``validate``;
+``--debug`` adds the traceback), 2 a usage error (bad arguments, an invalid repo id or
+revision). The commands are thin: the work is done by :mod:`fabco_datasets.hub`,
 :mod:`fabco_datasets.validation`, :mod:`fabco_datasets.episodes`, :mod:`fabco_datasets.plots`
 and :mod:`fabco_pipelines.recording`; lerobot (slow to import) is imported only by the
 subcommands that talk to a Hub or record.
@@ -27,17 +28,18 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import httpx
 import numpy as np
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.validation import INFO_PATH, validate_dataset
-
-EXIT_OK, EXIT_PROBLEMS, EXIT_USAGE = 0, 1, 2
-
-
-class UsageError(Exception):
-    """A command-line argument that cannot be used (exit status 2)."""
+from fabco_pipelines.cli_support import (
+    EXIT_FAILURE,
+    EXIT_OK,
+    UsageError,
+    add_config_arguments,
+    config_from_args,
+    run_cli,
+)
 
 
 # ---------------------------------------------------------------------------- handlers
@@ -144,6 +146,7 @@ def _inspect(args: argparse.Namespace) -> int:
 def _plot(args: argparse.Namespace) -> int:
     from fabco_datasets.plots import plot_feedback
     from fabco_envs import ENV_CLASSES
+    from fabco_policies.feasibility import DEFAULT_KAPPA
 
     root = _existing_dir(args.root)
     sidecar = read_sidecar(root)
@@ -179,14 +182,16 @@ def _plot(args: argparse.Namespace) -> int:
         workspace=workspace,
         title=title,
         fps=int(sidecar.get("fps", 20)),
-        kappa=float(entry.get("kappa", 0.7)),
+        kappa=float(entry.get("kappa", DEFAULT_KAPPA)),
     )
     print(f"wrote {path}")
     return EXIT_OK
 
 
 def _record(args: argparse.Namespace) -> int:
-    from fabco_pipelines.recording import DemoSummary, record_session
+    from dataclasses import asdict
+
+    from fabco_pipelines.recording import DemoSummary, SessionConfig, record_session
 
     if args.repo_id is not None:
         _check_repo_id(args.repo_id)
@@ -216,12 +221,8 @@ def _record(args: argparse.Namespace) -> int:
         dynamics=args.dynamics,
         root=Path(args.root),
         repo_id=args.repo_id,
-        haptics=args.haptics,
         figures_dir=None if args.figures is None else Path(args.figures),
-        kappa=args.kappa,
-        gamma=args.gamma,
-        tau=args.tau,
-        seed=args.seed,
+        **asdict(config_from_args(SessionConfig, args)),
         progress=False,
         on_demo=on_demo,
     )
@@ -260,7 +261,7 @@ def _report(name: str, problems: list[str]) -> int:
     for problem in problems:
         print(problem)
     print(f"{name}: {len(problems)} problem(s)", file=sys.stderr)
-    return EXIT_PROBLEMS
+    return EXIT_FAILURE
 
 
 def _size(root: Path) -> str:
@@ -286,8 +287,13 @@ def _table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
 
 
 # ---------------------------------------------------------------------------- parser
-def build_parser() -> argparse.ArgumentParser:
-    """The ``fabco-dataset`` argument parser (each subparser sets ``handler``)."""
+def build_parser(record_options: bool = True) -> argparse.ArgumentParser:
+    """The ``fabco-dataset`` argument parser (each subparser sets ``handler``).
+
+    ``record``'s tuning options come from :class:`fabco_pipelines.recording.SessionConfig`,
+    whose module imports lerobot (seconds); ``record_options=False`` leaves them out, for
+    parsing the other subcommands fast.
+    """
     parser = argparse.ArgumentParser(
         prog="fabco-dataset",
         description="Record, validate, inspect, plot and share FABCO datasets (LeRobot v3.0).",
@@ -345,30 +351,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dynamics", required=True, help="dynamics models: folder or Hub repo id")
     p.add_argument("--root", required=True, help="dataset folder (created or resumed)")
     p.add_argument("--repo-id", help="dataset name (default: the folder name)")
-    p.add_argument("--haptics", default="record", help="record (no device) or serial:PORT[@BAUD]")
     p.add_argument("--figures", help="folder of the feedback PNGs (default: ROOT/../figures)")
-    p.add_argument("--kappa", type=float, default=0.7, help="step-weight threshold on f_t")
-    p.add_argument("--gamma", type=int, default=10, help="episode-weight run length (steps)")
-    p.add_argument("--tau", type=float, default=0.7, help="haptic threshold on 1 - f_t")
-    p.add_argument("--seed", type=int, default=0, help="seed of a simulated demonstrator")
+    if record_options:
+        from fabco_pipelines.recording import SessionConfig
+
+        add_config_arguments(p, SessionConfig)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``fabco-dataset`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exit_:  # --help (0) or a usage error (2), already printed
-        return int(exit_.code or 0)
-    try:
-        return args.handler(args)
-    except UsageError as err:
-        print(f"fabco-dataset {args.command}: error: {err}", file=sys.stderr)
-        return EXIT_USAGE
-    except (ValueError, OSError, RuntimeError, httpx.HTTPError) as err:
-        print(f"fabco-dataset {args.command}: {type(err).__name__}: {err}", file=sys.stderr)
-        return EXIT_PROBLEMS
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(record_options=command == "record")
+    return run_cli(parser, lambda args: args.handler(args), argv)
 
 
 if __name__ == "__main__":

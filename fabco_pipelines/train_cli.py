@@ -3,18 +3,31 @@
     python train.py dynamics --env fabco/PegInsertion-v0 --output-dir outputs/dynamics/peg
     python train.py policy --dataset-root outputs/demos/peg --output-dir outputs/policy/peg
 
-Everything here is a thin layer over :mod:`fabco_pipelines.workflows`.
+Everything here is a thin layer over :mod:`fabco_pipelines.workflows`; the tuning flags and
+their defaults come from :class:`fabco_envs.robot_data.RobotDataConfig`,
+:class:`fabco_policies.dynamics_training.DynamicsTrainingConfig` and
+:class:`fabco_policies.policy_training.PolicyTrainingConfig`. Exit status 0 / 1 (a failure,
+one line on stderr) / 2 (a usage error), as every FABCO CLI
+(:func:`fabco_pipelines.cli_support.run_cli`).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import fabco_envs
 from fabco_datasets.hub import pull_dataset
-from fabco_pipelines.workflows import train_dynamics_models, train_policy_from_dataset
+from fabco_envs.robot_data import RobotDataConfig
+from fabco_pipelines.cli_support import add_config_arguments, run_cli
+from fabco_pipelines.workflows import (
+    EpisodeSelection,
+    train_dynamics_models,
+    train_policy_from_dataset,
+)
+from fabco_policies.dynamics_training import DynamicsTrainingConfig
+from fabco_policies.policy_training import PolicyTrainingConfig
 
 
 def _dynamics(args: argparse.Namespace) -> None:
@@ -56,19 +69,11 @@ def _policy(args: argparse.Namespace) -> None:
     if args.repo_id is not None and not (root / "meta" / "info.json").is_file():
         print(f"pulling {args.repo_id} into {root}")
         pull_dataset(args.repo_id, root)
-    episodes = args.episodes
-    if episodes not in ("all", "first-half"):
-        try:
-            episodes = [int(i) for i in episodes.split(",")]
-        except ValueError:
-            raise ValueError(
-                f"--episodes must be all, first-half or a comma-separated list, got {episodes!r}"
-            ) from None
     run = train_policy_from_dataset(
         root,
         args.output_dir,
-        fpl=not args.fpl_off,
-        episodes=episodes,
+        fpl=args.fpl,
+        episodes=args.episodes,
         seed=args.seed,
         epochs=args.epochs,
     )
@@ -94,23 +99,34 @@ def _policy(args: argparse.Namespace) -> None:
     )
 
 
+def _episode_selection(text: str) -> EpisodeSelection:
+    """``--episodes`` of ``train.py policy``: all, first-half or comma-separated indices."""
+    if text in ("all", "first-half"):
+        return text  # type: ignore[return-value]
+    try:
+        return [int(i) for i in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be all, first-half or a comma-separated list, got {text!r}"
+        ) from None
+
+
 def _row(values: dict[str, float], units: str) -> str:
     return " ".join(f"{k} {v:7.2f}" for k, v in values.items()) + f"  ({units})"
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Entry point of ``python train.py`` and ``fabco-train``."""
+def build_parser() -> argparse.ArgumentParser:
+    """The ``train.py`` / ``fabco-train`` argument parser (each subcommand sets ``run``)."""
     parser = argparse.ArgumentParser(prog="train.py", description="Train FABCO models.")
     commands = parser.add_subparsers(dest="command", required=True)
     dynamics = commands.add_parser("dynamics", help="robot data -> IDM + FDM + report.json")
     dynamics.add_argument("--env", required=True, choices=fabco_envs.ENV_IDS)
     dynamics.add_argument("--output-dir", required=True, type=Path)
-    dynamics.add_argument("--episodes", type=int, default=200, help="random references to record")
-    dynamics.add_argument("--epochs", type=int, default=100)
-    dynamics.add_argument("--seed", type=int, default=0)
     dynamics.add_argument(
         "--dataset-root", type=Path, help="robot-data dataset to read (recorded there if missing)"
     )
+    add_config_arguments(dynamics, RobotDataConfig, only=("episodes",))
+    add_config_arguments(dynamics, DynamicsTrainingConfig, only=("epochs", "seed"))
     dynamics.set_defaults(run=_dynamics)
     policy = commands.add_parser("policy", help="labelled demonstrations -> chunking policy")
     policy.add_argument(
@@ -122,25 +138,20 @@ def main(argv: list[str] | None = None) -> None:
     )
     policy.add_argument("--output-dir", required=True, type=Path)
     policy.add_argument(
-        "--no-fpl",
-        dest="fpl_off",
-        action="store_true",
-        help="no feasibility-aware policy learning: every weight 1 (BCO)",
-    )
-    policy.add_argument(
         "--episodes",
+        type=_episode_selection,
         default="all",
         help="all, first-half (of each session) or a comma-separated list of episode indices",
     )
-    policy.add_argument("--seed", type=int, default=0)
-    policy.add_argument("--epochs", type=int, help="training epochs (default: the trainer's)")
+    add_config_arguments(policy, PolicyTrainingConfig, only=("fpl", "epochs", "seed"))
     policy.set_defaults(run=_policy)
-    args = parser.parse_args(argv)
-    try:
-        args.run(args)
-    except ValueError as err:
-        sys.exit(f"error: {err}")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python train.py`` and ``fabco-train``; returns the exit status."""
+    return run_cli(build_parser(), lambda args: args.run(args), argv)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -4,14 +4,17 @@
     fabco-study --quick --output-dir /tmp/quick        # minutes, a smoke test of the pipeline
 
 Rerunning the same command on the same folder resumes: finished cells are never recomputed.
+Exit status 0 / 1 (a failure, one line on stderr; ``--debug`` adds the traceback) / 2 (a
+usage error).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import sys
+from collections.abc import Sequence
 
+from fabco_pipelines.cli_support import add_config_arguments, run_cli
 from fabco_study.cells import EXECUTORS, run_stages
 from fabco_study.config import TASKS, StudyConfig
 from fabco_study.report import write_report
@@ -25,41 +28,50 @@ def _tasks(text: str) -> tuple[str, ...]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command-line parser."""
+    """The command-line parser (``--seed`` from :class:`StudyConfig`)."""
     parser = argparse.ArgumentParser(prog="fabco-study", description=__doc__.splitlines()[0])
-    parser.add_argument("--tasks", type=_tasks, default=("peg", "circle"), help="peg,circle")
-    parser.add_argument("--subjects", type=int, default=None, help="default 15 (quick: 3)")
+    parser.add_argument(
+        "--tasks",
+        type=_tasks,
+        default=StudyConfig.tasks,
+        help=f"comma list of {', '.join(TASKS)} (default: {','.join(StudyConfig.tasks)})",
+    )
+    parser.add_argument(
+        "--subjects",
+        type=int,
+        default=None,
+        help=f"default {StudyConfig.full().subjects} (--quick: {StudyConfig.quick().subjects})",
+    )
     parser.add_argument("--output-dir", required=True, help="the study folder S")
     parser.add_argument("--workers", type=int, default=1, help="cells run in parallel")
     parser.add_argument("--quick", action="store_true", help="small budgets (a smoke test)")
     parser.add_argument("--executor", choices=EXECUTORS, default="process")
-    parser.add_argument("--seed", type=int, default=0)
+    add_config_arguments(parser, StudyConfig, only=("seed",))
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the study; print where the report is. Returns the exit status."""
-    args = build_parser().parse_args(argv)
+def _run(args: argparse.Namespace) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     preset = StudyConfig.quick if args.quick else StudyConfig.full
     kwargs = {} if args.subjects is None else {"subjects": args.subjects}
-    try:
-        config = preset(tasks=args.tasks, seed=args.seed, **kwargs)
-        run_stages(
-            config,
-            args.output_dir,
-            workers=args.workers,
-            executor=args.executor,
-            progress=not args.no_progress,
-        )
-    except (ValueError, RuntimeError) as err:
-        print(f"fabco-study: {err}", file=sys.stderr)
-        return 2
+    config = preset(tasks=args.tasks, seed=args.seed, **kwargs)
+    run_stages(
+        config,
+        args.output_dir,
+        workers=args.workers,
+        executor=args.executor,
+        progress=not args.no_progress,
+    )
     report = write_report(config, args.output_dir)
     print(f"report: {report}")
     print(f"results: {report.parent / 'results.json'}")
-    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the study; print where the report is. Returns the exit status: 0 done, 1 a
+    failure (one line on stderr), 2 a usage error."""
+    return run_cli(build_parser(), _run, argv)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from fabco_pipelines.workflows import (
 )
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.policy import ChunkingPolicy
+from fabco_policies.policy_training import NoFeasibleStepsError
 
 PEG = "fabco/PegInsertion-v0"
 CIRCLE = "fabco/CircleTracing-v0"
@@ -91,7 +92,9 @@ def test_first_half_takes_the_first_half_of_each_session(peg_demos: Path) -> Non
     assert chosen == [0, 1, 4, 5]
 
 
-def test_unlabelled_dataset_names_the_missing_columns_and_the_command(tmp_path: Path) -> None:
+def test_unlabelled_dataset_names_the_missing_columns_and_the_command(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     root = tmp_path / "poses_only"
     features = {"observation.state": DEMO_FEATURES["observation.state"]}
     dataset = LeRobotDataset.create(
@@ -106,8 +109,8 @@ def test_unlabelled_dataset_names_the_missing_columns_and_the_command(tmp_path: 
         policy_episodes(root)
     for name in ("action", "feasibility", "weight", "fabco-dataset record"):
         assert name in str(err.value)
-    with pytest.raises(SystemExit, match="fabco-dataset record"):
-        train_cli.main(["policy", "--dataset-root", str(root), "--output-dir", str(tmp_path)])
+    status = train_cli.main(["policy", "--dataset-root", str(root), "--output-dir", str(tmp_path)])
+    assert status == 1 and "fabco-dataset record" in capsys.readouterr().err
 
 
 def test_all_weights_zero_is_refused_before_training(peg_dynamics_dir: str, tmp_path: Path) -> None:
@@ -126,7 +129,7 @@ def test_all_weights_zero_is_refused_before_training(peg_dynamics_dir: str, tmp_
     )
     assert not policy_episodes(root)[0]["weights"].any()
     out = tmp_path / "policy"
-    with pytest.raises(ValueError, match="every training weight .* is zero"):
+    with pytest.raises(NoFeasibleStepsError, match="every training weight .* is zero"):
         train_policy_from_dataset(root, out, progress=False)
     assert not out.exists()  # refused before training, nothing written
     run = train_policy_from_dataset(root, out, fpl=False, epochs=1, progress=False)
@@ -137,7 +140,7 @@ def test_train_then_eval_round_trip_through_the_clis(
     peg_demos: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     policy_dir = tmp_path / "policy"
-    train_cli.main(
+    status = train_cli.main(
         [
             "policy",
             "--dataset-root",
@@ -152,6 +155,7 @@ def test_train_then_eval_round_trip_through_the_clis(
             "5",
         ]
     )
+    assert status == 0
     printed = capsys.readouterr().out
     assert "4 episodes (first-half)" in printed and "FPL" in printed
     for name in ("config.json", "model.safetensors", "loss.png", "training.json"):
@@ -162,7 +166,7 @@ def test_train_then_eval_round_trip_through_the_clis(
     assert json.loads((policy_dir / "config.json").read_text())["fabco_class"] == "ChunkingPolicy"
 
     eval_dir = tmp_path / "eval"
-    eval_cli.main(
+    status = eval_cli.main(
         [
             "--policy",
             str(policy_dir),
@@ -176,6 +180,7 @@ def test_train_then_eval_round_trip_through_the_clis(
             str(peg_demos),
         ]
     )
+    assert status == 0
     printed = capsys.readouterr().out
     assert "pc_success" in printed and "episode   1" in printed
     info = json.loads((eval_dir / "eval_info.json").read_text())
@@ -190,8 +195,10 @@ def test_train_then_eval_round_trip_through_the_clis(
         "episode_001.png",
     ]
 
-    with pytest.raises(SystemExit, match="CircleTracing"):
-        eval_cli.main(["--policy", str(policy_dir), "--env", CIRCLE, "--output-dir", str(eval_dir)])
+    status = eval_cli.main(
+        ["--policy", str(policy_dir), "--env", CIRCLE, "--output-dir", str(eval_dir)]
+    )
+    assert status == 1 and "CircleTracing" in capsys.readouterr().err
 
 
 def test_evaluation_refuses_another_task_or_rate(circle_dynamics_dir: str, tmp_path: Path) -> None:

@@ -103,7 +103,7 @@ def test_a_second_run_recomputes_nothing(tiny_study):
 def test_ray_executor_without_ray_names_the_extra(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     status = main(["--quick", "--tasks", "peg", "--output-dir", str(tmp_path), "--executor", "ray"])
-    assert status == 2
+    assert status == 1  # a runtime failure (a missing extra), not a usage error
     assert "'ray' extra" in capsys.readouterr().err
 
 
