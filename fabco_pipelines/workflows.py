@@ -232,6 +232,7 @@ def train_policy_from_dataset(
     episodes: EpisodeSelection = "all",
     seed: int = PolicyTrainingConfig.seed,
     epochs: int | None = PolicyTrainingConfig.epochs,
+    corrective_noise: tuple[float, float] | None = PolicyTrainingConfig.corrective_noise,
     progress: bool = True,
 ) -> PolicyRun:
     """Train a policy on a labelled demonstration dataset and save it to ``output_dir``.
@@ -265,6 +266,7 @@ def train_policy_from_dataset(
         task=sidecar.get("task"),
         fps=float(sidecar.get("fps", 20.0)),
         robot_limits=sidecar.get("robot_limits"),
+        corrective_noise=corrective_noise,
         **kwargs,
     )
     output_dir.mkdir(parents=True, exist_ok=True)
@@ -275,6 +277,7 @@ def train_policy_from_dataset(
         "task": policy.task,
         "fpl": fpl,
         "seed": seed,
+        "corrective_noise": None if corrective_noise is None else list(corrective_noise),
         "episodes": episodes if isinstance(episodes, str) else sorted(episodes),
         "episode_indices": [int(e["episode_index"]) for e in data],
         "steps": int(weights.size),

@@ -43,7 +43,8 @@ from fabco_pipelines.workflows import (
     train_dynamics_models,
     train_policy_from_dataset,
 )
-from fabco_policies.policy_training import NoFeasibleStepsError
+from fabco_policies.dynamics import DynamicsModels
+from fabco_policies.policy_training import CORRECTIVE_NOISE, NoFeasibleStepsError
 from fabco_study.config import TASKS, StudyConfig
 
 STAGES = ("dynamics", "sessions", "policies", "evaluations")
@@ -128,21 +129,38 @@ def _write_atomic(path: Path, data: dict[str, Any]) -> None:
 
 
 # ---------------------------------------------------------------------- the cell functions
+PAPER_ESTIMATOR_DIR = "paper_estimator"
+"""Subfolder of a dynamics cell with the same networks under the paper's estimator."""
+
+
+def estimator_folder(config: StudyConfig, root: Path, task: str) -> Path:
+    """The dynamics models the sessions of ``task`` label and give feedback with: the
+    default estimator, or the paper's in a paper-faithful study."""
+    folder = Cell("dynamics", task).folder(root)
+    return folder / PAPER_ESTIMATOR_DIR if config.paper_faithful else folder
+
+
 def _dynamics(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
     folder = cell.folder(root)
     trained = (folder / "config.json").is_file() and (folder / "model.safetensors").is_file()
     if trained and (folder / "report.json").is_file():
         report = json.loads((folder / "report.json").read_text())
-        return {"reused": True, "report": report}
-    run = train_dynamics_models(
-        TASKS[cell.task],
-        folder,
-        episodes=config.dynamics_episodes,
-        seed=config.seed,
-        epochs=config.dynamics_epochs,
-        progress=False,
-    )
-    return {"reused": False, "report": run.report}
+        result = {"reused": True, "report": report}
+    else:
+        run = train_dynamics_models(
+            TASKS[cell.task],
+            folder,
+            episodes=config.dynamics_episodes,
+            seed=config.seed,
+            epochs=config.dynamics_epochs,
+            progress=False,
+        )
+        report, result = run.report, {"reused": False, "report": run.report}
+    if config.paper_faithful:
+        sigma = report["paper_estimator"]["sigma_f"]
+        models = DynamicsModels.from_pretrained(folder).with_estimator("paper", sigma)
+        models.save_pretrained(estimator_folder(config, root, str(cell.task)))
+    return result
 
 
 def _resample(points: np.ndarray, n: int) -> np.ndarray:
@@ -196,7 +214,7 @@ def _session(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
         "sim",
         subject=cell.subject,
         episodes=config.demonstrations[cell.task],
-        dynamics=Cell("dynamics", cell.task).folder(root),
+        dynamics=estimator_folder(config, root, cell.task),
         root=folder,
         figures_dir=folder.parent / "figures",
         seed=config.seed + CONDITION_SEEDS[cell.condition],
@@ -217,6 +235,7 @@ def _policy(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
             episodes=episodes,
             seed=config.seed,
             epochs=config.policy_epochs,
+            corrective_noise=None if config.paper_faithful else CORRECTIVE_NOISE,
             progress=False,
         )
     except NoFeasibleStepsError as err:

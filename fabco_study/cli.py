@@ -11,6 +11,7 @@ usage error).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 from collections.abc import Sequence
 
@@ -46,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=int, default=1, help="cells run in parallel")
     parser.add_argument("--quick", action="store_true", help="small budgets (a smoke test)")
     parser.add_argument("--executor", choices=EXECUTORS, default="process")
-    add_config_arguments(parser, StudyConfig, only=("seed",))
+    add_config_arguments(parser, StudyConfig, only=("seed", "paper_faithful"))
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -55,7 +56,9 @@ def _run(args: argparse.Namespace) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     preset = StudyConfig.quick if args.quick else StudyConfig.full
     kwargs = {} if args.subjects is None else {"subjects": args.subjects}
-    config = preset(tasks=args.tasks, seed=args.seed, **kwargs)
+    config = dataclasses.replace(
+        preset(tasks=args.tasks, seed=args.seed, **kwargs), paper_faithful=args.paper_faithful
+    )
     run_stages(
         config,
         args.output_dir,

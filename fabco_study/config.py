@@ -42,6 +42,9 @@ class StudyConfig:
         seed: seeds everything (robot data, demonstrators, training, rollouts) and is the
             population the simulated subjects are drawn from (seed 0: the population of the
             committed study; each other seed, another 15 people from the same distributions).
+        paper_faithful: the paper's own choices where the toolkit's defaults differ: no
+            corrective augmentation in policy training, and the paper's estimator (mean over
+            components, one sigma_f) for the feedback and the labels.
     """
 
     tasks: tuple[str, ...] = ("peg", "circle")
@@ -53,7 +56,14 @@ class StudyConfig:
     policy_epochs: int | None = None
     seed: int = field(
         default=0,
-        metadata={"help": "seeds everything (robot data, demonstrators, training, rollouts)"},
+        metadata={
+            "help": "seeds everything (robot data, demonstrators, training, rollouts) and "
+            "picks the population of simulated subjects"
+        },
+    )
+    paper_faithful: bool = field(
+        default=False,
+        metadata={"help": "the paper's choices: no corrective augmentation, the paper's estimator"},
     )
 
     def __post_init__(self) -> None:

@@ -608,7 +608,18 @@ def write_report(config: StudyConfig, root: str | Path) -> Path:
         "each doing a No FB session, then the assigned feedback session; demonstrations per "
         f"session {config.demonstrations}, rollouts per policy {config.rollouts}, dynamics "
         f"{config.dynamics_episodes} robot episodes / {config.dynamics_epochs} epochs, policy "
-        f"epochs {config.policy_epochs or 'default'}, seed {config.seed}.",
+        f"epochs {config.policy_epochs or 'default'}, seed {config.seed} (which is also the "
+        "population the subjects are drawn from).",
+        "",
+        "Configuration: "
+        + (
+            "**paper-faithful** (no corrective augmentation in policy training; the paper's "
+            "estimator, mean over components with one sigma_f, for feedback and labels)."
+            if config.paper_faithful
+            else "the toolkit's defaults (policies trained with the corrective augmentation; "
+            "the box-prior estimator for feedback and labels); `--paper-faithful` runs the "
+            "paper's choices instead."
+        ),
         "",
     ]
     if config.budget() != StudyConfig().budget() or config.subjects != 15:

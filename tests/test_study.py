@@ -133,3 +133,22 @@ def test_only_a_large_enough_study_can_decide_the_headline():
     assert headline_decidable(StudyConfig.quick()) == (False, 0.25)
     decidable, floor = headline_decidable(StudyConfig.full())
     assert decidable and floor == pytest.approx(1 / 15504)
+
+
+@pytest.mark.slow
+def test_a_paper_faithful_study_uses_the_papers_estimator_and_no_augmentation(tmp_path):
+    config = dataclasses.replace(TINY, subjects=1, paper_faithful=True)
+    assert config.budget() != dataclasses.replace(config, paper_faithful=False).budget()
+    run_stages(config, tmp_path, progress=False)
+    sidecar = json.loads(
+        (tmp_path / "sessions" / "peg" / "subject00-visual" / "meta" / "fabco.json").read_text()
+    )
+    entries = list(sidecar["episodes"].values())
+    assert {e["estimator"] for e in entries} == {"paper"}
+    assert {e["aggregation"] for e in entries} == {"mean"}
+    policy = json.loads(
+        (tmp_path / "cells" / "policies" / "peg" / "subject00-fabco.json").read_text()
+    )
+    assert policy["training"]["corrective_noise"] is None
+    text = write_report(config, tmp_path).read_text()
+    assert "**paper-faithful**" in text
