@@ -15,8 +15,13 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.dataset as pa_ds
 
-from fabco_datasets.schema import LABEL_COLUMNS, SIDECAR_FORMAT_VERSION, SIDECAR_PATH
-from fabco_datasets.validation import INFO_PATH
+from fabco_datasets.schema import (
+    DATA_DIR,
+    INFO_PATH,
+    LABEL_COLUMNS,
+    SIDECAR_FORMAT_VERSION,
+    SIDECAR_PATH,
+)
 
 NUMERIC_DTYPES = ("float32", "float64", "int32", "int64", "bool")
 """Feature dtypes :func:`load_episodes` returns (FABCO datasets have no images or strings)."""
@@ -70,7 +75,7 @@ def load_episodes(
             )
         raise ValueError(message)
     total = int(info["total_episodes"])
-    files = sorted(str(p) for p in root.glob("data/*/*.parquet"))
+    files = sorted(str(p) for p in root.glob(f"{DATA_DIR}/*/*.parquet"))
     if total == 0 or not files:
         return []
     columns = [k for k, ft in features.items() if ft["dtype"] in NUMERIC_DTYPES]

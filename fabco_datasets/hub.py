@@ -54,8 +54,8 @@ from huggingface_hub.utils import validate_repo_id
 from lerobot.datasets import LeRobotDataset
 from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
-from fabco_datasets.schema import SIDECAR_PATH
-from fabco_datasets.validation import INFO_PATH, validate_dataset
+from fabco_datasets.schema import DATA_DIR, INFO_PATH, SIDECAR_PATH
+from fabco_datasets.validation import validate_dataset
 from fabco_policies.hub_models import validate_revision
 
 logger = logging.getLogger(__name__)
@@ -219,7 +219,7 @@ def dataset_card(root: str | Path, repo_id: str, license: str = "apache-2.0") ->
         license=license,
         tags=["LeRobot", "fabco", "imitation-learning-from-observation", kind],
         task_categories=["robotics"],
-        configs=[{"config_name": "default", "data_files": "data/*/*.parquet"}],
+        configs=[{"config_name": "default", "data_files": f"{DATA_DIR}/*/*.parquet"}],
     )
     sections = [
         f"---\n{metadata.to_yaml()}\n---",

@@ -7,9 +7,10 @@ Two kinds of dataset:
 - *demonstrations* (``DEMO_FEATURES``): poses of the demonstration interface, labelled with
   IDM actions, feasibility, training weights and the haptic signal.
 
-LeRobot adds its five default columns (``timestamp``, ``frame_index``, ``episode_index``,
-``index``, ``task_index``) to both. Per-episode facts that LeRobot has no column for live in
-the sidecar ``meta/fabco.json`` (see ``SIDECAR_PATH``).
+LeRobot adds its five default columns (``DEFAULT_FEATURES``: ``timestamp``, ``frame_index``,
+``episode_index``, ``index``, ``task_index``) to both. Per-episode facts that LeRobot has no
+column for live in the sidecar ``meta/fabco.json`` (see ``SIDECAR_PATH``). The folder layout's
+paths (``INFO_PATH`` ...) and the default columns are lerobot's own constants, imported here.
 
 ``observation.environment_state`` is the task's target position in the world frame (m): the
 mouth of the goal vial (peg insertion) or the centre of the drawn circle (circle tracing).
@@ -18,6 +19,31 @@ environment state beside ``observation.state``.
 """
 
 from __future__ import annotations
+
+from lerobot.datasets.utils import DATA_DIR, DEFAULT_TASKS_PATH, EPISODES_DIR, INFO_PATH, STATS_PATH
+from lerobot.utils.constants import DEFAULT_FEATURES
+
+__all__ = [
+    "DATA_DIR",
+    "DEFAULT_COLUMNS",
+    "DEFAULT_FEATURES",
+    "DEFAULT_TASKS_PATH",
+    "DEMO_FEATURES",
+    "EPISODES_DIR",
+    "INFO_PATH",
+    "LABEL_COLUMNS",
+    "POSE_NAMES",
+    "ROBOT_FEATURES",
+    "SCHEMAS",
+    "SIDECAR_FORMAT_VERSION",
+    "SIDECAR_PATH",
+    "STATS_PATH",
+    "TARGET_NAMES",
+    "TWIST_NAMES",
+]
+
+DEFAULT_COLUMNS = tuple(DEFAULT_FEATURES)
+"""LeRobot's default columns, present in every LeRobot dataset."""
 
 POSE_NAMES = ["x", "y", "z", "roll", "pitch", "yaw"]
 TWIST_NAMES = ["vx", "vy", "vz", "wx", "wy", "wz"]
@@ -53,6 +79,9 @@ DEMO_FEATURES: dict[str, dict] = {
 }
 """Demonstrations: pose, task target, IDM action, f_t in [0, 1], f_{t,d} in [0, 1] (6),
 training weight w_t in {0, 1}, haptic PWM duty s_PWM in [0, 1]."""
+
+SCHEMAS: dict[str, dict[str, dict]] = {"demonstrations": DEMO_FEATURES, "robot": ROBOT_FEATURES}
+"""Sidecar ``kind`` -> the feature schema of that kind of dataset."""
 
 LABEL_COLUMNS = ("action", "feasibility", "feasibility.pose", "weight", "haptic.pwm")
 """Columns that FABCO labelling adds to demonstration poses."""

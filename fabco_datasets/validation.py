@@ -1,7 +1,7 @@
 """Checks that a folder holds a well-formed FABCO dataset (LeRobot v3.0 + sidecar).
 
 ``validate_dataset(root)`` reads ``meta/info.json``, the data parquet files (with pyarrow,
-without importing lerobot), ``meta/episodes/`` and the sidecar ``meta/fabco.json``, and
+independently of lerobot's reader), ``meta/episodes/`` and the sidecar ``meta/fabco.json``, and
 returns the problems it finds as human-readable strings; an empty list means the dataset is
 fine. Checked:
 
@@ -32,16 +32,16 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from fabco_datasets.schema import (
+    DATA_DIR,
+    DEFAULT_COLUMNS,
     DEMO_FEATURES,
-    ROBOT_FEATURES,
+    EPISODES_DIR,
+    INFO_PATH,
+    SCHEMAS,
     SIDECAR_FORMAT_VERSION,
     SIDECAR_PATH,
 )
 
-INFO_PATH = "meta/info.json"
-DEFAULT_COLUMNS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
-SCHEMAS = {"demonstrations": DEMO_FEATURES, "robot": ROBOT_FEATURES}
-"""Sidecar ``kind`` -> the feature schema it implies."""
 KIND_NAMES = {"demonstrations": "demonstrations", "robot": "robot data"}
 UNIT_INTERVAL_COLUMNS = ("feasibility", "feasibility.pose", "haptic.pwm")
 BINARY_COLUMNS = ("weight",)
@@ -142,9 +142,9 @@ def _check_features(features: dict, kind: str | None) -> list[str]:
 
 
 def _read_data(root: Path, columns: list[str]) -> tuple[pa.Table | None, list[str]]:
-    files = sorted(root.glob("data/*/*.parquet"))
+    files = sorted(root.glob(f"{DATA_DIR}/*/*.parquet"))
     if not files:
-        return None, ["data/: no parquet files"]
+        return None, [f"{DATA_DIR}/: no parquet files"]
     tables, problems = [], []
     for path in files:
         rel = path.relative_to(root).as_posix()
@@ -165,7 +165,7 @@ def _read_data(root: Path, columns: list[str]) -> tuple[pa.Table | None, list[st
     try:
         return pa.concat_tables(tables), []
     except pa.ArrowInvalid as err:
-        return None, [f"data/: the parquet files have different schemas ({err})"]
+        return None, [f"{DATA_DIR}/: the parquet files have different schemas ({err})"]
 
 
 def _values(column: pa.ChunkedArray) -> tuple[np.ndarray | None, pa.DataType, str | None]:
@@ -271,20 +271,20 @@ def _check_episodes(table: pa.Table, info: dict) -> tuple[dict[int, int] | None,
 
 def _check_episode_meta(root: Path, lengths: dict[int, int] | None) -> list[str]:
     """``meta/episodes/`` lists the data's episodes with the data's lengths."""
-    files = sorted(root.glob("meta/episodes/*/*.parquet"))
+    files = sorted(root.glob(f"{EPISODES_DIR}/*/*.parquet"))
     if not files:
-        return ["meta/episodes/: no parquet files"]
+        return [f"{EPISODES_DIR}/: no parquet files"]
     try:
         table = pa.concat_tables(
             pq.read_table(f, columns=["episode_index", "length"]) for f in files
         )
     except (pa.ArrowException, OSError, KeyError) as err:
-        return [f"meta/episodes/: unreadable ({err})"]
+        return [f"{EPISODES_DIR}/: unreadable ({err})"]
     listed = dict(zip(table["episode_index"].to_pylist(), table["length"].to_pylist(), strict=True))
     if lengths is not None and listed != lengths:
         differ = sorted(e for e in set(listed) | set(lengths) if listed.get(e) != lengths.get(e))
         return [
-            f"meta/episodes/: episodes {differ} disagree with the data (missing or other length)"
+            f"{EPISODES_DIR}/: episodes {differ} disagree with the data (missing or other length)"
         ]
     return []
 

@@ -70,16 +70,19 @@ from lerobot.utils.utils import SuppressProgressBars
 
 from fabco_datasets.episodes import read_sidecar
 from fabco_datasets.schema import (
-    DEMO_FEATURES,
-    ROBOT_FEATURES,
+    DATA_DIR,
+    DEFAULT_COLUMNS,
+    DEFAULT_TASKS_PATH,
+    EPISODES_DIR,
+    INFO_PATH,
+    SCHEMAS,
     SIDECAR_FORMAT_VERSION,
     SIDECAR_PATH,
+    STATS_PATH,
 )
 from fabco_datasets.validation import (
     BINARY_COLUMNS,
-    DEFAULT_COLUMNS,
     DEMO_EPISODE_KEYS,
-    INFO_PATH,
     MIN_EPISODE_LENGTH,
     UNIT_INTERVAL_COLUMNS,
 )
@@ -88,12 +91,8 @@ from fabco_envs.robot import RobotLimits
 logger = logging.getLogger(__name__)
 
 Kind = Literal["robot", "demonstrations"]
-SCHEMAS: dict[str, dict[str, dict]] = {"robot": ROBOT_FEATURES, "demonstrations": DEMO_FEATURES}
 STAGING_DIR = ".fabco-staging"
 JOURNAL = "COMMIT.json"
-STATS_PATH = "meta/stats.json"
-TASKS_PATH = "meta/tasks.parquet"
-EPISODES_DIR = "meta/episodes"
 NO_VIDEO_BACKEND = "pyav"
 """Passed as ``video_backend`` so lerobot does not probe torchcodec (and warn) per episode;
 FABCO datasets have no videos."""
@@ -209,7 +208,7 @@ class FabcoDatasetWriter:
     ) -> list[str]:
         """Write the episode into ``staging`` with lerobot; return the files to move, in order."""
         (staging / EPISODES_DIR).mkdir(parents=True)
-        copied = [INFO_PATH, STATS_PATH, TASKS_PATH]
+        copied = [INFO_PATH, STATS_PATH, DEFAULT_TASKS_PATH]
         last_episodes = sorted((self.root / EPISODES_DIR).glob("*/*.parquet"))[-1:]
         copied += [p.relative_to(self.root).as_posix() for p in last_episodes]
         for rel in copied:
@@ -229,12 +228,12 @@ class FabcoDatasetWriter:
         new = sorted(
             p.relative_to(staging).as_posix()
             for p in [
-                *staging.glob("data/*/*.parquet"),
+                *staging.glob(f"{DATA_DIR}/*/*.parquet"),
                 *staging.glob(f"{EPISODES_DIR}/*/*.parquet"),
             ]
         )
         new = [rel for rel in new if rel not in copied]
-        return [*new, TASKS_PATH, STATS_PATH, SIDECAR_PATH, INFO_PATH]
+        return [*new, DEFAULT_TASKS_PATH, STATS_PATH, SIDECAR_PATH, INFO_PATH]
 
     def _recover(self) -> None:
         """Apply the reconcile rule of the module docstring to ``root``."""
