@@ -93,6 +93,7 @@ from fabco_envs.peg_insertion import (
     PegInsertionEnv,
 )
 from fabco_envs.robot import RobotLimits
+from fabco_envs.tracking import minimum_jerk
 
 PEG = "peg_insertion"
 CIRCLE = "circle_tracing"
@@ -382,14 +383,9 @@ def _check_index(value: int, name: str) -> None:
         raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
 
 
-def _min_jerk(u: float) -> float:
-    """Minimum-jerk time scaling s(u) = 10u^3 - 15u^4 + 6u^5 on u in [0, 1] (clamped)."""
-    u = min(max(u, 0.0), 1.0)
-    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
-
-
 def _min_jerk_integral(u: float) -> float:
-    """Integral of s from 0 to u (u in [0, 1]): u^4 (2.5 - 3u + u^2)."""
+    """Integral of :func:`~fabco_envs.tracking.minimum_jerk` from 0 to u (u in [0, 1]):
+    u^4 (2.5 - 3u + u^2)."""
     return u**4 * (2.5 + u * (-3.0 + u))
 
 
@@ -497,9 +493,9 @@ class _PegPlan:
                 continue
             u = max(tau - start, 0.0) / duration
             if kind == "transport":
-                s = _min_jerk(u)
+                s = minimum_jerk(u)
                 return self._arc(s, lowering, lateral_scale), np.full(3, math.sin(math.pi * s))
-            return a + (b - a) * _min_jerk(u), np.zeros(3)
+            return a + (b - a) * minimum_jerk(u), np.zeros(3)
         return self.bottom.copy(), np.zeros(3)
 
 
@@ -527,13 +523,13 @@ class _CirclePlan:
         ramp, cruise, omega = self.ramp, self.cruise, self.omega
         if t < ramp:
             u = max(t, 0.0) / ramp
-            z = self.start_height + (self.height - self.start_height) * _min_jerk(u)
+            z = self.start_height + (self.height - self.start_height) * minimum_jerk(u)
             return omega * ramp * _min_jerk_integral(u), z
         if t < ramp + cruise:
             return omega * (ramp / 2.0 + t - ramp), self.height
         u = min((t - ramp - cruise) / ramp, 1.0)
         angle = omega * (ramp / 2.0 + cruise + ramp * (u - _min_jerk_integral(u)))
-        return angle, self.height + (self.lift_height - self.height) * _min_jerk(u)
+        return angle, self.height + (self.lift_height - self.height) * minimum_jerk(u)
 
     def position(
         self, tau: float, lowering: float, lateral_scale: float
@@ -546,7 +542,7 @@ class _CirclePlan:
         r = self.radius * (1.0 + self.ellipse * math.cos(2.0 * (theta - self.ellipse_angle)))
         x = self.centre[0] + r * math.cos(theta)
         y = self.centre[1] + r * math.sin(theta)
-        weight = _min_jerk((tau - self.dwell) / self.ramp)
+        weight = minimum_jerk((tau - self.dwell) / self.ramp)
         return np.array([x, y, z]), np.array([weight, weight, 0.0])
 
 

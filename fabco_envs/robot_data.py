@@ -23,11 +23,12 @@ SETTLE_STEPS = 10
 
 
 @dataclass(frozen=True)
-class TrackedEpisode:
-    """One tracked reference: ``poses`` (T, 6) in m/rad and ``actions`` (T, 6) in m/s, rad/s.
+class RobotEpisode:
+    """Robot data of one episode: ``poses`` (T, 6) in m/rad and the commanded ``actions``
+    (T, 6) in m/s, rad/s.
 
-    The last frame's action is the command issued at the last step (its result is not
-    recorded).
+    ``poses[t + 1]`` is the result of ``actions[t]``; the last frame's action is the command
+    issued at the last step (its result is not recorded).
     """
 
     poses: np.ndarray
@@ -44,7 +45,7 @@ def make_robot_env(env_id: str, robot_limits: RobotLimits | None = None) -> gym.
     return gym.make(env_id, **kwargs)
 
 
-def track_episode(env: gym.Env, rng: np.random.Generator) -> TrackedEpisode:
+def track_episode(env: gym.Env, rng: np.random.Generator) -> RobotEpisode:
     """Track one random reference from a random start pose; return the recorded episode."""
     base = env.unwrapped
     reference = random_reference(
@@ -63,7 +64,7 @@ def track_episode(env: gym.Env, rng: np.random.Generator) -> TrackedEpisode:
         poses.append(pose)
         actions.append(action)
         obs, *_ = env.step(action.astype(np.float32))
-    return TrackedEpisode(np.array(poses), np.array(actions))
+    return RobotEpisode(np.array(poses), np.array(actions))
 
 
 def episode_rng(seed: int, index: int) -> np.random.Generator:
@@ -78,7 +79,7 @@ def robot_data_episodes(
     seed: int,
     robot_limits: RobotLimits | None = None,
     start: int = 0,
-) -> Iterator[TrackedEpisode]:
+) -> Iterator[RobotEpisode]:
     """Episodes ``start .. episodes - 1`` tracked in ``env_id``, episode ``i`` drawn from
     :func:`episode_rng` ``(seed, i)``; same seed, same data."""
     env = make_robot_env(env_id, robot_limits)

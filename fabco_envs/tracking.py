@@ -17,6 +17,17 @@ from scipy.spatial.transform import Rotation
 from fabco_envs.robot import RobotLimits, euler_rates_to_angular_velocity, wrap_angle
 
 
+def minimum_jerk(u: float | np.ndarray) -> float | np.ndarray:
+    """Minimum-jerk time scaling ``s(u) = 10 u^3 - 15 u^4 + 6 u^5`` of a point-to-point move.
+
+    ``u`` is the fraction of the move's duration, clamped to [0, 1] (a float or an array);
+    ``s`` rises from 0 to 1 with zero velocity and acceleration at both ends, and peaks in
+    speed at ``u = 0.5`` with 1.875 times the mean speed.
+    """
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+
+
 @dataclass(frozen=True)
 class ReferenceTrajectory:
     """A pose trajectory interpolated through timed waypoints.

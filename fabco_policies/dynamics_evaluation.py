@@ -24,8 +24,10 @@ import numpy as np
 from scipy.stats import mannwhitneyu
 
 from fabco_envs import ENV_CLASSES
+from fabco_envs.robot_data import RobotEpisode
+from fabco_envs.tracking import minimum_jerk
 from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_training import RobotEpisode, transitions
+from fabco_policies.dynamics_training import transitions
 from fabco_policies.feasibility import (
     DEFAULT_KAPPA,
     DEFAULT_TAU,
@@ -62,11 +64,6 @@ def overspeed_replay(poses: np.ndarray, speed: float, dt: float) -> np.ndarray:
     return out
 
 
-def _minimum_jerk(n: int) -> np.ndarray:
-    s = np.linspace(0.0, 1.0, n)
-    return 10 * s**3 - 15 * s**4 + 6 * s**5
-
-
 def excursion_path(
     poses: np.ndarray,
     workspace_low: np.ndarray,
@@ -89,7 +86,7 @@ def excursion_path(
     distance = abs(target[axis] - origin[axis])
     # Minimum-jerk peak speed is 1.875x its mean: time the move by the peak.
     steps = max(3, int(np.ceil(1.875 * distance / (speed * dt))))
-    s = _minimum_jerk(steps)[:, None]
+    s = minimum_jerk(np.linspace(0.0, 1.0, steps))[:, None]
     out_leg = origin + s * (target - origin)
     held = np.repeat(target[None], max(1, int(hold / dt)), axis=0)
     return np.vstack([poses[:start], out_leg, held, out_leg[::-1], poses[start + 1 :]])

@@ -19,6 +19,7 @@ import torch
 from tqdm.auto import tqdm
 
 from fabco_envs.robot import RobotLimits
+from fabco_envs.robot_data import RobotEpisode
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.feasibility import calibrate_sigma_f, pose_difference
 
@@ -26,17 +27,6 @@ CALIBRATION_MEDIAN = 0.94
 """Calibration target: feasible held-out motion has at least this median f_t ..."""
 CALIBRATION_LOW_QUANTILE = (0.05, 0.75)
 """... and at most 5 % of its steps score below 0.75 (weight 1 needs f_t >= kappa = 0.7)."""
-
-
-@dataclass(frozen=True)
-class RobotEpisode:
-    """Robot data of one episode: poses (T, 6) in m/rad, commanded actions (T, 6) in m/s, rad/s.
-
-    ``poses[t + 1]`` is the result of ``actions[t]``.
-    """
-
-    poses: np.ndarray
-    actions: np.ndarray
 
 
 @dataclass

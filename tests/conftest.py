@@ -13,8 +13,8 @@ os.environ.setdefault("HF_HOME", tempfile.mkdtemp(prefix="fabco-tests-hf-"))
 import pytest  # noqa: E402
 
 import fabco_envs  # noqa: E402,F401  (registers the env ids)
-from fabco_envs.robot_data import robot_data_episodes  # noqa: E402
-from fabco_policies.dynamics_training import RobotEpisode, TrainingResult, train_dynamics  # noqa: E402
+from fabco_envs.robot_data import RobotEpisode, robot_data_episodes  # noqa: E402
+from fabco_policies.dynamics_training import TrainingResult, train_dynamics  # noqa: E402
 
 SMALL_DYNAMICS = {"episodes": 100, "epochs": 40}
 """Robot references and epochs of the small-scale dynamics models the tests share
@@ -22,10 +22,7 @@ SMALL_DYNAMICS = {"episodes": 100, "epochs": 40}
 
 
 def _small_dynamics(task: str) -> tuple[TrainingResult, list[RobotEpisode]]:
-    episodes = [
-        RobotEpisode(e.poses, e.actions)
-        for e in robot_data_episodes(task, SMALL_DYNAMICS["episodes"], seed=1)
-    ]
+    episodes = list(robot_data_episodes(task, SMALL_DYNAMICS["episodes"], seed=1))
     result = train_dynamics(episodes, task, epochs=SMALL_DYNAMICS["epochs"], seed=0, progress=False)
     return result, episodes
 

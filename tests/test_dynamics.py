@@ -21,7 +21,7 @@ from fabco_policies.dynamics_evaluation import (
     excursion_path,
     overspeed_replay,
 )
-from fabco_policies.dynamics_training import RobotEpisode, paper_sigma_f, train_dynamics
+from fabco_policies.dynamics_training import paper_sigma_f, train_dynamics
 from fabco_policies.online import OnlineFeasibility
 
 TASK = "fabco/PegInsertion-v0"
@@ -187,7 +187,7 @@ def test_bad_constructor_arguments() -> None:
 
 
 def test_same_seed_same_models() -> None:
-    episodes = [RobotEpisode(e.poses, e.actions) for e in robot_data_episodes(TASK, 4, seed=3)]
+    episodes = list(robot_data_episodes(TASK, 4, seed=3))
     a = train_dynamics(episodes, TASK, epochs=2, seed=5, progress=False).models
     b = train_dynamics(episodes, TASK, epochs=2, seed=5, progress=False).models
     for (name, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 from fabco_envs import PegInsertionEnv, RobotLimits, TrackingPolicy, random_reference
+from fabco_envs.tracking import minimum_jerk
 
 LOW, HIGH = PegInsertionEnv.workspace_low, PegInsertionEnv.workspace_high
 
@@ -52,3 +54,14 @@ def test_tracking_follows_a_slow_reference_closely() -> None:
         obs, *_ = env.step(policy(obs.astype(float)))
         errors.append(np.linalg.norm(obs[:3] - target[:3]))
     assert np.median(errors) < 0.01
+
+
+def test_minimum_jerk_rises_from_rest_to_rest() -> None:
+    u = np.linspace(0.0, 1.0, 201)
+    s = minimum_jerk(u)
+    assert s[0] == 0.0 and s[-1] == 1.0 and np.all(np.diff(s) > 0)
+    speed = np.gradient(s, u)
+    assert abs(speed[0]) < 1e-3 and abs(speed[-1]) < 1e-3
+    assert speed.max() == pytest.approx(1.875, abs=1e-3)  # peak / mean speed, at u = 0.5
+    assert minimum_jerk(-0.5) == 0.0 and minimum_jerk(1.5) == 1.0
+    assert [minimum_jerk(float(v)) for v in u] == s.tolist()  # floats as arrays
