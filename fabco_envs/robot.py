@@ -8,7 +8,7 @@ the world frame). The robot does not do exactly what it is told:
 
 1. the command is rate limited each control step (:func:`limit_twist`): the norm of the
    linear and of the angular velocity is capped at the speed limits, and the change of each
-   per step at ``acceleration limit * dt``;
+   per step at ``acceleration limit * dt`` (both with :func:`clip_norm`);
 2. a first-order lag with time constant ``lag`` (s) lies between command and motion (MuJoCo
    ``filter`` actuator dynamics);
 3. velocity servos with force/torque limits drive six joints (three slides, three hinges), so
@@ -100,9 +100,24 @@ class RobotLimits:
         return cls(**values)
 
 
-def _clip_norm(vector: list[float], limit: float) -> list[float]:
-    norm = math.sqrt(sum(x * x for x in vector))
-    return vector if norm <= limit else [x * (limit / norm) for x in vector]
+def clip_norm(vectors: np.ndarray, limit: float | np.ndarray) -> np.ndarray:
+    """Scale each vector (..., n) down to Euclidean norm ``<= limit``; shorter ones unchanged.
+
+    ``limit`` broadcasts against ``vectors[..., :1]`` (one limit, or one per vector). The squared
+    norm is summed with Neumaier's compensation (as Python's ``sum`` of floats does): accurate
+    to about half an ulp, so the scaled vectors land on the limit as closely as floats allow.
+    """
+    vectors = np.asarray(vectors, dtype=np.float64)
+    squares = np.square(vectors)
+    total = squares[..., :1]
+    compensation = np.zeros_like(total)
+    for i in range(1, vectors.shape[-1]):
+        x = squares[..., i : i + 1]
+        t = total + x
+        compensation += np.where(total >= x, (total - t) + x, (x - t) + total)
+        total = t
+    norms = np.sqrt(total + compensation)
+    return vectors * np.minimum(1.0, limit / np.maximum(norms, 1e-12))
 
 
 def limit_twist(
@@ -121,18 +136,11 @@ def limit_twist(
         limits (the result lies between ``previous`` and the capped command), and it differs
         from ``previous`` by at most ``accel * dt`` in each part.
     """
-    # Plain floats: this runs every control step, and numpy's per-call cost on 3-vectors
-    # would dominate the env's step time.
-    cmd, prev = command.tolist(), previous.tolist()
-    out = []
-    for part, speed, accel in (
-        (slice(0, 3), limits.max_linear_speed, limits.max_linear_accel),
-        (slice(3, 6), limits.max_angular_speed, limits.max_angular_accel),
-    ):
-        target = _clip_norm(cmd[part], speed)
-        change = _clip_norm([t - q for t, q in zip(target, prev[part], strict=True)], accel * dt)
-        out.extend(q + d for q, d in zip(prev[part], change, strict=True))
-    return np.array(out)
+    speed = np.array([[limits.max_linear_speed], [limits.max_angular_speed]])
+    accel = np.array([[limits.max_linear_accel], [limits.max_angular_accel]]) * dt
+    prev = np.asarray(previous, dtype=np.float64).reshape(2, 3)
+    target = clip_norm(np.asarray(command, dtype=np.float64).reshape(2, 3), speed)
+    return (prev + clip_norm(target - prev, accel)).reshape(6)
 
 
 def euler_rate_matrix(euler: np.ndarray) -> np.ndarray:
@@ -157,14 +165,17 @@ def euler_rate_matrix(euler: np.ndarray) -> np.ndarray:
 def angular_velocity_to_euler_rates(euler: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """Euler-angle rates (roll', pitch', yaw') in rad/s for a world angular velocity ``omega``.
 
+    ``euler`` and ``omega`` are (..., 3) (rad, rad/s); the result has their broadcast shape.
     The closed-form inverse of :func:`euler_rate_matrix`:
-    ``roll' = (cy wx + sy wy) / cp``, ``pitch' = -sy wx + cy wy``, ``yaw' = wz + sp roll'``.
+    ``roll' = (cy wx + sy wy) / cp``, ``pitch' = cy wy - sy wx``, ``yaw' = wz + sp roll'``.
+    It also maps a small rotation vector ``w dt`` to the Euler-angle change it causes.
     """
-    _, pitch, yaw = euler.tolist()
-    wx, wy, wz = omega.tolist()
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    roll_rate = (cy * wx + sy * wy) / math.cos(pitch)
-    return np.array([roll_rate, -sy * wx + cy * wy, wz + math.sin(pitch) * roll_rate])
+    euler, omega = np.asarray(euler, dtype=np.float64), np.asarray(omega, dtype=np.float64)
+    pitch, yaw = euler[..., 1], euler[..., 2]
+    wx, wy, wz = omega[..., 0], omega[..., 1], omega[..., 2]
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    roll_rate = (cy * wx + sy * wy) / np.cos(pitch)
+    return np.stack([roll_rate, cy * wy - sy * wx, wz + np.sin(pitch) * roll_rate], axis=-1)
 
 
 def euler_rates_to_angular_velocity(euler: np.ndarray, rates: np.ndarray) -> np.ndarray:
@@ -172,9 +183,17 @@ def euler_rates_to_angular_velocity(euler: np.ndarray, rates: np.ndarray) -> np.
     return euler_rate_matrix(euler) @ rates
 
 
-def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
-    """Wrap angles (rad, any shape) to (-pi, pi]."""
-    x = np.asarray(angle, dtype=np.float64)
-    wrapped = np.pi - np.mod(np.pi - x, 2.0 * np.pi)
-    # np.mod may round up to exactly 2*pi for tiny negative arguments, giving -pi.
-    return np.where(wrapped <= -np.pi, wrapped + 2.0 * np.pi, wrapped)
+def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
+    """Wrap angles (rad, any shape) to (-pi, pi], exactly: ``angle - k 2pi`` for the one
+    integer ``k`` that lands there, so angles already in range come back unchanged.
+
+    A Python float (the env's per-step case) takes a scalar path and gives a float; arrays
+    give arrays. Both compute the same exact result.
+    """
+    if isinstance(angle, float) and math.isfinite(angle):
+        wrapped = math.remainder(angle, 2.0 * math.pi)
+        return math.pi if wrapped == -math.pi else wrapped
+    # fmod is exact; the shifts by 2 pi below are exact too (Sterbenz lemma).
+    x = np.fmod(np.asarray(angle, dtype=np.float64), 2.0 * np.pi)
+    x = np.where(x > np.pi, x - 2.0 * np.pi, x)
+    return np.where(x <= -np.pi, x + 2.0 * np.pi, x)

@@ -40,12 +40,6 @@ CHECKS_PER_STEP = 5
 """Workspace and contact checks per control step (every 10 ms at the default rates)."""
 
 
-def _wrap(angle: float) -> float:
-    """Wrap one angle (rad) to (-pi, pi] (scalar form of :func:`fabco_envs.robot.wrap_angle`)."""
-    wrapped = math.remainder(angle, 2 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
-
-
 # Joint order in the scene: x, y, z, yaw, pitch, roll (see assets/robot.xml).
 _POSE_FROM_QPOS = np.array([0, 1, 2, 5, 4, 3])
 
@@ -178,7 +172,7 @@ class FabcoTaskEnv(MujocoEnv, ABC):
 
     def _read_pose(self) -> None:
         x, y, z, yaw, pitch, roll = self.data.qpos.tolist()
-        self._pose = np.array([x, y, z, _wrap(roll), pitch, _wrap(yaw)])
+        self._pose = np.array([x, y, z, wrap_angle(roll), pitch, wrap_angle(yaw)])
 
     def _set_pose(self, pose: np.ndarray, velocity: np.ndarray | None = None) -> None:
         qpos = np.empty(6)

@@ -15,15 +15,17 @@ robot operates in is infeasible however the networks extrapolate, scored on its 
 ``sigma_reach`` (see :mod:`fabco_policies.dynamics`).
 
 Angular motion is handled as the world-frame rotation ``w dt ~= E(euler) d_euler``
-(:func:`fabco_envs.robot.euler_rate_matrix`). ``slack`` widens every limit a little, so the
-robot's own motion (which meets the limits exactly) is never clipped by numerical noise.
+(:func:`fabco_envs.robot.euler_rate_matrix`; back with
+:func:`fabco_envs.robot.angular_velocity_to_euler_rates`). ``slack`` widens every limit a
+little, so the robot's own motion (which meets the limits exactly) is never clipped by
+numerical noise.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from fabco_envs.robot import RobotLimits
+from fabco_envs.robot import RobotLimits, angular_velocity_to_euler_rates, clip_norm
 
 DEFAULT_SLACK = 0.05
 """Relative margin on the speed and acceleration limits."""
@@ -41,23 +43,15 @@ def _to_world(euler: np.ndarray, d: np.ndarray) -> np.ndarray:
     )
 
 
-def _from_world(euler: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`_to_world` (closed form, see ``angular_velocity_to_euler_rates``)."""
-    pitch, yaw = euler[:, 1], euler[:, 2]
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    d0 = (cy * r[:, 0] + sy * r[:, 1]) / np.cos(pitch)
-    return np.column_stack([d0, cy * r[:, 1] - sy * r[:, 0], r[:, 2] + np.sin(pitch) * d0])
-
-
-def _clip_norm(vectors: np.ndarray, limit: float) -> np.ndarray:
-    norms = np.sqrt(np.square(vectors).sum(axis=1, keepdims=True))
-    return vectors * np.minimum(1.0, limit / np.maximum(norms, 1e-12))
-
-
 def _limit(predicted: np.ndarray, previous: np.ndarray, speed: float, accel: float) -> np.ndarray:
-    """Clip per-step displacements (T, 3): change vs ``previous`` <= accel, norm <= speed."""
-    change = _clip_norm(predicted - previous, accel)
-    return _clip_norm(previous + change, speed)
+    """Clip per-step displacements (T, 3): change vs ``previous`` <= accel, norm <= speed.
+
+    The order differs from the robot's own :func:`fabco_envs.robot.limit_twist` on purpose:
+    a demonstrated previous step may itself break the speed limit, so the speed cap comes
+    last to hold whatever ``previous`` is.
+    """
+    change = clip_norm(predicted - previous, accel)
+    return clip_norm(previous + change, speed)
 
 
 def project_onto_limits(
@@ -96,7 +90,7 @@ def project_onto_limits(
         limits.max_angular_speed * dt * grow,
         limits.max_angular_accel * dt * dt * grow,
     )
-    out[:, 3:] = _from_world(euler, rot)
+    out[:, 3:] = angular_velocity_to_euler_rates(euler, rot)
     return out
 
 

@@ -58,6 +58,25 @@ def test_wrap_angle_boundaries() -> None:
     np.testing.assert_allclose(wrap_angle(3 * np.pi / 2), -np.pi / 2)
 
 
+@SETTINGS
+@given(arrays(np.float64, st.integers(1, 20), elements=st.floats(-1e3, 1e3)))
+def test_wrap_angle_is_exact_and_one_function_for_floats_and_arrays(x: np.ndarray) -> None:
+    w = wrap_angle(x)
+    # the env wraps Python floats one at a time: same result, bit for bit
+    assert [wrap_angle(float(v)) for v in x] == w.tolist()
+    # angles already in range come back unchanged, and wrapping is idempotent
+    assert wrap_angle(w).tolist() == w.tolist()
+    # x - w is a whole number of turns
+    turns = (x - w) / (2 * np.pi)
+    np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
+
+
+def test_wrap_angle_keeps_small_angles() -> None:
+    small = np.array([1e-20, -1e-20, 1e-9, 0.3, -3.0])
+    assert wrap_angle(small).tolist() == small.tolist()
+    assert wrap_angle(float(-np.pi)) == wrap_angle(np.array(-np.pi)) == np.pi
+
+
 def test_pose_difference_wraps_angles_only() -> None:
     a = np.array([7.0, 0.0, 0.0, 2 * np.pi - 0.01, 0.0, -np.pi + 0.02])
     b = np.array([0.0, 0.0, 0.0, 0.0, 0.0, np.pi - 0.02])

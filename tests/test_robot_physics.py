@@ -10,6 +10,11 @@ import numpy as np
 import pytest
 
 from fabco_envs import RobotLimits
+from fabco_envs.robot import (
+    angular_velocity_to_euler_rates,
+    clip_norm,
+    euler_rates_to_angular_velocity,
+)
 
 DT = 0.05
 
@@ -144,3 +149,32 @@ def test_lag_delays_motion(lag: float) -> None:
         + (lag**2 * np.exp(-t / lag) - servo**2 * np.exp(-t / servo)) / (lag - servo)
     )
     assert first_step == pytest.approx(expected, rel=0.15)
+
+
+def test_clip_norm_caps_each_vector_and_keeps_short_ones() -> None:
+    rng = np.random.default_rng(0)
+    vectors = rng.normal(0.0, 1.0, (200, 3))
+    limits = rng.uniform(0.5, 2.0, (200, 1))
+    out = clip_norm(vectors, limits)
+    norms = np.linalg.norm(vectors, axis=1, keepdims=True)
+    short = norms[:, 0] <= limits[:, 0]
+    assert np.array_equal(out[short], vectors[short])
+    np.testing.assert_allclose(np.linalg.norm(out[~short], axis=1), limits[~short, 0], rtol=1e-15)
+    np.testing.assert_allclose(
+        out[~short] / np.linalg.norm(out[~short], axis=1)[:, None],
+        vectors[~short] / norms[~short],
+        rtol=1e-12,
+    )
+    assert np.array_equal(clip_norm(np.zeros((1, 3)), 1.0), np.zeros((1, 3)))
+
+
+def test_euler_rates_invert_the_rate_matrix_one_pose_or_many() -> None:
+    rng = np.random.default_rng(1)
+    euler = rng.uniform(-1.0, 1.0, (50, 3))
+    rates = rng.normal(0.0, 1.0, (50, 3))
+    omega = np.array(
+        [euler_rates_to_angular_velocity(e, r) for e, r in zip(euler, rates, strict=True)]
+    )
+    back = angular_velocity_to_euler_rates(euler, omega)
+    np.testing.assert_allclose(back, rates, atol=1e-12)
+    assert np.array_equal(back[7], angular_velocity_to_euler_rates(euler[7], omega[7]))
