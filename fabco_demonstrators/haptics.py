@@ -16,8 +16,9 @@ Devices
 Serial protocol
 ---------------
 One byte per update, nothing else: no header, no terminator, no reply. The byte is the
-8-bit PWM duty ``floor(255 * pwm + 0.5)`` (nearest integer, halves rounded up), so
-0.0 -> 0 (motors off), 0.5 -> 128, 1.0 -> 255 (full duty). Every byte value is a complete
+8-bit PWM duty ``floor(255 * pwm + 0.5)`` (:func:`pwm_to_byte`: the nearest integer, halves
+rounded up, as Arduino code writes it), so 0.0 -> 0 (motors off), 0.5 -> 128 (127.5 rounded
+up), 1.0 -> 255 (full duty). Every byte value is a complete
 command, so the receiver never has to resynchronise. Default line settings: 115200 baud,
 8 data bits, no parity, 1 stop bit. A sketch that drives both motors (through a transistor
 or motor driver on PWM pins 5 and 6) with the latest byte, and stops them when the host
@@ -85,11 +86,17 @@ class HapticDevice(Protocol):
 
 
 def pwm_to_byte(pwm: float) -> int:
-    """The serial protocol's byte for ``pwm`` in [0, 1]: ``floor(255 * pwm + 0.5)``, 0..255.
+    """The 8-bit PWM duty (0..255) for ``pwm`` in [0, 1]: ``255 * pwm`` rounded to the nearest
+    integer, halves up (``floor(255 * pwm + 0.5)``), so a duty of 126.5/255 gives 127.
 
+    The one conversion of FABCO's haptic value to a byte (the serial protocol's byte). Halves
+    go up, not to even, because that is what the receiving side's ``(int)(x + 0.5)`` does.
     Raises ValueError, naming the value, if ``pwm`` is NaN, infinite or outside [0, 1].
     """
-    return int(255.0 * _check_pwm(pwm) + 0.5)
+    duty = 255.0 * _check_pwm(pwm)
+    whole = math.floor(duty)
+    # duty - whole is exact, unlike duty + 0.5, which can round up just below a half.
+    return whole + (duty - whole >= 0.5)
 
 
 def _check_pwm(pwm: float) -> float:

@@ -36,7 +36,6 @@ __all__ = [
     "overall_feasibility",
     "pose_difference",
     "pose_feasibility",
-    "pwm_byte",
     "step_weights",
     "training_weights",
     "wrap_angle",
@@ -177,22 +176,12 @@ def haptic_pwm(f_t: ArrayLike, tau: float = DEFAULT_TAU) -> NDArray[np.float64]:
     """Haptic PWM duty cycle, paper Eq. (multimodal feedback), same shape as ``f_t``.
 
     ``s_PWM = 0 if 1 - f_t < tau else 1 - f_t``; tau in [0, 1]. The duty cycle is in [0, 1]
-    (0: no vibration); see :func:`pwm_byte` for an 8-bit device.
+    (0: no vibration); :func:`fabco_demonstrators.haptics.pwm_to_byte` gives an 8-bit
+    device's byte.
     """
     tau = _check_unit_interval(tau, "tau")
     infeasibility = 1.0 - _as_feasibility(f_t)
     return np.where(infeasibility < tau, 0.0, infeasibility)
-
-
-def pwm_byte(s: ArrayLike) -> NDArray[np.uint8]:
-    """8-bit PWM value ``round(255 * s)`` clipped to [0, 255], same shape as ``s``.
-
-    Rounds half to even (``np.rint``). NaN raises ValueError.
-    """
-    s = np.asarray(s, dtype=np.float64)
-    if np.any(np.isnan(s)):
-        raise ValueError("s: PWM duty cycle holds NaN")
-    return np.clip(np.rint(255.0 * s), 0, 255).astype(np.uint8)
 
 
 def step_weights(f_t: ArrayLike, kappa: float = DEFAULT_KAPPA) -> NDArray[np.float64]:

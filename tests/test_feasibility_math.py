@@ -23,7 +23,6 @@ from fabco_policies.feasibility import (
     overall_feasibility,
     pose_difference,
     pose_feasibility,
-    pwm_byte,
     step_weights,
     training_weights,
     wrap_angle,
@@ -239,14 +238,6 @@ def test_haptic_range(f: np.ndarray, tau: float) -> None:
 def test_haptic_bad_tau(tau: float) -> None:
     with pytest.raises(ValueError, match="tau"):
         haptic_pwm(np.array([0.5]), tau=tau)
-
-
-def test_pwm_byte() -> None:
-    out = pwm_byte(np.array([0.0, 1.0, 0.5, 0.3, 1.2, -0.1]))
-    assert out.dtype == np.uint8
-    np.testing.assert_array_equal(out, [0, 255, 128, 76, 255, 0])
-    with pytest.raises(ValueError, match="NaN"):
-        pwm_byte(np.array([np.nan]))
 
 
 # --- training weights --------------------------------------------------------------------------

@@ -50,6 +50,17 @@ def test_pwm_byte_is_nearest_8bit_duty():
     assert [pwm_to_byte(v) for v in [0.0, 0.2, 0.5, 0.7, 1.0]] == [0, 51, 128, 179, 255]
 
 
+def test_pwm_byte_rounds_every_half_up():
+    # k + 0.5 over 255 lies between two bytes: an Arduino's (int)(x + 0.5) gives k + 1
+    assert [pwm_to_byte((k + 0.5) / 255) for k in range(255)] == list(range(1, 256))
+    assert pwm_to_byte(126.5 / 255) == 127
+    for k in range(255):  # the largest duty whose 255 * pwm lies below the half goes down
+        pwm = (k + 0.5) / 255
+        while 255.0 * pwm >= k + 0.5:
+            pwm = float(np.nextafter(pwm, 0.0))
+        assert pwm_to_byte(pwm) == k
+
+
 def test_serial_writes_one_byte_per_update():
     pwms = [0.0, 0.2, 0.5, 0.7, 1.0, 0.0]
     dev = SerialHaptics("loop://")
