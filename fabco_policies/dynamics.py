@@ -60,7 +60,7 @@ from fabco_policies.feasibility import (
     overall_feasibility,
     pose_difference,
 )
-from fabco_policies.networks import IndependentMLPs, five_layer_mlp
+from fabco_policies.networks import IndependentMLPs, five_layer_mlp, numpy_forward, numpy_layers
 from fabco_policies.robot_prior import DEFAULT_SLACK, project_onto_limits, reach_excess
 
 ESTIMATORS = ("fabco", "paper")
@@ -273,28 +273,30 @@ class DynamicsModels(
         return (x - getattr(self, f"{name}_mean")) / getattr(self, f"{name}_std")
 
     # ------------------------------------------------------------------ networks
+    def _inputs(
+        self, network: str, pose: Any, delta_prev: Any, other: Any
+    ) -> list[tuple[str, Any]]:
+        """The inputs of ``network`` (``"idm"``: ``other`` is ``p_{t+1} - p_t``; ``"fdm"``:
+        ``other`` is the action), in order, each with the name of its normalisation."""
+        if network == "idm":
+            return [("pose", pose), ("delta", delta_prev), ("delta", other)]
+        if self.fdm_velocity:
+            return [("pose", pose), ("delta", delta_prev), ("action", other)]
+        return [("pose", pose), ("action", other)]
+
     def idm_normalized(
         self, pose: torch.Tensor, delta_prev: torch.Tensor, delta_next: torch.Tensor
     ) -> torch.Tensor:
         """Normalised IDM output (N, 6) for physical inputs (N, 6) each."""
-        features = torch.cat(
-            [
-                self._norm("pose", pose),
-                self._norm("delta", delta_prev),
-                self._norm("delta", delta_next),
-            ],
-            dim=-1,
-        )
-        return self.idm(features)
+        parts = self._inputs("idm", pose, delta_prev, delta_next)
+        return self.idm(torch.cat([self._norm(name, x) for name, x in parts], dim=-1))
 
     def fdm_normalized(
         self, pose: torch.Tensor, delta_prev: torch.Tensor, action: torch.Tensor
     ) -> torch.Tensor:
         """Normalised FDM output (N, 6) (pose change) for physical inputs (N, 6) each."""
-        parts = [self._norm("pose", pose), self._norm("action", action)]
-        if self.fdm_velocity:
-            parts.insert(1, self._norm("delta", delta_prev))
-        return self.fdm(torch.cat(parts, -1))
+        parts = self._inputs("fdm", pose, delta_prev, action)
+        return self.fdm(torch.cat([self._norm(name, x) for name, x in parts], -1))
 
     @property
     def _networks(self) -> _NumpyNetworks:
@@ -302,28 +304,31 @@ class DynamicsModels(
             self._inference = _NumpyNetworks(self)
         return self._inference
 
+    def _run(self, network: str, inputs: tuple[np.ndarray, ...]) -> np.ndarray:
+        """Physical output (N, 6) of ``network`` for physical inputs (N, 6) each: in numpy
+        below ``TORCH_BATCH`` transitions, else in torch."""
+        target = "action" if network == "idm" else "delta"
+        if len(inputs[0]) < TORCH_BATCH:
+            return self._networks.run(network, inputs)
+        run = self.idm_normalized if network == "idm" else self.fdm_normalized
+        with torch.inference_mode():
+            out = run(*(torch.as_tensor(x, dtype=torch.float32) for x in inputs))
+            std, mean = getattr(self, f"{target}_std"), getattr(self, f"{target}_mean")
+            return (out * std + mean).double().numpy()
+
     def inverse(
         self, poses_prev: np.ndarray, poses: np.ndarray, poses_next: np.ndarray
     ) -> np.ndarray:
         """IDM actions (N, 6) in m/s, rad/s from p_{t-1}, p_t, p_{t+1} (N, 6 each)."""
         inputs = (poses, pose_difference(poses, poses_prev), pose_difference(poses_next, poses))
-        if len(poses) < TORCH_BATCH:
-            return self._networks.inverse(*inputs)
-        with torch.inference_mode():
-            out = self.idm_normalized(*(torch.as_tensor(x, dtype=torch.float32) for x in inputs))
-            return (out * self.action_std + self.action_mean).double().numpy()
+        return self._run("idm", inputs)
 
     def forward_delta(
         self, poses_prev: np.ndarray, poses: np.ndarray, actions: np.ndarray
     ) -> np.ndarray:
         """FDM's predicted pose change p~_{t+1} - p_t (N, 6) for p_{t-1}, p_t, a_t (N, 6 each)
         (``p_{t-1}`` is used only with ``fdm_velocity``)."""
-        inputs = (poses, pose_difference(poses, poses_prev), actions)
-        if len(poses) < TORCH_BATCH:
-            return self._networks.forward_delta(*inputs)
-        with torch.inference_mode():
-            out = self.fdm_normalized(*(torch.as_tensor(x, dtype=torch.float32) for x in inputs))
-            return (out * self.delta_std + self.delta_mean).double().numpy()
+        return self._run("fdm", (poses, pose_difference(poses, poses_prev), actions))
 
     # ------------------------------------------------------------------ feasibility
     def transition_feasibility(
@@ -373,62 +378,32 @@ class DynamicsModels(
 
 
 class _NumpyNetworks:
-    """A float32 numpy snapshot of the trained networks, for small batches.
-
-    Same maths as :meth:`DynamicsModels.idm_normalized` / :meth:`fdm_normalized` (a test
-    checks it); numpy's per-call cost is a fraction of torch's, which matters when the
-    online estimator scores one pose per call.
+    """A float32 numpy snapshot of the trained networks and their normalisation, for small
+    batches: the layers of :func:`fabco_policies.networks.numpy_layers`, the inputs of
+    :meth:`DynamicsModels._inputs`. numpy's per-call cost is a fraction of torch's, which
+    matters when the online estimator scores one pose per call (a test checks both agree).
     """
 
     def __init__(self, models: DynamicsModels) -> None:
-        def array(t: torch.Tensor) -> np.ndarray:
-            return t.detach().cpu().numpy().astype(np.float32, copy=True)
-
-        linears = [m for m in models.idm if isinstance(m, nn.Linear)]
-        self.idm = [(array(m.weight).T.copy(), array(m.bias)) for m in linears]
-        self.fdm = [
-            (array(w), array(b)) for w, b in zip(models.fdm.weights, models.fdm.biases, strict=True)
-        ]
+        self.models = models
+        self.layers = {"idm": numpy_layers(models.idm), "fdm": numpy_layers(models.fdm)}
         self.stats = {
-            name: (array(getattr(models, f"{name}_mean")), array(getattr(models, f"{name}_std")))
+            name: tuple(
+                getattr(models, f"{name}_{part}").detach().cpu().numpy().astype(np.float32)
+                for part in ("mean", "std")
+            )
             for name in ("pose", "delta", "action")
         }
-        self.fdm_velocity = models.fdm_velocity
 
     def _norm(self, name: str, x: np.ndarray) -> np.ndarray:
         mean, std = self.stats[name]
         return (x.astype(np.float32) - mean) / std
 
-    def _denorm(self, name: str, x: np.ndarray) -> np.ndarray:
-        mean, std = self.stats[name]
-        return (x * std + mean).astype(np.float64)
-
-    def inverse(
-        self, pose: np.ndarray, delta_prev: np.ndarray, delta_next: np.ndarray
-    ) -> np.ndarray:
-        h = np.concatenate(
-            [
-                self._norm("pose", pose),
-                self._norm("delta", delta_prev),
-                self._norm("delta", delta_next),
-            ],
-            axis=1,
+    def run(self, network: str, inputs: tuple[np.ndarray, ...]) -> np.ndarray:
+        """As :meth:`DynamicsModels._run`, in numpy."""
+        parts = self.models._inputs(network, *inputs)
+        h = numpy_forward(
+            self.layers[network], np.concatenate([self._norm(n, x) for n, x in parts], axis=1)
         )
-        for i, (weight, bias) in enumerate(self.idm):
-            h = h @ weight + bias
-            if i < len(self.idm) - 1:
-                np.maximum(h, 0.0, out=h)
-        return self._denorm("action", h)
-
-    def forward_delta(
-        self, pose: np.ndarray, delta_prev: np.ndarray, action: np.ndarray
-    ) -> np.ndarray:
-        parts = [self._norm("pose", pose), self._norm("action", action)]
-        if self.fdm_velocity:
-            parts.insert(1, self._norm("delta", delta_prev))
-        h = np.concatenate(parts, axis=1)[None]
-        for i, (weight, bias) in enumerate(self.fdm):
-            h = np.matmul(h, weight) + bias
-            if i < len(self.fdm) - 1:
-                np.maximum(h, 0.0, out=h)
-        return self._denorm("delta", h[..., 0].T)
+        mean, std = self.stats["action" if network == "idm" else "delta"]
+        return (h * std + mean).astype(np.float64)

@@ -1,11 +1,22 @@
-"""The fully connected networks of FABCO: five linear layers with ReLU between them."""
+"""The fully connected networks of FABCO: five linear layers with ReLU between them.
+
+The networks are torch modules (trained and batch-evaluated in torch). For one input at a
+time, where torch's per-call cost dominates, :func:`numpy_layers` takes a float32 snapshot of
+a network's weights and :func:`numpy_forward` runs the same layers in numpy.
+"""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch import nn
+
+Layers = list[tuple[np.ndarray, np.ndarray]]
+"""A network's ``(weight, bias)`` per layer as numpy arrays: ``(in, out)`` and ``(out,)`` for a
+:func:`five_layer_mlp`, ``(groups, in, out)`` and ``(groups, 1, out)`` for
+:class:`IndependentMLPs`."""
 
 NUM_LAYERS = 5
 """Fully connected layers in every FABCO network (the paper's IDM, FDM and policy)."""
@@ -52,3 +63,29 @@ class IndependentMLPs(nn.Module):
             if i < last:
                 h = torch.relu(h)
         return h.squeeze(-1).transpose(0, 1)
+
+
+def numpy_layers(network: nn.Sequential | IndependentMLPs) -> Layers:
+    """A float32 numpy copy of the weights of a :func:`five_layer_mlp` or an
+    :class:`IndependentMLPs`, for :func:`numpy_forward` (later training does not change it)."""
+
+    def array(t: torch.Tensor) -> np.ndarray:
+        return t.detach().cpu().numpy().astype(np.float32, copy=True)
+
+    if isinstance(network, IndependentMLPs):
+        return [(array(w), array(b)) for w, b in zip(network.weights, network.biases, strict=True)]
+    linears = [m for m in network if isinstance(m, nn.Linear)]
+    return [(array(m.weight).T.copy(), array(m.bias)) for m in linears]
+
+
+def numpy_forward(layers: Layers, x: np.ndarray) -> np.ndarray:
+    """The network's forward pass in numpy, float32: (N, in_dim) -> (N, out_dim), or
+    (N, groups) for :class:`IndependentMLPs` layers; ``Linear -> ReLU`` but for the last."""
+    grouped = layers[0][0].ndim == 3
+    h = x[None] if grouped else x
+    last = len(layers) - 1
+    for i, (weight, bias) in enumerate(layers):
+        h = np.matmul(h, weight) + bias
+        if i < last:
+            np.maximum(h, 0.0, out=h)
+    return h[..., 0].T if grouped else h

@@ -22,6 +22,7 @@ from fabco_policies.dynamics_evaluation import (
     overspeed_replay,
 )
 from fabco_policies.dynamics_training import paper_sigma_f, train_dynamics
+from fabco_policies.feasibility import pose_difference
 from fabco_policies.online import OnlineFeasibility
 
 TASK = "fabco/PegInsertion-v0"
@@ -118,6 +119,22 @@ def test_numpy_inference_equals_torch(trained) -> None:
     )
     big = models.inverse(prev, cur, nxt)[:50]
     np.testing.assert_allclose(small, big, atol=1e-4)
+    actions = big
+    small = np.vstack(
+        [
+            models.forward_delta(prev[i : i + 1], cur[i : i + 1], actions[i : i + 1])
+            for i in range(50)
+        ]
+    )
+    with torch.inference_mode():  # 50 transitions run in numpy: compare with torch itself
+        step = torch.as_tensor(pose_difference(cur[:50], prev[:50]), dtype=torch.float32)
+        out = models.fdm_normalized(
+            torch.as_tensor(cur[:50], dtype=torch.float32),
+            step,
+            torch.as_tensor(actions, dtype=torch.float32),
+        )
+        torch_delta = (out * models.delta_std + models.delta_mean).double().numpy()
+    np.testing.assert_allclose(small, torch_delta, atol=1e-6)
 
 
 def test_save_and_load_round_trip(trained, tmp_path) -> None:
