@@ -109,12 +109,12 @@ def clip_norm(vectors: np.ndarray, limit: float | np.ndarray) -> np.ndarray:
     """
     vectors = np.asarray(vectors, dtype=np.float64)
     squares = np.square(vectors)
-    total = squares[..., :1]
-    compensation = np.zeros_like(total)
+    total, compensation = squares[..., :1], 0.0
     for i in range(1, vectors.shape[-1]):
         x = squares[..., i : i + 1]
         t = total + x
-        compensation += np.where(total >= x, (total - t) + x, (x - t) + total)
+        # the rounding error of total + x, exact for these non-negative terms
+        compensation = compensation + ((np.maximum(total, x) - t) + np.minimum(total, x))
         total = t
     norms = np.sqrt(total + compensation)
     return vectors * np.minimum(1.0, limit / np.maximum(norms, 1e-12))
