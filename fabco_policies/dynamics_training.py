@@ -21,6 +21,7 @@ import torch
 from tqdm.auto import tqdm
 
 from fabco_envs.robot import RobotLimits
+from fabco_envs.robot_data import RobotEpisode
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.feasibility import calibrate_sigma_f, pose_difference
 
@@ -55,17 +56,6 @@ class DynamicsTrainingConfig:
         metadata={"help": "the FDMs also see the previous step's pose change"},
     )
     seed: int = field(default=0, metadata={"help": "seeds the split and the training"})
-
-
-@dataclass(frozen=True)
-class RobotEpisode:
-    """Robot data of one episode: poses (T, 6) in m/rad, commanded actions (T, 6) in m/s, rad/s.
-
-    ``poses[t + 1]`` is the result of ``actions[t]``.
-    """
-
-    poses: np.ndarray
-    actions: np.ndarray
 
 
 @dataclass

@@ -23,7 +23,6 @@ from fabco_policies.feasibility import (
     overall_feasibility,
     pose_difference,
     pose_feasibility,
-    pwm_byte,
     step_weights,
     training_weights,
     wrap_angle,
@@ -56,6 +55,25 @@ def test_wrap_angle_boundaries() -> None:
     assert wrap_angle(0.0) == 0.0
     assert wrap_angle(-1e-20) > -np.pi
     np.testing.assert_allclose(wrap_angle(3 * np.pi / 2), -np.pi / 2)
+
+
+@SETTINGS
+@given(arrays(np.float64, st.integers(1, 20), elements=st.floats(-1e3, 1e3)))
+def test_wrap_angle_is_exact_and_one_function_for_floats_and_arrays(x: np.ndarray) -> None:
+    w = wrap_angle(x)
+    # the env wraps Python floats one at a time: same result, bit for bit
+    assert [wrap_angle(float(v)) for v in x] == w.tolist()
+    # angles already in range come back unchanged, and wrapping is idempotent
+    assert wrap_angle(w).tolist() == w.tolist()
+    # x - w is a whole number of turns
+    turns = (x - w) / (2 * np.pi)
+    np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
+
+
+def test_wrap_angle_keeps_small_angles() -> None:
+    small = np.array([1e-20, -1e-20, 1e-9, 0.3, -3.0])
+    assert wrap_angle(small).tolist() == small.tolist()
+    assert wrap_angle(float(-np.pi)) == wrap_angle(np.array(-np.pi)) == np.pi
 
 
 def test_pose_difference_wraps_angles_only() -> None:
@@ -220,14 +238,6 @@ def test_haptic_range(f: np.ndarray, tau: float) -> None:
 def test_haptic_bad_tau(tau: float) -> None:
     with pytest.raises(ValueError, match="tau"):
         haptic_pwm(np.array([0.5]), tau=tau)
-
-
-def test_pwm_byte() -> None:
-    out = pwm_byte(np.array([0.0, 1.0, 0.5, 0.3, 1.2, -0.1]))
-    assert out.dtype == np.uint8
-    np.testing.assert_array_equal(out, [0, 255, 128, 76, 255, 0])
-    with pytest.raises(ValueError, match="NaN"):
-        pwm_byte(np.array([np.nan]))
 
 
 # --- training weights --------------------------------------------------------------------------
