@@ -26,6 +26,10 @@ from fabco_policies.dynamics_evaluation import dynamics_report
 from fabco_policies.dynamics_training import RobotEpisode, paper_sigma_f, train_dynamics
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.hub_models import load_model
+from fabco_policies.lerobot_plugin.conversion import (
+    lerobot_policy_type,
+    load_lerobot_chunking_policy,
+)
 from fabco_policies.policy import ChunkingPolicy
 from fabco_policies.policy_training import plot_loss_curve, train_policy
 
@@ -303,8 +307,13 @@ def evaluate_policy_dir(
     """Load a policy (folder or Hub repo id, via :func:`load_model`; refused if it is for
     another task), roll it out (:func:`fabco_policies.evaluation.evaluate_policy`) with the
     demonstrations of ``reference_dataset`` as reference paths, and write the results to
-    ``output_dir``. Returns the eval info."""
-    model = load_model(ChunkingPolicy, str(policy), expected_task=env_id)
+    ``output_dir``. Returns the eval info. A folder written by ``lerobot-train
+    --policy.type=fabco_chunking`` (``.../pretrained_model``) loads as the same policy."""
+    config = Path(policy) / "config.json"
+    if config.is_file() and lerobot_policy_type(config) is not None:
+        model = load_lerobot_chunking_policy(policy, expected_task=env_id)
+    else:
+        model = load_model(ChunkingPolicy, str(policy), expected_task=env_id)
     references = None
     if reference_dataset is not None:
         references = reference_paths(reference_dataset, env_id)

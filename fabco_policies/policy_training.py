@@ -33,6 +33,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
+from fabco_policies.fpl_loss import corrective_perturbation, weighted_chunk_l1
 from fabco_policies.policy import ChunkingPolicy
 
 STD_FLOOR = 1e-3
@@ -86,9 +87,9 @@ def make_chunks(
     return states.copy(), targets, mask
 
 
-def _weighted_stats(x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Weighted mean and std over rows of x (N, D) with weights w (N,); std floored (in
-    physical units for 6-D poses and twists)."""
+def weighted_stats(x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normalisation statistics: weighted mean and std over rows of x (N, D) with weights w
+    (N,), float32 (D,) each; std floored (in physical units for 6-D poses and twists)."""
     w = w.astype(np.float64) / w.sum()
     mean = w @ x
     std = np.sqrt(w @ (x - mean) ** 2)
@@ -135,8 +136,9 @@ def train_policy(
             twist actions.
         correction_gain: the augmentation's correction (1/s).
 
-    Loss per batch: Σ mask·|ã − π(s)| / (Σ mask · A), in normalised action units (the mean
-    absolute error over the weighted entries). Normalisation statistics come from the steps
+    Loss per batch (:func:`fabco_policies.fpl_loss.weighted_chunk_l1`):
+    Σ mask·|ã − π(s)| / (Σ mask · A), in normalised action units (the mean absolute error over
+    the weighted entries). Normalisation statistics come from the steps
     with w_t > 0 (weighted by w_t) when ``fpl``, from every step otherwise.
 
     Returns:
@@ -177,8 +179,8 @@ def train_policy(
             "(all demonstrations were rejected by feasibility-aware policy learning)"
         )
     x_all = np.concatenate(inputs)
-    s_mean, s_std = _weighted_stats(x_all, w_all)
-    a_mean, a_std = _weighted_stats(np.concatenate(step_actions), w_all)
+    s_mean, s_std = weighted_stats(x_all, w_all)
+    a_mean, a_std = weighted_stats(np.concatenate(step_actions), w_all)
     y_all = np.concatenate(targets)
     m_all = np.concatenate(masks)
     keep = m_all.sum(axis=1) > 0  # inputs whose whole chunk is masked add nothing
@@ -228,14 +230,10 @@ def train_policy(
             m = m_t[idx]
             x_b, y_b = x_t[idx], y_t[idx]
             if corrective_noise is not None:
-                perturbed = torch.rand(len(idx), 1, generator=gen) < 0.5
-                offset = torch.randn(len(idx), 6, generator=gen) * noise_std * perturbed
-                x_b = x_b + offset / s_std_t
-                y_b = y_b - (correction_gain * offset / a_std_t).unsqueeze(1)
-            err = (policy(x_b) - y_b).abs().sum(dim=-1)  # (B, k) L1 over A
-            weighted = (err * m).sum()
-            denom = m.sum() * action_dim
-            loss = weighted / denom
+                x_b, y_b = corrective_perturbation(
+                    x_b, y_b, s_std_t, a_std_t, noise_std, correction_gain, gen
+                )
+            loss, weighted, denom = weighted_chunk_l1(policy(x_b), y_b, m)
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             optimiser.step()

@@ -1,0 +1,152 @@
+"""``FabcoChunkingPolicy``: :class:`fabco_policies.policy.ChunkingPolicy` as a LeRobot policy.
+
+Nothing is written twice: the network is ``ChunkingPolicy``'s (``self.model``), the loss is
+:func:`fabco_policies.fpl_loss.weighted_chunk_l1` with the same corrective augmentation
+(:func:`fabco_policies.fpl_loss.corrective_perturbation`), and ``select_action`` runs
+:class:`fabco_policies.ensembling.TemporalEnsembler`, one per environment of the batch.
+
+LeRobot's processors normalise the state and un-normalise the action
+(:mod:`.processor_fabco_chunking`), with the statistics ``train.py policy`` uses. The same
+statistics are also ``self.model``'s buffers (the augmentation works in physical units, and
+they make ``model.safetensors`` a complete ``ChunkingPolicy``, which is how ``eval.py`` loads a
+``lerobot-train`` checkpoint, :mod:`.conversion`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_STATE
+from torch import Tensor
+
+from fabco_policies.ensembling import TemporalEnsembler
+from fabco_policies.fpl_loss import corrective_perturbation, weighted_chunk_l1
+from fabco_policies.lerobot_plugin.configuration_fabco_chunking import FabcoChunkingConfig
+from fabco_policies.lerobot_plugin.training_data import (
+    chunk_weights,
+    normalization_stats,
+    read_columns,
+    read_sidecar,
+    weight_table,
+)
+from fabco_policies.policy import ChunkingPolicy
+
+PAD_KEY = f"{ACTION}_is_pad"
+
+
+class FabcoChunkingPolicy(PreTrainedPolicy):
+    """The FABCO chunking policy for ``lerobot-train`` / ``lerobot-eval``.
+
+    Args:
+        config: the policy config (``input_features``/``output_features`` set by LeRobot).
+        dataset_meta: the training dataset's ``LeRobotDatasetMetadata`` (``make_policy``
+            passes it); from its root the policy reads the weight column (FPL), the
+            normalisation statistics and the FABCO sidecar (task, robot limits). Without it
+            (``from_pretrained`` for evaluation) the policy can act but not compute an FPL loss.
+    """
+
+    config_class = FabcoChunkingConfig
+    name = "fabco_chunking"
+
+    def __init__(
+        self, config: FabcoChunkingConfig, dataset_meta: Any | None = None, **kwargs: Any
+    ) -> None:
+        super().__init__(config)
+        config.validate_features()
+        self.config: FabcoChunkingConfig = config
+        state_dim = config.input_features[OBS_STATE].shape[0]
+        action_dim = config.output_features[ACTION].shape[0]
+        if dataset_meta is not None:
+            sidecar = read_sidecar(dataset_meta.root)
+            config.fps = float(dataset_meta.fps)
+            config.task = sidecar.get("task", config.task)
+            config.robot_limits = sidecar.get("robot_limits", config.robot_limits)
+        self.model = ChunkingPolicy(
+            state_dim=state_dim,
+            action_dim=action_dim,
+            k=config.chunk_size,
+            hidden=config.hidden,
+            newest_first=config.newest_first,
+            fps=config.fps or 20.0,
+            task=config.task,
+            robot_limits=config.robot_limits,
+        )
+        self.register_buffer("weights_by_index", torch.zeros(0), persistent=False)
+        if dataset_meta is not None:
+            columns = read_columns(dataset_meta.root, config.weight_key)
+            if config.use_fpl:
+                if columns.weight is None:
+                    raise ValueError(
+                        f"{dataset_meta.root} has no {config.weight_key!r} column for FPL "
+                        "(record it with fabco-dataset, or train with --policy.use_fpl=false)"
+                    )
+                self.weights_by_index = weight_table(columns, pad=config.chunk_size)
+            stats = normalization_stats(columns, config.use_fpl)
+            self.model.set_normalization(
+                stats[OBS_STATE]["mean"],
+                stats[OBS_STATE]["std"],
+                stats[ACTION]["mean"],
+                stats[ACTION]["std"],
+            )
+        noise = [config.corrective_noise_position] * 3 + [config.corrective_noise_rotation] * 3
+        self.register_buffer("noise_std", torch.tensor(noise[:state_dim]), persistent=False)
+        self._ensemblers: list[TemporalEnsembler] = []
+
+    def get_optim_params(self) -> Any:
+        return self.model.parameters()
+
+    def reset(self) -> None:
+        """Forget earlier predictions (LeRobot calls this at the start of every episode)."""
+        self._ensemblers = []
+
+    def chunk_weights(self, batch: dict[str, Tensor]) -> Tensor:
+        """The loss weights (B, k) of a preprocessed batch: w[index + i] (FPL) or 1, times
+        the padding mask ``action_is_pad``."""
+        is_pad = batch[PAD_KEY]
+        if not self.config.use_fpl:
+            return (~is_pad.bool()).float()
+        if self.weights_by_index.numel() == 0:
+            raise ValueError(
+                "FPL needs the training dataset's weight column: build the policy with the "
+                "dataset's metadata (lerobot-train does), or set use_fpl=False"
+            )
+        return chunk_weights(self.weights_by_index, batch["index"], is_pad)
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
+        """FPL loss of a preprocessed batch (normalised ``observation.state`` (B, S),
+        ``action`` (B, k, A), ``action_is_pad`` (B, k), ``index`` (B,))."""
+        state, target = batch[OBS_STATE], batch[ACTION]
+        weights = self.chunk_weights(batch)
+        if self.training and self.config.corrective:
+            state, target = corrective_perturbation(
+                state,
+                target,
+                self.model.state_std,
+                self.model.action_std,
+                self.noise_std,
+                self.config.correction_gain,
+            )
+        loss, _, denominator = weighted_chunk_l1(self.model(state), target, weights)
+        return loss, {"l1_loss": loss.item(), "weighted_steps": float(denominator.item())}
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
+        """Normalised state (B, S) -> normalised chunk (B, k, A)."""
+        return self.model(batch[OBS_STATE])
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
+        """Normalised state (B, S) -> the temporally ensembled normalised action (B, A)."""
+        self.eval()
+        chunks = self.predict_action_chunk(batch)
+        if len(self._ensemblers) != chunks.shape[0]:
+            self._ensemblers = [
+                TemporalEnsembler(self.config.chunk_size, chunks.shape[2], self.config.newest_first)
+                for _ in range(chunks.shape[0])
+            ]
+        rows = chunks.cpu().double().numpy()
+        actions = np.stack([e.update(row) for e, row in zip(self._ensemblers, rows, strict=True)])
+        return torch.from_numpy(actions).to(dtype=chunks.dtype, device=chunks.device)
