@@ -102,19 +102,23 @@ def make_fabco_dataset(
     fps: int = FPS,
     seed: int = 0,
     sidecar: bool = True,
+    zero_weight_episodes: tuple[int, ...] = (),
 ) -> Path:
     """Record a finalized FABCO dataset at ``root`` (must not exist); returns ``root``.
 
     ``lengths`` gives the number of frames of each episode; ``sidecar=False`` leaves out
-    ``meta/fabco.json``.
+    ``meta/fabco.json``; the episodes in ``zero_weight_episodes`` get weight 0 on every frame
+    (demonstrations FPL rejects).
     """
     features = DEMO_FEATURES if kind == "demonstrations" else ROBOT_FEATURES
     ds = LeRobotDataset.create(
         repo_id, fps=fps, features=features, root=root, robot_type="fabco_sim", use_videos=False
     )
     rng = np.random.default_rng(seed)
-    for length in lengths:
+    for episode, length in enumerate(lengths):
         for frame in _frames(kind, length, rng):
+            if episode in zero_weight_episodes:
+                frame["weight"] = np.zeros(1, dtype=np.float32)
             ds.add_frame({**frame, "task": TASK})
         ds.save_episode()
     ds.finalize()
