@@ -34,6 +34,7 @@ import os
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -61,13 +62,18 @@ ACT_FLAGS = [
 chunks of 8 as FABCO's, executed open-loop as LeRobot's ACT does by default."""
 
 
+ACT_LR = ["--policy.optimizer_lr=1e-4"]
+"""ACT's learning rate here (LeRobot's default 1e-5 barely moves in a few hundred steps)."""
+
+
 def lerobot_train(
     policy_args: list[str], root: Path, repo_id: str, out: Path, steps: int, batch: int, seed: int
 ) -> tuple[Path, float]:
     """Run ``lerobot-train`` (offline, CPU); returns the last checkpoint and the wall time (s)."""
     checkpoint = out / "checkpoints" / "last" / "pretrained_model"
-    if checkpoint.is_dir():
-        return checkpoint, float("nan")
+    timing = out.parent / f"{out.name}.train_s.json"
+    if checkpoint.is_dir() and timing.is_file():
+        return checkpoint, json.loads(timing.read_text())["train_s"]
     cmd = [
         str(Path(sys.executable).parent / "lerobot-train"),
         f"--dataset.repo_id={repo_id}",
@@ -90,6 +96,7 @@ def lerobot_train(
     (out.parent / f"{out.name}.log").write_text(result.stdout + result.stderr)
     if result.returncode != 0:
         raise RuntimeError(f"lerobot-train failed:\n{result.stderr[-3000:]}")
+    timing.write_text(json.dumps({"train_s": wall}))
     return checkpoint, wall
 
 
@@ -104,6 +111,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--rollouts", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--parallel", action="store_true", help="run the three lerobot-train jobs at once"
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(2)
     start = time.perf_counter()
@@ -166,13 +176,26 @@ def main(argv: list[str] | None = None) -> None:
         "lerobot-train act_fpl (FPL)": ["--policy.type=act_fpl", *ACT_FLAGS],
         "lerobot-train act (no FPL)": ["--policy.type=act", *ACT_FLAGS],
     }
-    for name, policy_args in runs.items():
-        folder = out / name.split()[1]
-        lr = ["--policy.optimizer_lr=1e-4"] if "act" in name else []
-        checkpoint, train_s = lerobot_train(
-            [*policy_args, *lr, f"--policy.discover_packages_path={PLUGIN}"],
-            root, repo_id, folder, args.steps, args.batch_size, args.seed,
+    pool = ThreadPoolExecutor(len(runs) if args.parallel else 1)
+    jobs = {
+        name: pool.submit(
+            lerobot_train,
+            [
+                *policy_args,
+                *(ACT_LR if "act" in name else []),
+                f"--policy.discover_packages_path={PLUGIN}",
+            ],
+            root,
+            repo_id,
+            out / name.split()[1],
+            args.steps,
+            args.batch_size,
+            args.seed,
         )  # fmt: skip
+        for name, policy_args in runs.items()
+    }
+    for name, job in jobs.items():
+        checkpoint, train_s = job.result()
         print(f"{name}: {args.steps} steps in {train_s:.0f} s", flush=True)
         if "fabco_chunking" in name:
             runner = load_lerobot_chunking_policy(checkpoint, expected_task=ENV_ID)

@@ -129,8 +129,8 @@ class FabcoChunkingPolicy(PreTrainedPolicy):
                 self.noise_std,
                 self.config.correction_gain,
             )
-        loss, _, denominator = weighted_chunk_l1(self.model(state), target, weights)
-        return loss, {"l1_loss": loss.item(), "weighted_steps": float(denominator.item())}
+        loss, _, _ = weighted_chunk_l1(self.model(state), target, weights)
+        return loss, {"l1_loss": loss.item(), "weight_sum": float(weights.sum())}
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:
