@@ -1,6 +1,7 @@
 """Gymnasium + MuJoCo environments of the FABCO tasks, with a robot that has real limits.
 
-``import fabco_envs`` registers ``fabco/PegInsertion-v0`` and ``fabco/CircleTracing-v0``;
+``import fabco_envs`` registers ``fabco/PegInsertion-v0`` and ``fabco/CircleTracing-v0`` (the
+floating tool) and their ``-v1`` versions with a Franka Panda arm (:mod:`fabco_envs.arm_task_env`);
 ``gymnasium.make("fabco_envs:fabco/PegInsertion-v0")`` imports it on demand.
 """
 
@@ -8,6 +9,8 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
+from fabco_envs.arm import ArmLimits
+from fabco_envs.arm_task_env import CircleTracingArmEnv, PegInsertionArmEnv
 from fabco_envs.circle_tracing import CircleTracingEnv
 from fabco_envs.peg_insertion import PegInsertionEnv
 from fabco_envs.robot import RobotLimits
@@ -16,21 +19,37 @@ from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy, random_refe
 PEG_INSERTION_ID = "fabco/PegInsertion-v0"
 CIRCLE_TRACING_ID = "fabco/CircleTracing-v0"
 ENV_IDS = (PEG_INSERTION_ID, CIRCLE_TRACING_ID)
-ENV_CLASSES = {PEG_INSERTION_ID: PegInsertionEnv, CIRCLE_TRACING_ID: CircleTracingEnv}
+PEG_INSERTION_ARM_ID = "fabco/PegInsertion-v1"
+CIRCLE_TRACING_ARM_ID = "fabco/CircleTracing-v1"
+ARM_ENV_IDS = (PEG_INSERTION_ARM_ID, CIRCLE_TRACING_ARM_ID)
+ENV_CLASSES = {
+    PEG_INSERTION_ID: PegInsertionEnv,
+    CIRCLE_TRACING_ID: CircleTracingEnv,
+    PEG_INSERTION_ARM_ID: PegInsertionArmEnv,
+    CIRCLE_TRACING_ARM_ID: CircleTracingArmEnv,
+}
 
 for _env_id, _entry, _steps in (
     (PEG_INSERTION_ID, "fabco_envs.peg_insertion:PegInsertionEnv", 300),
     (CIRCLE_TRACING_ID, "fabco_envs.circle_tracing:CircleTracingEnv", 600),
+    (PEG_INSERTION_ARM_ID, "fabco_envs.arm_task_env:PegInsertionArmEnv", 300),
+    (CIRCLE_TRACING_ARM_ID, "fabco_envs.arm_task_env:CircleTracingArmEnv", 600),
 ):
     if _env_id not in registry:
         register(id=_env_id, entry_point=_entry, max_episode_steps=_steps)
 
 __all__ = [
+    "ARM_ENV_IDS",
+    "CIRCLE_TRACING_ARM_ID",
     "CIRCLE_TRACING_ID",
     "ENV_CLASSES",
     "ENV_IDS",
+    "PEG_INSERTION_ARM_ID",
     "PEG_INSERTION_ID",
+    "ArmLimits",
+    "CircleTracingArmEnv",
     "CircleTracingEnv",
+    "PegInsertionArmEnv",
     "PegInsertionEnv",
     "ReferenceTrajectory",
     "RobotLimits",
