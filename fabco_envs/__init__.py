@@ -7,6 +7,8 @@ floating tool) and their ``-v1`` versions with a Franka Panda arm (:mod:`fabco_e
 
 from __future__ import annotations
 
+import warnings
+
 from gymnasium.envs.registration import register, registry
 
 from fabco_envs.arm import ArmLimits
@@ -37,6 +39,12 @@ for _env_id, _entry, _steps in (
 ):
     if _env_id not in registry:
         register(id=_env_id, entry_point=_entry, max_episode_steps=_steps)
+
+# v0 (the floating tool) is not deprecated by v1 (the arm): both stay, so committed v0 results
+# reproduce. Gymnasium would otherwise warn on every make of a -v0 id.
+warnings.filterwarnings(
+    "ignore", message=r".*fabco/\w+-v0 is out of date", category=DeprecationWarning
+)
 
 __all__ = [
     "ARM_ENV_IDS",

@@ -43,7 +43,7 @@ FRANKA_MAX_JOINT_VELOCITY = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
 """Franka's published joint velocity limits (rad/s), joints 1-7."""
 FRANKA_MAX_JOINT_TORQUE = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 """Franka's published joint torque limits (N m), joints 1-7 (also the model's forcerange)."""
-HOME_CONFIGURATION = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, math.pi / 4)
+HOME_CONFIGURATION = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, -math.pi / 4)
 """The posture the IK is pulled towards (rad): elbow up, hand down."""
 
 BLOCK_CENTRE_FROM_FLANGE = 0.2
@@ -53,6 +53,10 @@ PEG_TIP_FROM_BLOCK = 0.15
 FINGER_CLOSED = 0.015
 """Finger opening (m) that holds the 30 mm grasp block."""
 ON_LIMIT = ("scale", "abort")
+MAX_LEAD = (0.005, 0.02)
+"""Largest lead (m, rad) of the desired tool pose over the measured one."""
+TRACKING_GAIN = 5.0
+"""Feedback gain (1/s) on the tracking error of the tool pose."""
 
 
 def franka_assets_dir() -> Path:
@@ -325,23 +329,87 @@ class ArmController:
         posture[self.qpos_adr] = q
         self.posture_task.set_target(posture)
 
-    def _target(self, pose_now: mink.SE3, twist: np.ndarray) -> mink.SE3:
-        rotation = mink.SO3.exp(twist[3:] * self.dt) @ pose_now.rotation()
-        return mink.SE3.from_rotation_and_translation(
-            rotation, pose_now.translation() + twist[:3] * self.dt
-        )
+    def reset(self, data: mujoco.MjData) -> None:
+        """Start tracking from the tool's pose in ``data`` (after a reset or a placement)."""
+        self.desired_position = data.site_xpos[self.tool_id].copy()
+        self.desired_rotation = data.site_xmat[self.tool_id].reshape(3, 3).copy()
 
-    def joint_velocities(
-        self, qpos: np.ndarray, twist: np.ndarray, with_limits: bool = True
-    ) -> np.ndarray:
+    def tracking_feedback(self) -> np.ndarray:
+        """Feedback twist (6,) on the tool's tracking error, to add to the command.
+
+        The desired tool pose (advanced by :meth:`advance`) may lead the measured pose (set
+        by :meth:`update`) by at most :data:`MAX_LEAD`, so that a contact or a limit that
+        holds the tool back cannot wind it up; the feedback is ``TRACKING_GAIN`` times that
+        lead (m/s, rad/s).
+        """
+        data = self.configuration.data
+        position = data.site_xpos[self.tool_id].copy()
+        rotation = data.site_xmat[self.tool_id].reshape(3, 3).copy()
+        position_error = _clip(self.desired_position - position, MAX_LEAD[0])
+        rotation_error = _clip(
+            mink.SO3.from_matrix(self.desired_rotation @ rotation.T).log(), MAX_LEAD[1]
+        )
+        self.desired_position = position + position_error
+        self.desired_rotation = mink.SO3.exp(rotation_error).as_matrix() @ rotation
+        return TRACKING_GAIN * np.concatenate([position_error, rotation_error])
+
+    def advance(self, twist: np.ndarray) -> None:
+        """Advance the desired tool pose by ``twist`` (6,) over one ``dt``."""
+        self.desired_position = self.desired_position + twist[:3] * self.dt
+        self.desired_rotation = mink.SO3.exp(twist[3:] * self.dt).as_matrix() @ self.desired_rotation
+
+    def scaled_velocities(
+        self, twist: np.ndarray, speed_caps: tuple[float, float], iterations: int = 4
+    ) -> tuple[np.ndarray, float]:
+        """Joint velocities (nv,) for ``s * twist`` with the largest scale ``s`` in [0, 1]
+        the arm can follow without leaving its direction, and ``s``.
+
+        The QP with the limits gives the closest motion it can; when a limit binds, that
+        motion's tool twist strays from the commanded direction, and the command is scaled
+        down by the share of it the arm did follow (up to ``iterations`` QPs), so the tool
+        slows down along the commanded direction instead of drifting sideways. When no scale
+        converges, the tool holds still (``s = 0``).
+        """
+        scale = 1.0
+        weights = np.repeat(1.0 / np.asarray(speed_caps), 3)
+        reference = float(np.linalg.norm(twist * weights))
+        velocity = self.joint_velocities(twist)
+        for _ in range(iterations):
+            achieved = self.tool_twist(velocity)
+            if np.linalg.norm((achieved - scale * twist) * weights) <= 0.02 * scale * reference + 1e-3:
+                return velocity, scale
+            share = float(np.dot(achieved * weights, twist * weights)) / max(reference**2, 1e-18)
+            scale = min(scale, max(0.0, share))
+            velocity = self.joint_velocities(scale * twist)
+        # No scale found that the arm follows in the commanded direction: hold still.
+        return self.joint_velocities(np.zeros(6)), 0.0
+
+    def tool_twist(self, velocity: np.ndarray) -> np.ndarray:
+        """The tool twist (6,) (world frame) that joint velocities (nv,) produce now."""
+        jac = np.empty((6, self.model.nv))
+        mujoco.mj_jacSite(
+            self.model, self.configuration.data, jac[:3], jac[3:], self.tool_id
+        )
+        return jac @ velocity
+
+    def update(self, qpos: np.ndarray) -> None:
+        """Set the IK's configuration to the measured joints ``qpos`` (nq,)."""
+        self.configuration.update(qpos)
+
+    def joint_velocities(self, twist: np.ndarray, with_limits: bool = True) -> np.ndarray:
         """Joint velocities (nv,) that move the tool by ``twist`` (6,) over one ``dt``.
 
-        With ``with_limits`` the QP holds the joint position and velocity limits (and
-        collision avoidance); without, it is damped least squares on the same tasks.
+        From the configuration set by :meth:`update`. With ``with_limits`` the QP holds the
+        joint position and velocity limits (and collision avoidance); without, it is damped
+        least squares on the same tasks.
         """
-        self.configuration.update(qpos)
-        pose_now = self.configuration.get_transform_frame_to_world(TOOL_SITE, "site")
-        self.tool_task.set_target(self._target(pose_now, twist))
+        data = self.configuration.data
+        position = data.site_xpos[self.tool_id]
+        rotation = mink.SO3.from_matrix(data.site_xmat[self.tool_id].reshape(3, 3))
+        target = mink.SE3.from_rotation_and_translation(
+            mink.SO3.exp(twist[3:] * self.dt) @ rotation, position + twist[:3] * self.dt
+        )
+        self.tool_task.set_target(target)
         return mink.solve_ik(
             self.configuration,
             [self.tool_task, self.posture_task],
@@ -420,6 +488,11 @@ class ArmController:
 
 
 PEG_GEOMS = (ARM_PREFIX + "block", ARM_PREFIX + "peg")
+
+
+def _clip(vector: np.ndarray, limit: float) -> np.ndarray:
+    norm = float(np.linalg.norm(vector))
+    return vector if norm <= limit else vector * (limit / norm)
 
 
 def _short(joint: str) -> str:

@@ -176,6 +176,7 @@ class ArmTaskMixin:
         data.act[self._act_adr] = q
         data.ctrl[:] = 0.0
         mujoco.mj_kinematics(self.model, data)
+        self.controller.reset(data)
         if self.mode == "demonstration":
             self._pose = np.array(pose, dtype=float)
             self._pose[3:] = wrap_angle(self._pose[3:])
@@ -189,22 +190,30 @@ class ArmTaskMixin:
 
     def _robot_step(self, twist: np.ndarray) -> None:
         limits, dt = self.robot_limits, self.dt
-        abort = self.arm_limits.on_limit == "abort"
-        if abort:
-            self._fault = _cartesian_fault(twist, self._command, limits, dt)
-            command = twist if not self._fault else np.zeros(6)
-        else:
-            command = limit_twist(twist, self._command, limits, dt)
         model, data, controller = self.model, self.data, self.controller
+        controller.update(data.qpos)
+        feedback = controller.tracking_feedback()
         velocity = np.zeros(model.nv)
-        if not self._fault:
-            velocity = controller.joint_velocities(data.qpos, command)
-            if abort:
-                free = controller.joint_velocities(data.qpos, command, with_limits=False)
+        if self.arm_limits.on_limit == "abort":
+            # libfranka's checks apply to what the user commands, not to the feedback.
+            self._fault = _cartesian_fault(twist, self._command, limits, dt)
+            if not self._fault:
+                caps = (limits.max_linear_speed, limits.max_angular_speed)
+                executed = _cap_norms(twist + feedback, caps)
+                velocity = controller.joint_velocities(executed)
+                free = controller.joint_velocities(executed, with_limits=False)
                 self._fault = controller.violated_limit(data.qpos, free) or ""
-                if self._fault:
-                    velocity[:] = 0.0
-        self._command = command if not self._fault else np.zeros(6)
+            if self._fault:
+                velocity[:] = 0.0
+                twist = np.zeros(6)
+            self._command = twist
+            controller.advance(twist)
+        else:
+            self._command = limit_twist(twist + feedback, self._command, limits, dt)
+            velocity, scale = controller.scaled_velocities(
+                self._command, (limits.max_linear_speed, limits.max_angular_speed)
+            )
+            controller.advance(scale * (self._command - feedback))
         joint_velocity = velocity[self._dof_adr]
         # The servo setpoint restarts at the measured joints: its lead stays within one step.
         data.act[self._act_adr] = data.qpos[self._qpos_adr]
@@ -216,7 +225,7 @@ class ArmTaskMixin:
             mujoco.mj_step(model, data, nstep=substeps)
             self._violated = self._violated or self.outside_workspace(tool.tolist())
             self._contact = self._contact or self._touching_obstacle()
-            if abort and not self._fault:
+            if self.arm_limits.on_limit == "abort" and not self._fault:
                 torque = np.abs(data.qfrc_actuator[self._dof_adr])
                 saturated = np.flatnonzero(torque >= self._torque_limit * 0.999)
                 if saturated.size:
@@ -239,6 +248,15 @@ class ArmTaskMixin:
             "joint_nearest_limit": joint,
             "jacobian_min_singular_value": sigma,
         }
+
+
+def _cap_norms(twist: np.ndarray, caps: tuple[float, float]) -> np.ndarray:
+    out = twist.copy()
+    for part, cap in ((slice(0, 3), caps[0]), (slice(3, 6), caps[1])):
+        norm = float(np.linalg.norm(out[part]))
+        if norm > cap:
+            out[part] *= cap / norm
+    return out
 
 
 def _cartesian_fault(twist: np.ndarray, previous: np.ndarray, limits: Any, dt: float) -> str:
