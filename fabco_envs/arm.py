@@ -356,7 +356,8 @@ class ArmController:
     def advance(self, twist: np.ndarray) -> None:
         """Advance the desired tool pose by ``twist`` (6,) over one ``dt``."""
         self.desired_position = self.desired_position + twist[:3] * self.dt
-        self.desired_rotation = mink.SO3.exp(twist[3:] * self.dt).as_matrix() @ self.desired_rotation
+        turn = mink.SO3.exp(twist[3:] * self.dt).as_matrix()
+        self.desired_rotation = turn @ self.desired_rotation
 
     def scaled_velocities(
         self, twist: np.ndarray, speed_caps: tuple[float, float], iterations: int = 4
@@ -376,7 +377,8 @@ class ArmController:
         velocity = self.joint_velocities(twist)
         for _ in range(iterations):
             achieved = self.tool_twist(velocity)
-            if np.linalg.norm((achieved - scale * twist) * weights) <= 0.02 * scale * reference + 1e-3:
+            error = float(np.linalg.norm((achieved - scale * twist) * weights))
+            if error <= 0.02 * scale * reference + 1e-3:
                 return velocity, scale
             share = float(np.dot(achieved * weights, twist * weights)) / max(reference**2, 1e-18)
             scale = min(scale, max(0.0, share))
@@ -387,9 +389,7 @@ class ArmController:
     def tool_twist(self, velocity: np.ndarray) -> np.ndarray:
         """The tool twist (6,) (world frame) that joint velocities (nv,) produce now."""
         jac = np.empty((6, self.model.nv))
-        mujoco.mj_jacSite(
-            self.model, self.configuration.data, jac[:3], jac[3:], self.tool_id
-        )
+        mujoco.mj_jacSite(self.model, self.configuration.data, jac[:3], jac[3:], self.tool_id)
         return jac @ velocity
 
     def update(self, qpos: np.ndarray) -> None:
