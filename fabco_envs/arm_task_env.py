@@ -73,16 +73,13 @@ class ArmTaskMixin:
         super().__init__(*args, **kwargs)
 
     # ----------------------------------------------------------------- set-up
-    def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    def _scene_spec(self) -> mujoco.MjSpec:
         scene = mujoco.MjSpec.from_file(str(ASSETS / self.scene_file))
         scene.delete(scene.body("peg"))
         for actuator in list(scene.actuators):
             scene.delete(actuator)
         attach_arm(scene, self.arm_base_pos, self.arm_base_yaw)
-        model = scene.compile()
-        model.vis.global_.offwidth = self.width
-        model.vis.global_.offheight = self.height
-        return model, mujoco.MjData(model)
+        return scene
 
     def _configure_robot(self) -> None:
         model, limits = self.model, self.arm_limits

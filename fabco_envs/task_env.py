@@ -109,7 +109,10 @@ class FabcoTaskEnv(MujocoEnv, ABC):
             camera_name=camera_name,
         )
         self._configure_robot()
-        self._obstacle_geoms = self._geom_ids(self.obstacle_geom_names())
+        self._contact_sensors = np.array(
+            [self.model.sensor(f"contact:{name}").adr[0] for name in self.obstacle_geom_names()],
+            dtype=int,
+        )
         self._pixels_renderer: mujoco.Renderer | None = None
         self.observation_space = self._make_observation_space()
         self.action_space = self._make_action_space()
@@ -117,6 +120,30 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         self._command = np.zeros(6)
 
     # ----------------------------------------------------------------- set-up
+    def _scene_spec(self) -> mujoco.MjSpec:
+        """The task scene with its robot (here the scene file as it is)."""
+        return mujoco.MjSpec.from_file(str(ASSETS / self.scene_file))
+
+    def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """Compile :meth:`_scene_spec` with one contact sensor per obstacle geom.
+
+        The sensors count the obstacle's contacts inside ``mj_step`` (MuJoCo's C code), so the
+        per-substep obstacle check reads one number instead of scanning the contact list.
+        """
+        spec = self._scene_spec()
+        for name in self.obstacle_geom_names():
+            sensor = spec.add_sensor(
+                name=f"contact:{name}",
+                type=mujoco.mjtSensor.mjSENS_CONTACT,
+                objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                objname=name,
+            )
+            sensor.intprm[:3] = [1, 0, 1]  # data="found", no reduction, one contact
+        model = spec.compile()
+        model.vis.global_.offwidth = self.width
+        model.vis.global_.offheight = self.height
+        return model, mujoco.MjData(model)
+
     def _configure_robot(self) -> None:
         """Write the robot's limits into the compiled model."""
         limits, model = self.robot_limits, self.model
@@ -133,9 +160,6 @@ class FabcoTaskEnv(MujocoEnv, ABC):
                 limits.max_torque,
             )
         model.actuator_dynprm[:, 0] = limits.lag
-
-    def _geom_ids(self, names: tuple[str, ...]) -> np.ndarray:
-        return np.array([self.model.geom(n).id for n in names], dtype=int)
 
     def obstacle_geom_names(self) -> tuple[str, ...]:
         """Geoms the peg must not touch (none by default)."""
@@ -222,11 +246,9 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         )
 
     def _touching_obstacle(self) -> bool:
-        ncon = self.data.ncon
-        if ncon == 0 or self._obstacle_geoms.size == 0:
+        if self._contact_sensors.size == 0 or self.data.ncon == 0:
             return False
-        geoms = self.data.contact.geom[:ncon]
-        return bool(np.isin(geoms, self._obstacle_geoms).any())
+        return bool(self.data.sensordata[self._contact_sensors].any())
 
     # ----------------------------------------------------------------- gym API
     def reset(
