@@ -1,9 +1,10 @@
 """Every benchmark in one table: what ``uv run python benchmarks/run_all.py`` prints.
 
-Rows: env physics vs raw MuJoCo (``env_step.py``), online feasibility p99 and batch
-labelling throughput (``feasibility_latency.py``), policy step p99 and policy training time
-(``policy_step.py``), and the wall time per cell of a finished study (``--study S``, read
-from the cells' own timings; skipped without one).
+Rows: env physics vs raw MuJoCo for v0 and v1 (``env_step.py``; free, contact and task
+phases together), online feasibility p99 and batch labelling throughput
+(``feasibility_latency.py``), policy step p99 and policy training time (``policy_step.py``),
+and the wall time per cell of a finished study (``--study S``, read from the cells' own
+timings; skipped without one).
 
     uv run python benchmarks/run_all.py [--models outputs/dynamics/peg] [--study outputs/study]
 """
@@ -45,9 +46,14 @@ def main() -> None:
     parser.add_argument("--study", type=Path, help="a finished study folder")
     args = parser.parse_args()
     rows: list[tuple[str, str, str]] = []
-    for env_id in ("fabco/PegInsertion-v0", "fabco/CircleTracing-v0"):
-        wrapped, raw = env_step.measure(env_id, 2000)
-        rows.append((f"env / raw mj_step, {env_id}", f"{wrapped / raw:.2f}", ">= 0.7"))
+    for env_id, target in (
+        ("fabco/PegInsertion-v0", ">= 0.7"),
+        ("fabco/CircleTracing-v0", ">= 0.7"),
+        ("fabco/PegInsertion-v1", ">= 0.5"),
+        ("fabco/CircleTracing-v1", ">= 0.5"),
+    ):
+        wrapped, raw = env_step.measure(env_id, 1200)
+        rows.append((f"env / raw mj_step, {env_id}", f"{wrapped / raw:.2f}", target))
     models = (
         DynamicsModels.from_pretrained(args.models)
         if args.models
