@@ -55,6 +55,16 @@ FINGER_CLOSED = 0.015
 ON_LIMIT = ("scale", "abort")
 MAX_LEAD = (0.005, 0.02)
 """Largest lead (m, rad) of the desired tool pose over the measured one."""
+LIMIT_GAIN = 0.2
+"""Share of the remaining distance to a joint limit (or to the minimum collision distance) the
+IK may close per control step: the arm slows down over a few steps as it nears a limit,
+instead of stopping at it in one step (mink's default is 0.95)."""
+IK_DAMPING = 1e-6
+"""Levenberg-Marquardt damping of the IK's QP: small, so that near a singularity the joint
+velocity limits, not the damping, decide how far the arm follows (and the scaling stops it)."""
+POSTURE_COST = 1e-5
+"""Weight of the pull to the home posture in the IK: small, so it does not bend the tool's
+motion (mink adds it to the QP's objective rather than projecting it into the null space)."""
 TRACKING_GAIN = 5.0
 """Feedback gain (1/s) on the tracking error of the tool pose."""
 
@@ -114,7 +124,7 @@ class ArmLimits:
     on_limit: str = "scale"
     collision_avoidance: bool = True
     collision_distance: float = 0.01
-    servo_stiffness: tuple[float, ...] = (2000.0, 2000.0, 2000.0, 2000.0, 500.0, 500.0, 500.0)
+    servo_stiffness: tuple[float, ...] = (1e4, 1e4, 1e4, 1e4, 2500.0, 2500.0, 2500.0)
 
     def __post_init__(self) -> None:
         for name in ("max_joint_velocity", "max_joint_torque", "servo_stiffness"):
@@ -291,22 +301,22 @@ class ArmController:
         self.max_velocity = np.array(limits.max_joint_velocity)
         self.tool_id = model.site(TOOL_SITE).id
         self.tool_task = mink.FrameTask(
-            TOOL_SITE, "site", position_cost=1.0, orientation_cost=0.3, gain=1.0
+            TOOL_SITE, "site", position_cost=1.0, orientation_cost=1.0, gain=1.0
         )
-        self.posture_task = mink.PostureTask(model, cost=1e-3)
+        self.posture_task = mink.PostureTask(model, cost=POSTURE_COST)
         self.home = np.array(HOME_CONFIGURATION)
         posture = self.configuration.q.copy()
         posture[self.qpos_adr] = self.home
         self.posture_task.set_target(posture)
         self.position_limit = mink.ConfigurationLimit(
-            model, gain=0.95, min_distance_from_limits=limits.joint_margin
+            model, gain=LIMIT_GAIN, min_distance_from_limits=limits.joint_margin
         )
         if limits.joint_range is not None:
             # mink reads the ranges from the model; a narrower range replaces them there.
             for name, (lo, hi) in zip(ARM_JOINTS, self.joint_range, strict=True):
                 model.jnt_range[model.joint(name).id] = (lo, hi)
             self.position_limit = mink.ConfigurationLimit(
-                model, gain=0.95, min_distance_from_limits=limits.joint_margin
+                model, gain=LIMIT_GAIN, min_distance_from_limits=limits.joint_margin
             )
         self.velocity_limit = mink.VelocityLimit(
             model, dict(zip(ARM_JOINTS, self.max_velocity.tolist(), strict=True))
@@ -318,6 +328,7 @@ class ArmController:
             self.collision_limit = mink.CollisionAvoidanceLimit(
                 model,
                 pairs,
+                gain=LIMIT_GAIN,
                 minimum_distance_from_collisions=limits.collision_distance,
                 collision_detection_distance=limits.collision_distance + 0.03,
             )
@@ -365,25 +376,38 @@ class ArmController:
         """Joint velocities (nv,) for ``s * twist`` with the largest scale ``s`` in [0, 1]
         the arm can follow without leaving its direction, and ``s``.
 
-        The QP with the limits gives the closest motion it can; when a limit binds, that
-        motion's tool twist strays from the commanded direction, and the command is scaled
-        down by the share of it the arm did follow (up to ``iterations`` QPs), so the tool
-        slows down along the commanded direction instead of drifting sideways. When no scale
-        converges, the tool holds still (``s = 0``).
+        The QP with the limits gives the closest motion it can; when a limit binds (or the
+        arm nears a singularity, where the damping holds it back), that motion's tool twist
+        strays from the command, and the command is scaled down by the share of it the arm
+        did follow (up to ``iterations`` QPs), so the tool slows down along the commanded
+        direction instead of drifting sideways. When no scale converges, the tool holds
+        still (``s = 0``).
         """
-        scale = 1.0
         weights = np.repeat(1.0 / np.asarray(speed_caps), 3)
-        reference = float(np.linalg.norm(twist * weights))
+        command = twist * weights
+        reference = float(np.linalg.norm(command))
+        scale = 1.0
         velocity = self.joint_velocities(twist)
-        for _ in range(iterations):
-            achieved = self.tool_twist(velocity)
-            error = float(np.linalg.norm((achieved - scale * twist) * weights))
+        for iteration in range(iterations):
+            achieved = self.tool_twist(velocity) * weights
+            error = float(np.linalg.norm(achieved - scale * command))
             if error <= 0.02 * scale * reference + 1e-3:
                 return velocity, scale
-            share = float(np.dot(achieved * weights, twist * weights)) / max(reference**2, 1e-18)
+            share = float(np.dot(achieved, command)) / max(reference**2, 1e-18)
             scale = min(scale, max(0.0, share))
+            if iteration == 0:
+                # The joint limits scale exactly: the unconstrained motion, slowed until no
+                # joint moves faster than its speed limit or than the position limit lets
+                # it approach its range's end (the rate mink's ConfigurationLimit allows).
+                free = self.joint_velocities(twist, with_limits=False)[self.dof_adr]
+                q = self.configuration.q[self.qpos_adr]
+                margin = self.limits.joint_margin
+                low, high = (self.joint_range + [margin, -margin]).T
+                room = np.where(free > 0, high - q, q - low)
+                allowed = np.minimum(self.max_velocity, LIMIT_GAIN * np.maximum(room, 0) / self.dt)
+                ratio = allowed / np.maximum(np.abs(free), 1e-12)
+                scale = min(scale, float(ratio.min()))
             velocity = self.joint_velocities(scale * twist)
-        # No scale found that the arm follows in the commanded direction: hold still.
         return self.joint_velocities(np.zeros(6)), 0.0
 
     def tool_twist(self, velocity: np.ndarray) -> np.ndarray:
@@ -415,7 +439,7 @@ class ArmController:
             [self.tool_task, self.posture_task],
             self.dt,
             solver="daqp",
-            damping=1e-4,
+            damping=IK_DAMPING,
             limits=self.qp_limits if with_limits else [],
         )
 

@@ -211,6 +211,9 @@ class ArmTaskMixin:
                 self._command, (limits.max_linear_speed, limits.max_angular_speed)
             )
             controller.advance(scale * (self._command - feedback))
+            # The rate limiter continues from what was executed: a command held back by a
+            # limit ramps up again from there instead of jumping back to full speed.
+            self._command = scale * self._command
         joint_velocity = velocity[self._dof_adr]
         # The servo setpoint restarts at the measured joints: its lead stays within one step.
         data.act[self._act_adr] = data.qpos[self._qpos_adr]

@@ -39,7 +39,7 @@ def make_robot_env(env_id: str, robot_limits: RobotLimits | None = None) -> gym.
     kwargs: dict = {"max_episode_steps": None, "reset_noise_scale": 0.0}
     if robot_limits is not None:
         kwargs["robot_limits"] = robot_limits
-    if env_id == "fabco/PegInsertion-v0":
+    if env_id.startswith("fabco/PegInsertion-"):
         kwargs["with_obstacles"] = False
     return gym.make(env_id, **kwargs)
 

@@ -103,7 +103,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="train.py", description="Train FABCO models.")
     commands = parser.add_subparsers(dest="command", required=True)
     dynamics = commands.add_parser("dynamics", help="robot data -> IDM + FDM + report.json")
-    dynamics.add_argument("--env", required=True, choices=fabco_envs.ENV_IDS)
+    dynamics.add_argument(
+        "--env", required=True, choices=fabco_envs.ENV_IDS + fabco_envs.ARM_ENV_IDS
+    )
     dynamics.add_argument("--output-dir", required=True, type=Path)
     dynamics.add_argument("--episodes", type=int, default=200, help="random references to record")
     dynamics.add_argument("--epochs", type=int, default=100)
