@@ -37,7 +37,6 @@ ARM_JOINTS = tuple(f"panda/robot:panda0_joint{i}" for i in range(1, 8))
 """The arm's joint names in the attached scene (base to wrist)."""
 ARM_PREFIX = "panda/"
 TOOL_SITE = "panda/tool"
-HAND_BODY = "panda/panda0_link7"
 
 FRANKA_MAX_JOINT_VELOCITY = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
 """Franka's published joint velocity limits (rad/s), joints 1-7."""
@@ -112,7 +111,8 @@ class ArmLimits:
             UR's controller does; ``"abort"``: as libfranka does, a command outside a limit
             ends the episode with ``info["robot_fault"]`` naming it.
         collision_avoidance: the IK keeps the arm's links (not the peg) at least
-            ``collision_distance`` (m) from the table, the obstacles and each other.
+            ``collision_distance`` (m) from the table and the obstacles (self-collision
+            between the links is left to MuJoCo's contacts).
         collision_distance: the minimum distance the collision avoidance keeps (m).
         servo_stiffness: position gain of the joint servos (7,), N m/rad.
     """
@@ -308,16 +308,13 @@ class ArmController:
         posture = self.configuration.q.copy()
         posture[self.qpos_adr] = self.home
         self.posture_task.set_target(posture)
-        self.position_limit = mink.ConfigurationLimit(
-            model, gain=LIMIT_GAIN, min_distance_from_limits=limits.joint_margin
-        )
         if limits.joint_range is not None:
             # mink reads the ranges from the model; a narrower range replaces them there.
             for name, (lo, hi) in zip(ARM_JOINTS, self.joint_range, strict=True):
                 model.jnt_range[model.joint(name).id] = (lo, hi)
-            self.position_limit = mink.ConfigurationLimit(
-                model, gain=LIMIT_GAIN, min_distance_from_limits=limits.joint_margin
-            )
+        self.position_limit = mink.ConfigurationLimit(
+            model, gain=LIMIT_GAIN, min_distance_from_limits=limits.joint_margin
+        )
         self.velocity_limit = mink.VelocityLimit(
             model, dict(zip(ARM_JOINTS, self.max_velocity.tolist(), strict=True))
         )

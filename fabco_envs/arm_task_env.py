@@ -141,6 +141,12 @@ class ArmTaskMixin:
     def _read_pose(self) -> None:
         self._pose = tool_pose(self.data, self._tool_id)
 
+    def reachable(self, pose: np.ndarray) -> bool:
+        """Whether the arm can start with its tool at ``pose`` (6,): the IK from the home
+        posture gets within :data:`REACH_TOLERANCE` of it."""
+        _, error = self.controller.solve_pose(self.data, np.asarray(pose, dtype=float), self._home)
+        return error <= REACH_TOLERANCE
+
     def _initial_pose_from(self, value: Any) -> np.ndarray:
         if value is None:
             return np.array(self.initial_pose, dtype=float)

@@ -53,6 +53,11 @@ def track_episode(env: gym.Env, rng: np.random.Generator) -> TrackedEpisode:
     start = reference.waypoints[0].copy()
     start[:3] = np.clip(start[:3], base.reach[0], base.reach[1])
     start[3:] = reference.pose(0.0)[3:]
+    reachable = getattr(base, "reachable", None)
+    if reachable is not None and not reachable(start):
+        # An arm (v1) does not reach every pose of the box: it starts at the task's start
+        # pose instead, and the tracking policy pulls it onto the reference.
+        start = np.array(base.initial_pose, dtype=float)
     obs, _ = env.reset(seed=int(rng.integers(2**31)), options={"initial_pose": start})
     policy = TrackingPolicy(reference, dt=base.dt)
     poses, actions = [], []

@@ -376,3 +376,17 @@ def test_arm_limits_must_be_arm_limits() -> None:
 def test_arm_limits_round_trip_through_a_dict() -> None:
     limits = ArmLimits(on_limit="abort", joint_range=((-1.0, 1.0),) * 7)
     assert ArmLimits.from_dict(limits.to_dict()) == limits
+
+
+def test_robot_data_records_what_the_arm_did() -> None:
+    from fabco_envs.robot_data import robot_data_episodes
+
+    env = _make(PEG)
+    unreachable = [0.0, -1.2, 0.1, 0, 0, 0]
+    assert not env.reachable(unreachable) and env.reachable(env.initial_pose)
+    for episode in robot_data_episodes(PEG, 2, seed=1):
+        assert episode.poses.shape == episode.actions.shape and len(episode.poses) > 20
+        assert np.all(np.isfinite(episode.poses))
+        # The poses are the arm's tool as it moved: steps no longer than its reach allows.
+        speed = np.linalg.norm(np.diff(episode.poses[:, :3], axis=0), axis=1) / DT
+        assert speed.max() < 2 * RobotLimits().max_linear_speed
