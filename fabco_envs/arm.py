@@ -354,18 +354,15 @@ class ArmController:
         position = data.site_xpos[self.tool_id].copy()
         rotation = data.site_xmat[self.tool_id].reshape(3, 3).copy()
         position_error = _clip(self.desired_position - position, MAX_LEAD[0])
-        rotation_error = _clip(
-            mink.SO3.from_matrix(self.desired_rotation @ rotation.T).log(), MAX_LEAD[1]
-        )
+        rotation_error = _clip(_rotation_vector(self.desired_rotation @ rotation.T), MAX_LEAD[1])
         self.desired_position = position + position_error
-        self.desired_rotation = mink.SO3.exp(rotation_error).as_matrix() @ rotation
+        self.desired_rotation = _rotation_matrix(rotation_error) @ rotation
         return TRACKING_GAIN * np.concatenate([position_error, rotation_error])
 
     def advance(self, twist: np.ndarray) -> None:
         """Advance the desired tool pose by ``twist`` (6,) over one ``dt``."""
         self.desired_position = self.desired_position + twist[:3] * self.dt
-        turn = mink.SO3.exp(twist[3:] * self.dt).as_matrix()
-        self.desired_rotation = turn @ self.desired_rotation
+        self.desired_rotation = _rotation_matrix(twist[3:] * self.dt) @ self.desired_rotation
 
     def scaled_velocities(
         self, twist: np.ndarray, speed_caps: tuple[float, float], iterations: int = 4
@@ -509,6 +506,26 @@ class ArmController:
 
 
 PEG_GEOMS = (ARM_PREFIX + "block", ARM_PREFIX + "peg")
+
+
+def _rotation_vector(matrix: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) of a rotation matrix (3, 3) (MuJoCo's quaternion functions, which
+    cost a fraction of mink's Lie-group objects in this per-step loop)."""
+    quat, vector = np.empty(4), np.empty(3)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(matrix).ravel())
+    mujoco.mju_quat2Vel(vector, quat, 1.0)
+    return vector
+
+
+def _rotation_matrix(vector: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) of a rotation vector (3,)."""
+    angle = float(np.linalg.norm(vector))
+    if angle < 1e-12:
+        return np.eye(3)
+    quat, matrix = np.empty(4), np.empty(9)
+    mujoco.mju_axisAngle2Quat(quat, vector / angle, angle)
+    mujoco.mju_quat2Mat(matrix, quat)
+    return matrix.reshape(3, 3)
 
 
 def _clip(vector: np.ndarray, limit: float) -> np.ndarray:
