@@ -11,8 +11,10 @@ While the env runs, the controls it sends MuJoCo are recorded (``data.ctrl`` and
 the servo setpoints it writes into ``data.act`` each control step), with a copy of the state
 at every reset; then raw ``mujoco.mj_step`` replays those controls on the env's own model from
 the same states. Printed per phase: both physics steps/s and their ratio (the env's overhead:
-rate limiting, IK, checks, observation; the v0 target is >= 0.7, the v1 target >= 0.5). For
-v1 also the controller's time per control step (rate limiter + mink IK + scaling; p50/p99)
+rate limiting, IK, checks, observation; the v0 target is >= 0.7, the v1 target >= 0.5), and
+the ratio of the median times per control step (robust to a shared machine's scheduling
+pauses). For v1 also the controller's time per control step (tracking feedback + mink IK +
+scaling; p50/p99)
 and the v1/v0 cost per control step on the same phase. Printed, never asserted.
 
     uv run python benchmarks/env_step.py [--steps 600] [--repeats 3] [--envs v0 v1]
@@ -106,7 +108,7 @@ def measure_phase(env_id: str, phase: str, steps: int) -> dict[str, float]:
 
     obs = reset()
     policy = _phase_policy(env_id, phase, rng)
-    env_time = 0.0
+    env_times: list[float] = []
     contacts = 0
     act_adr = getattr(base, "_act_adr", None)
     qpos_adr = getattr(base, "_qpos_adr", None)
@@ -116,7 +118,7 @@ def measure_phase(env_id: str, phase: str, steps: int) -> dict[str, float]:
         recorder.before_step()
         start = time.perf_counter()
         obs, _, terminated, truncated, _ = env.step(action)
-        env_time += time.perf_counter() - start
+        env_times.append(time.perf_counter() - start)
         recorder.after_step()
         contacts += base.data.ncon > 0
         segments[-1][1].append((base.data.ctrl.copy(), setpoint))
@@ -126,15 +128,17 @@ def measure_phase(env_id: str, phase: str, steps: int) -> dict[str, float]:
 
     model = base.model
     data = mujoco.MjData(model)
-    start = time.perf_counter()
+    raw_times: list[float] = []
     for state, controls in segments:
         mujoco.mj_copyData(data, model, state)
         for ctrl, setpoint in controls:
+            start = time.perf_counter()
             if setpoint is not None:
                 data.act[act_adr] = setpoint
             data.ctrl[:] = ctrl
             mujoco.mj_step(model, data, nstep=base.frame_skip)
-    raw_time = time.perf_counter() - start
+            raw_times.append(time.perf_counter() - start)
+    env_time, raw_time = sum(env_times), sum(raw_times)
     env.close()
     physics_steps = steps * base.frame_skip
     times = np.array(recorder.controller_times) if recorder.controller_times else np.zeros(1)
@@ -142,6 +146,8 @@ def measure_phase(env_id: str, phase: str, steps: int) -> dict[str, float]:
         "env": physics_steps / env_time,
         "raw": physics_steps / raw_time,
         "step_ms": 1000 * env_time / steps,
+        # Medians per control step: robust to the scheduler's pauses on a shared machine.
+        "median_ratio": float(np.median(raw_times) / np.median(env_times)),
         "contact_share": contacts / steps,
         "controller_p50_ms": 1000 * float(np.percentile(times, 50)),
         "controller_p99_ms": 1000 * float(np.percentile(times, 99)),
@@ -156,6 +162,7 @@ def best_of(env_id: str, phase: str, steps: int, repeats: int) -> dict[str, floa
     best["env"] = max(r["env"] for r in runs)
     best["controller_p99_ms"] = min(r["controller_p99_ms"] for r in runs)
     best["controller_p50_ms"] = min(r["controller_p50_ms"] for r in runs)
+    best["median_ratio"] = max(r["median_ratio"] for r in runs)
     return best
 
 
@@ -176,7 +183,8 @@ def main() -> None:
     ids = {"v0": fabco_envs.ENV_IDS, "v1": fabco_envs.ARM_ENV_IDS}
     print(
         f"{'env':24s} {'phase':8s} {'contact':>7s} {'raw mj_step/s':>14s} {'env physics/s':>14s}"
-        f" {'ratio':>6s} {'ms/step':>8s} {'ctrl p50 ms':>11s} {'ctrl p99 ms':>11s}"
+        f" {'ratio':>6s} {'ratio p50':>9s} {'ms/step':>8s} {'ctrl p50 ms':>11s}"
+        f" {'ctrl p99 ms':>11s}"
     )
     step_ms: dict[tuple[str, str], float] = {}
     for version in args.envs:
@@ -191,7 +199,8 @@ def main() -> None:
                 )
                 print(
                     f"{env_id:24s} {phase:8s} {r['contact_share']:7.0%} {r['raw']:14,.0f}"
-                    f" {r['env']:14,.0f} {r['env'] / r['raw']:6.2f} {r['step_ms']:8.3f} {ctrl}"
+                    f" {r['env']:14,.0f} {r['env'] / r['raw']:6.2f} {r['median_ratio']:9.2f}"
+                    f" {r['step_ms']:8.3f} {ctrl}"
                 )
     if set(args.envs) == {"v0", "v1"}:
         print("\nv1 / v0 time per control step, same phase:")
