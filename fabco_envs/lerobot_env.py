@@ -36,7 +36,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.envs.utils import NEW_ROLLOUT_OPTION
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
-from fabco_envs import ENV_IDS
+from fabco_envs import ARM_ENV_IDS, ENV_IDS
 
 NAMESPACE = "fabco"
 CAMERA = "front"
@@ -60,8 +60,8 @@ class FabcoEnv(EnvConfig):
     """The FABCO task envs for lerobot (``--env.type=fabco``).
 
     Attributes:
-        task: env name, ``"PegInsertion-v0"`` or ``"CircleTracing-v0"`` (the ``fabco/``
-            prefix of the Gymnasium id is optional).
+        task: env name, ``"PegInsertion-v0"``, ``"CircleTracing-v0"`` or their ``-v1`` arm
+            versions (the ``fabco/`` prefix of the Gymnasium id is optional).
         fps: control rate (Hz); the envs run at 20.
         episode_length: time limit (steps); None keeps the registered one (300 peg, 600 circle).
         obs_type: ``"environment_state_agent_pos"`` or ``"pixels_agent_pos"``.
@@ -93,8 +93,8 @@ class FabcoEnv(EnvConfig):
     )
 
     def __post_init__(self) -> None:
-        if self.gym_id not in ENV_IDS:
-            names = [env_id.removeprefix(f"{NAMESPACE}/") for env_id in ENV_IDS]
+        if self.gym_id not in ENV_IDS + ARM_ENV_IDS:
+            names = [env_id.removeprefix(f"{NAMESPACE}/") for env_id in ENV_IDS + ARM_ENV_IDS]
             raise ValueError(f"unknown FABCO task {self.task!r}; known: {names}")
         if self.obs_type not in OBS_TYPES:
             raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {self.obs_type!r}")

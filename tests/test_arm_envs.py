@@ -390,3 +390,10 @@ def test_robot_data_records_what_the_arm_did() -> None:
         # The poses are the arm's tool as it moved: steps no longer than its reach allows.
         speed = np.linalg.norm(np.diff(episode.poses[:, :3], axis=0), axis=1) / DT
         assert speed.max() < 2 * RobotLimits().max_linear_speed
+
+
+def test_lerobot_env_config_accepts_the_arm_tasks() -> None:
+    from fabco_envs.lerobot_env import FabcoEnv
+
+    assert FabcoEnv(task="PegInsertion-v1").gym_id == PEG
+    assert FabcoEnv(task="fabco/CircleTracing-v1").gym_id == CIRCLE
