@@ -1,4 +1,5 @@
-"""``fabco-preview``: roll the robot along a feasible scripted path in both tasks.
+"""``fabco-preview``: roll the robot along a feasible scripted path in both tasks (v0's
+floating tool and v1's arm).
 
 Prints what happened in each task and writes a rendered PNG of the final frame, so a new
 user can see the envs work (and headless rendering with ``MUJOCO_GL=egl``).
@@ -16,7 +17,9 @@ import gymnasium as gym  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 
 from fabco_envs import (  # noqa: E402  # noqa: E402
+    CIRCLE_TRACING_ARM_ID,
     CIRCLE_TRACING_ID,
+    PEG_INSERTION_ARM_ID,
     PEG_INSERTION_ID,
     TrackingPolicy,
     circle_tracing,
@@ -26,6 +29,8 @@ from fabco_envs import (  # noqa: E402  # noqa: E402
 REFERENCES = {
     PEG_INSERTION_ID: peg_insertion.feasible_reference,
     CIRCLE_TRACING_ID: circle_tracing.feasible_reference,
+    PEG_INSERTION_ARM_ID: peg_insertion.feasible_reference,
+    CIRCLE_TRACING_ARM_ID: circle_tracing.feasible_reference,
 }
 
 
