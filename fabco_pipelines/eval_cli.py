@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> None:
         prog="eval.py", description="Roll a FABCO policy out on the simulated robot."
     )
     parser.add_argument("--policy", required=True, help="policy folder or Hub repo id")
-    parser.add_argument("--env", required=True, choices=fabco_envs.ENV_IDS)
+    parser.add_argument("--env", required=True, choices=fabco_envs.ENV_IDS + fabco_envs.ARM_ENV_IDS)
     parser.add_argument("--episodes", type=int, default=10, help="evaluation rollouts")
     parser.add_argument("--output-dir", required=True, type=Path)
     parser.add_argument(
