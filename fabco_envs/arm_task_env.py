@@ -27,12 +27,14 @@ obstacle-contact check, which looks at the arm's geometry).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
 import mujoco
 import numpy as np
 
+from fabco_envs import circle_tracing, peg_insertion
 from fabco_envs.arm import (
     ARM_JOINTS,
     HOME_CONFIGURATION,
@@ -46,6 +48,7 @@ from fabco_envs.circle_tracing import CircleTracingEnv
 from fabco_envs.peg_insertion import PegInsertionEnv
 from fabco_envs.robot import limit_twist, wrap_angle
 from fabco_envs.task_env import ASSETS, CHECKS_PER_STEP
+from fabco_envs.tasks import register_task
 
 REACH_TOLERANCE = 1e-3
 """A start pose counts as reachable when the IK puts the tool within this distance (m)."""
@@ -300,3 +303,25 @@ class CircleTracingArmEnv(ArmTaskMixin, CircleTracingEnv):
     """
 
     task_id = "fabco/CircleTracing-v1"
+
+
+# The v1 tasks are the v0 tasks (same text, references, scripted demonstrations, robot-data
+# set-up and figures) with the arm; their own names and seed codes keep them apart.
+PEG_ARM_SPEC = register_task(
+    dataclasses.replace(
+        peg_insertion.SPEC,
+        name="peg_arm",
+        env_id=PegInsertionArmEnv.task_id,
+        entry_point="fabco_envs.arm_task_env:PegInsertionArmEnv",
+        seed_code=101,
+    )
+)
+CIRCLE_ARM_SPEC = register_task(
+    dataclasses.replace(
+        circle_tracing.SPEC,
+        name="circle_arm",
+        env_id=CircleTracingArmEnv.task_id,
+        entry_point="fabco_envs.arm_task_env:CircleTracingArmEnv",
+        seed_code=102,
+    )
+)

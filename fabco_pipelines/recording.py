@@ -47,7 +47,7 @@ from fabco_demonstrators.haptics import HapticDevice, open_haptics
 from fabco_demonstrators.pose_sources import LSLSource, ReplaySource
 from fabco_demonstrators.scripted import scripted_demonstration
 from fabco_demonstrators.simulated import SimulatedDemonstrator
-from fabco_envs import ENV_CLASSES
+from fabco_envs.tasks import task_spec
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.feasibility import (
     DEFAULT_GAMMA,
@@ -113,12 +113,16 @@ def label_demonstration(
 class _Performer:
     """Turns a demonstrator spec into demonstrations performed one pose at a time."""
 
-    def __init__(self, spec: str, task: str, subject: int, seed: int, fps: float) -> None:
+    def __init__(
+        self, spec: str, task: str, subject: int, seed: int, fps: float, population: int = 0
+    ) -> None:
         kind, _, argument = spec.partition(":")
         self.kind = kind
         self.task, self.seed, self.fps = task, seed, fps
         if kind == "sim":
-            self.sim = SimulatedDemonstrator(task, subject, seed=seed, fps=fps)
+            self.sim = SimulatedDemonstrator(
+                task, subject, seed=seed, fps=fps, population=population
+            )
         elif kind == "replay":
             if not argument:
                 raise ValueError("--demonstrator replay:FILE_OR_DIR needs a path")
@@ -209,6 +213,7 @@ def record_session(
     gamma: int = DEFAULT_GAMMA,
     tau: float = DEFAULT_TAU,
     seed: int = 0,
+    population: int = 0,
     progress: bool = True,
     on_demo: Callable[[DemoSummary], None] | None = None,
 ) -> list[DemoSummary]:
@@ -229,18 +234,19 @@ def record_session(
         figures_dir: where the visual feedback PNGs go (default ``root/../figures``).
         kappa, gamma, tau: FABCO thresholds of the labels.
         seed: seeds a simulated demonstrator's motion.
+        population: which population the simulated subjects come from
+            (:meth:`fabco_demonstrators.simulated.SubjectParams.draw`).
         progress: a tqdm bar over demonstrations.
         on_demo: called with each demonstration's summary as soon as it is saved.
     """
     if condition not in CONDITIONS:
         raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
-    if env_id not in ENV_CLASSES:
-        raise ValueError(f"unknown env {env_id!r}; known: {sorted(ENV_CLASSES)}")
+    spec = task_spec(env_id)
     models = load_model(DynamicsModels, str(dynamics), expected_task=env_id)
     env = gym.make(env_id, mode="demonstration", max_episode_steps=DEMONSTRATION_STEPS)
     fps = round(env.metadata["render_fps"])
     models.check_compatible(env_id, fps, env.unwrapped.robot_limits)
-    performer = _Performer(demonstrator, env_id, subject, seed, fps)
+    performer = _Performer(demonstrator, env_id, subject, seed, fps, population)
     if performer.available() is not None and performer.available() < episodes:
         raise ValueError(
             f"{demonstrator} holds {performer.available()} demonstrations, {episodes} requested"
@@ -252,6 +258,7 @@ def record_session(
         "condition": condition,
         "subject": subject,
         "demonstrator": demonstrator,
+        "population": population,
         "sigma_f": models.sigma_f.tolist(),
         "kappa": kappa,
         "gamma": gamma,
@@ -260,7 +267,7 @@ def record_session(
         "estimator": models.estimator,
         "dynamics": str(dynamics),
     }
-    workspace = (ENV_CLASSES[env_id].workspace_low, ENV_CLASSES[env_id].workspace_high)
+    workspace = spec.workspace
     device = open_haptics(haptics) if condition in HAPTIC_CONDITIONS else None
     summaries: list[DemoSummary] = []
     try:
@@ -305,7 +312,7 @@ def record_session(
                 }
                 writer.write_episode(
                     _frames(poses, labels, env_id),
-                    _task_text(env_id),
+                    spec.text,
                     {**meta_base, "demonstration_index": index, **checks},
                 )
                 summary = DemoSummary(
@@ -326,15 +333,8 @@ def record_session(
     return summaries
 
 
-def _task_text(env_id: str) -> str:
-    return {
-        "fabco/PegInsertion-v0": "insert the peg into the left vial without touching the obstacle",
-        "fabco/CircleTracing-v0": "trace the circle five times with the peg tip",
-    }[env_id]
-
-
 def _frames(poses: np.ndarray, labels: Labels, env_id: str) -> dict[str, np.ndarray]:
-    target = np.asarray(ENV_CLASSES[env_id].target, dtype=np.float32)
+    target = np.asarray(task_spec(env_id).env_class.target, dtype=np.float32)
     return {
         "observation.state": poses.astype(np.float32),
         "observation.environment_state": np.broadcast_to(target, (len(poses), 3)),
