@@ -157,7 +157,8 @@ def task_name(task: str) -> str:
         ValueError: an unknown task, or one that has no simulated subjects (a task of your
             own: use the scripted or replay demonstrators).
     """
-    name = task_spec(task).name
+    spec = task_spec(task)
+    name = spec.subjects_of or spec.name
     if name not in SUBJECT_PRIORS:
         raise ValueError(
             f"no simulated subjects for task {task!r} (they exist for {sorted(SUBJECT_PRIORS)});"

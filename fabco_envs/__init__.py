@@ -2,13 +2,18 @@
 
 ``import fabco_envs`` registers every task the package ships (one :class:`TaskSpec` per
 task module, see :mod:`fabco_envs.tasks`): ``fabco/PegInsertion-v0`` and
-``fabco/CircleTracing-v0``; ``gymnasium.make("fabco_envs:fabco/PegInsertion-v0")`` imports
-it on demand.
+``fabco/CircleTracing-v0`` (the floating tool) and their ``-v1`` versions with a Franka
+Panda arm (:mod:`fabco_envs.arm_task_env`); ``gymnasium.make("fabco_envs:fabco/PegInsertion-v0")``
+imports it on demand.
 """
 
 from __future__ import annotations
 
-from fabco_envs import circle_tracing, peg_insertion
+import warnings
+
+from fabco_envs import arm_task_env, circle_tracing, peg_insertion
+from fabco_envs.arm import ArmLimits
+from fabco_envs.arm_task_env import CircleTracingArmEnv, PegInsertionArmEnv
 from fabco_envs.circle_tracing import CircleTracingEnv
 from fabco_envs.peg_insertion import PegInsertionEnv
 from fabco_envs.robot import RobotLimits
@@ -19,13 +24,29 @@ PEG_INSERTION_ID = peg_insertion.SPEC.env_id
 CIRCLE_TRACING_ID = circle_tracing.SPEC.env_id
 ENV_IDS = (PEG_INSERTION_ID, CIRCLE_TRACING_ID)
 """The tasks this package ships (:func:`task_ids` also lists tasks registered later)."""
+PEG_INSERTION_ARM_ID = arm_task_env.PEG_ARM_SPEC.env_id
+CIRCLE_TRACING_ARM_ID = arm_task_env.CIRCLE_ARM_SPEC.env_id
+ARM_ENV_IDS = (PEG_INSERTION_ARM_ID, CIRCLE_TRACING_ARM_ID)
+"""The same tasks with the Franka arm (v1)."""
+
+# v0 (the floating tool) is not deprecated by v1 (the arm): both stay, so committed v0 results
+# reproduce. Gymnasium would otherwise warn on every make of a -v0 id.
+warnings.filterwarnings(
+    "ignore", message=r".*fabco/\w+-v0 is out of date", category=DeprecationWarning
+)
 
 __all__ = [
+    "ARM_ENV_IDS",
+    "CIRCLE_TRACING_ARM_ID",
     "CIRCLE_TRACING_ID",
     "ENV_IDS",
+    "PEG_INSERTION_ARM_ID",
     "PEG_INSERTION_ID",
     "TASKS",
+    "ArmLimits",
+    "CircleTracingArmEnv",
     "CircleTracingEnv",
+    "PegInsertionArmEnv",
     "PegInsertionEnv",
     "ReferenceTrajectory",
     "RobotLimits",

@@ -50,6 +50,9 @@ class TaskSpec:
         scene_curve: ``() -> (N, 3)`` positions of a drawn curve figures show, or None.
         figure_views: the planes (pairs of 0, 1, 2 for x, y, z) of the path figures, the
             most telling first.
+        subjects_of: the short name of the task whose simulated subjects demonstrate this
+            one (the same people, drawn with that task's seed code), or None for its own;
+            e.g. the arm's peg insertion is demonstrated by the peg insertion's subjects.
     """
 
     name: str
@@ -65,6 +68,7 @@ class TaskSpec:
     scene_objects: tuple[str, ...] = ()
     scene_curve: Callable[[], np.ndarray] | None = None
     figure_views: tuple[tuple[int, int], ...] = ((0, 2), (0, 1))
+    subjects_of: str | None = None
 
     @cached_property
     def env_class(self) -> type[FabcoTaskEnv]:

@@ -293,3 +293,12 @@ def test_each_population_is_another_draw_of_people_and_population_0_is_unchanged
     assert SubjectParams.draw("peg", 3, 2) == SubjectParams.draw("fabco/PegInsertion-v0", 3, 2)
     with pytest.raises(ValueError, match="population"):
         SubjectParams.draw("peg", 3, population=-1)
+
+
+def test_the_arm_tasks_are_demonstrated_by_the_same_people():
+    for v0, v1 in (("peg", "fabco/PegInsertion-v1"), ("circle", "fabco/CircleTracing-v1")):
+        assert SubjectParams.draw(v1, 4) == SubjectParams.draw(v0, 4)
+        arm = SimulatedDemonstrator(v1, 4, seed=2)
+        floating = SimulatedDemonstrator(v0, 4, seed=2)
+        np.testing.assert_array_equal(arm.begin(0), floating.begin(0))
+        np.testing.assert_array_equal(arm.next_pose(0.0), floating.next_pose(0.0))
