@@ -39,10 +39,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from fabco_datasets.workflows import policy_episodes, reference_paths, train_dynamics_models
 from fpl_ablation import _record
 
 from fabco_datasets.episodes import read_sidecar
+from fabco_pipelines.workflows import policy_episodes, reference_paths, train_dynamics_models
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.lerobot_plugin.conversion import load_lerobot_chunking_policy
 from fabco_policies.lerobot_plugin.rollout import LeRobotRunner
