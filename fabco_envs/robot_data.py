@@ -4,7 +4,11 @@ Each episode is one random reference (:func:`fabco_envs.random_reference`) track
 :class:`fabco_envs.TrackingPolicy` in the task's robot env, with obstacles out of collision
 (the robot's dynamics do not depend on the scene; the table stays). Frame ``t`` holds the
 pose observed before the action and the action commanded at ``t``, so
-``poses[t + 1]`` is the result of ``actions[t]``.
+``poses[t + 1]`` is the result of ``actions[t]``. Beside the commanded twist each frame
+records the *executed* one (:func:`executed_twists`): the command after the robot's rate
+limiter, what the robot's motion actually answers to. The random references run up to twice
+the speed limit, so many commands saturate, and a saturated command is not the action that
+reproduces the motion it caused.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from fabco_envs.robot import RobotLimits
+from fabco_envs.robot import RobotLimits, limit_twist
 from fabco_envs.tracking import TrackingPolicy, random_reference
 
 SETTLE_STEPS = 10
@@ -24,7 +28,8 @@ SETTLE_STEPS = 10
 
 @dataclass(frozen=True)
 class TrackedEpisode:
-    """One tracked reference: ``poses`` (T, 6) in m/rad and ``actions`` (T, 6) in m/s, rad/s.
+    """One tracked reference: ``poses`` (T, 6) in m/rad, commanded ``actions`` and
+    ``executed`` twists (T, 6 each) in m/s, rad/s.
 
     The last frame's action is the command issued at the last step (its result is not
     recorded).
@@ -32,6 +37,19 @@ class TrackedEpisode:
 
     poses: np.ndarray
     actions: np.ndarray
+    executed: np.ndarray
+
+
+def executed_twists(actions: np.ndarray, limits: RobotLimits, dt: float) -> np.ndarray:
+    """The twists (T, 6) the robot's rate limiter passes on for commanded ``actions`` (T, 6)
+    (m/s, rad/s) issued from rest, one per control period ``dt`` (s): exactly what the robot
+    env executes (:func:`fabco_envs.robot.limit_twist`), after clipping to the action space."""
+    executed = np.empty((len(actions), 6))
+    previous = np.zeros(6)
+    for t, action in enumerate(np.asarray(actions, dtype=float)):
+        previous = limit_twist(action, previous, limits, dt)
+        executed[t] = previous
+    return executed
 
 
 def make_robot_env(env_id: str, robot_limits: RobotLimits | None = None) -> gym.Env:
@@ -63,7 +81,10 @@ def track_episode(env: gym.Env, rng: np.random.Generator) -> TrackedEpisode:
         poses.append(pose)
         actions.append(action)
         obs, *_ = env.step(action.astype(np.float32))
-    return TrackedEpisode(np.array(poses), np.array(actions))
+    actions = np.array(actions)
+    return TrackedEpisode(
+        np.array(poses), actions, executed_twists(actions, base.robot_limits, base.dt)
+    )
 
 
 def episode_rng(seed: int, index: int) -> np.random.Generator:

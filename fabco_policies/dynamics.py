@@ -1,8 +1,23 @@
 """The robot's inverse and forward dynamics models and the feasibility they give.
 
-- IDM ``f_IDM(p_{t-1}, p_t, p_{t+1}) -> a_t`` (paper Eq. IDM, with the three poses of the
-  paper's experiments). The network sees ``p_t`` and the two wrapped differences
-  ``p_t - p_{t-1}``, ``p_{t+1} - p_t``: the same information, better conditioned.
+- IDM ``f_IDM(p_{t-k}, ..., p_t, p_{t+1}) -> a_t`` (paper Eq. IDM; the paper's experiments
+  use k = 1, three poses). What the network sees (``idm_input``):
+
+  - ``"paper"``: the three poses ``p_{t-1}, p_t, p_{t+1}`` as they are (normalised);
+  - ``"delta"``: ``p_t`` and the two wrapped differences ``p_t - p_{t-1}``,
+    ``p_{t+1} - p_t``: the same information, better conditioned;
+  - ``"motion"``: the angles of ``p_t`` and the ``idm_past + 1`` wrapped differences
+    ``p_{i+1} - p_i`` for ``i = t - idm_past .. t``, but not the position: the robot's
+    response to a command does not depend on where it is (inside its reach), and an IDM
+    that sees the position learns the robot data's accidental correlations between place
+    and command, which bias its labels where the data are sparse (measured in
+    ``docs/labels.md``). More past steps tell it the robot's velocity state under the
+    command lag, which one difference only averages.
+
+  What it predicts (``idm_target``): the ``"commanded"`` twist of the robot data (the
+  paper's ``a_t``; saturated commands map many actions to one motion) or the
+  ``"executed"`` twist, the command after the robot's rate limiter — the one action that
+  reproduces the motion. The FDMs take the same kind of action.
 - FDM: six independent models, one per pose component,
   ``f_FDM,d(p_t, a_t) -> p_{t+1,d}`` (paper Eq. FDM); each predicts the change
   ``p_{t+1,d} - p_{t,d}`` (wrapped for angles). By default (``fdm_velocity=True``) each also
@@ -64,6 +79,8 @@ from fabco_policies.networks import IndependentMLPs, five_layer_mlp
 from fabco_policies.robot_prior import DEFAULT_SLACK, project_onto_limits, reach_excess
 
 ESTIMATORS = ("fabco", "paper")
+IDM_INPUTS = ("paper", "delta", "motion")
+IDM_TARGETS = ("commanded", "executed")
 DEFAULT_SIGMA_LIMIT = (0.002, 0.01)
 """Scales (m, rad per step) on which a demonstrated step's excess over the robot's speed and
 acceleration limits lowers f_{t,d}: 2.4 mm (12 mrad) over them alone makes the handle
@@ -119,6 +136,10 @@ class DynamicsModels(
         operating_box: ``[[xmin, ymin, zmin], [xmax, ymax, zmax]]`` (m), the positions the
             robot data covers (set by training); None: the robot's reachable box in the task.
         fdm_velocity: whether the FDM also sees ``p_t - p_{t-1}`` (module docstring).
+        idm_input: ``"paper"``, ``"delta"`` or ``"motion"`` (module docstring).
+        idm_past: past pose differences the ``"motion"`` IDM sees (>= 1; 1 otherwise).
+        idm_target: ``"commanded"`` or ``"executed"``: what the IDM predicts and the FDM
+            takes (module docstring; provenance, set by training).
     """
 
     def __init__(
@@ -135,6 +156,9 @@ class DynamicsModels(
         sigma_limit: tuple[float, float] | list[float] = DEFAULT_SIGMA_LIMIT,
         fdm_velocity: bool = True,
         operating_box: list[list[float]] | None = None,
+        idm_input: str = "delta",
+        idm_past: int = 1,
+        idm_target: str = "commanded",
     ) -> None:
         super().__init__()
         if task not in ENV_CLASSES:
@@ -143,6 +167,15 @@ class DynamicsModels(
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
         if not fps > 0:
             raise ValueError(f"fps must be > 0, got {fps!r}")
+        if idm_input not in IDM_INPUTS:
+            raise ValueError(f"idm_input must be one of {IDM_INPUTS}, got {idm_input!r}")
+        if idm_target not in IDM_TARGETS:
+            raise ValueError(f"idm_target must be one of {IDM_TARGETS}, got {idm_target!r}")
+        if int(idm_past) != idm_past or idm_past < 1 or (idm_past > 1 and idm_input != "motion"):
+            raise ValueError(
+                f"idm_past must be 1, or >= 1 with idm_input='motion', got {idm_past!r}"
+            )
+        self.idm_input, self.idm_past, self.idm_target = idm_input, int(idm_past), idm_target
         self.task = task
         self.fps = float(fps)
         self.robot_limits = RobotLimits.from_dict(robot_limits or {})
@@ -170,7 +203,8 @@ class DynamicsModels(
         self.operating_box = box
 
         self._inference: _NumpyNetworks | None = None
-        self.idm = five_layer_mlp(18, 6, idm_hidden)
+        idm_in = 3 + 6 * (self.idm_past + 1) if idm_input == "motion" else 18
+        self.idm = five_layer_mlp(idm_in, 6, idm_hidden)
         self.fdm = IndependentMLPs(6, 18 if self.fdm_velocity else 12, fdm_hidden)
         for name in ("pose", "delta", "action"):
             _stat_buffer(self, f"{name}_mean", 6, 0.0)
@@ -215,6 +249,9 @@ class DynamicsModels(
             "sigma_limit": list(self.sigma_limit),
             "operating_box": self.operating_box.tolist(),
             "fdm_velocity": self.fdm_velocity,
+            "idm_input": self.idm_input,
+            "idm_past": self.idm_past,
+            "idm_target": self.idm_target,
         }
 
     def _save_pretrained(self, save_directory: Any) -> None:
@@ -273,19 +310,24 @@ class DynamicsModels(
         return (x - getattr(self, f"{name}_mean")) / getattr(self, f"{name}_std")
 
     # ------------------------------------------------------------------ networks
-    def idm_normalized(
-        self, pose: torch.Tensor, delta_prev: torch.Tensor, delta_next: torch.Tensor
-    ) -> torch.Tensor:
-        """Normalised IDM output (N, 6) for physical inputs (N, 6) each."""
-        features = torch.cat(
-            [
-                self._norm("pose", pose),
-                self._norm("delta", delta_prev),
-                self._norm("delta", delta_next),
-            ],
-            dim=-1,
+    def idm_features(self, window: torch.Tensor) -> torch.Tensor:
+        """The IDM's normalised input (N, F) for pose windows (N, idm_past + 2, 6):
+        ``p_{t-idm_past} .. p_t, p_{t+1}`` (physical units, oldest first)."""
+        if self.idm_input == "paper":
+            return torch.cat([self._norm("pose", window[:, i]) for i in range(3)], dim=-1)
+        steps = window[:, 1:] - window[:, :-1]
+        steps = torch.cat(
+            [steps[..., :3], torch.remainder(steps[..., 3:] + torch.pi, 2 * torch.pi) - torch.pi],
+            -1,
         )
-        return self.idm(features)
+        deltas = [self._norm("delta", steps[:, i]) for i in range(steps.shape[1])]
+        pose = self._norm("pose", window[:, -2])
+        head = pose if self.idm_input == "delta" else pose[:, 3:]
+        return torch.cat([head, *deltas], dim=-1)
+
+    def idm_normalized(self, window: torch.Tensor) -> torch.Tensor:
+        """Normalised IDM output (N, 6) for pose windows (N, idm_past + 2, 6)."""
+        return self.idm(self.idm_features(window))
 
     def fdm_normalized(
         self, pose: torch.Tensor, delta_prev: torch.Tensor, action: torch.Tensor
@@ -303,14 +345,39 @@ class DynamicsModels(
         return self._inference
 
     def inverse(
-        self, poses_prev: np.ndarray, poses: np.ndarray, poses_next: np.ndarray
+        self,
+        poses_prev: np.ndarray,
+        poses: np.ndarray,
+        poses_next: np.ndarray,
+        history: np.ndarray | None = None,
     ) -> np.ndarray:
-        """IDM actions (N, 6) in m/s, rad/s from p_{t-1}, p_t, p_{t+1} (N, 6 each)."""
-        inputs = (poses, pose_difference(poses, poses_prev), pose_difference(poses_next, poses))
-        if len(poses) < TORCH_BATCH:
-            return self._networks.inverse(*inputs)
+        """IDM actions (N, 6) in m/s, rad/s from p_{t-1}, p_t, p_{t+1} (N, 6 each).
+
+        ``history`` (N, idm_past - 1, 6), oldest first, holds the poses before ``p_{t-1}``
+        that a ``"motion"`` IDM with ``idm_past > 1`` sees; None: at rest before ``p_{t-1}``.
+        """
+        return self.inverse_window(self.window(poses_prev, poses, poses_next, history))
+
+    def window(
+        self,
+        poses_prev: np.ndarray,
+        poses: np.ndarray,
+        poses_next: np.ndarray,
+        history: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The IDM's pose windows (N, idm_past + 2, 6) (see :meth:`inverse`)."""
+        older = self.idm_past - 1
+        if history is None:
+            history = np.repeat(np.asarray(poses_prev, dtype=float)[:, None], older, axis=1)
+        history = np.asarray(history, dtype=float).reshape(len(poses), older, 6)
+        return np.concatenate([history, np.stack([poses_prev, poses, poses_next], axis=1)], axis=1)
+
+    def inverse_window(self, window: np.ndarray) -> np.ndarray:
+        """IDM actions (N, 6) in m/s, rad/s for pose windows (N, idm_past + 2, 6)."""
+        if len(window) < TORCH_BATCH:
+            return self._networks.inverse(window)
         with torch.inference_mode():
-            out = self.idm_normalized(*(torch.as_tensor(x, dtype=torch.float32) for x in inputs))
+            out = self.idm_normalized(torch.as_tensor(window, dtype=torch.float32))
             return (out * self.action_std + self.action_mean).double().numpy()
 
     def forward_delta(
@@ -327,10 +394,15 @@ class DynamicsModels(
 
     # ------------------------------------------------------------------ feasibility
     def transition_feasibility(
-        self, poses_prev: np.ndarray, poses: np.ndarray, poses_next: np.ndarray
+        self,
+        poses_prev: np.ndarray,
+        poses: np.ndarray,
+        poses_next: np.ndarray,
+        history: np.ndarray | None = None,
     ) -> Feasibility:
-        """Feasibility of the N transitions ``p_t -> p_{t+1}`` given ``p_{t-1}`` (N, 6 each)."""
-        actions = self.inverse(poses_prev, poses, poses_next)
+        """Feasibility of the N transitions ``p_t -> p_{t+1}`` given ``p_{t-1}`` (N, 6 each)
+        and, for an IDM with ``idm_past > 1``, the ``history`` before it (see :meth:`inverse`)."""
+        actions = self.inverse(poses_prev, poses, poses_next, history)
         delta = self.forward_delta(poses_prev, poses, actions)
         demonstrated = pose_difference(poses_next, poses)
         scaled = np.abs(pose_difference(demonstrated, delta)) / self._sigma_f
@@ -362,8 +434,12 @@ class DynamicsModels(
         if len(poses) == 0:
             empty = np.zeros((0, 6))
             return Feasibility(np.zeros(0), empty, empty, empty)
-        padded = np.vstack([poses[:1], poses, poses[-1:]])
-        return self.transition_feasibility(padded[:-2], padded[1:-1], padded[2:])
+        k = self.idm_past
+        padded = np.vstack([np.repeat(poses[:1], k, axis=0), poses, poses[-1:]])
+        history = np.stack([padded[i : i + len(poses)] for i in range(k - 1)], axis=1)
+        return self.transition_feasibility(
+            padded[k - 1 : -2], padded[k:-1], padded[k + 1 :], history
+        )
 
     def errors(self, poses: np.ndarray) -> np.ndarray:
         """Per-step, per-component |p~_{t+1} - p_{t+1}| (T, 6) of a pose sequence (m, rad)."""
@@ -394,6 +470,7 @@ class _NumpyNetworks:
             for name in ("pose", "delta", "action")
         }
         self.fdm_velocity = models.fdm_velocity
+        self.idm_input = models.idm_input
 
     def _norm(self, name: str, x: np.ndarray) -> np.ndarray:
         mean, std = self.stats[name]
@@ -403,17 +480,15 @@ class _NumpyNetworks:
         mean, std = self.stats[name]
         return (x * std + mean).astype(np.float64)
 
-    def inverse(
-        self, pose: np.ndarray, delta_prev: np.ndarray, delta_next: np.ndarray
-    ) -> np.ndarray:
-        h = np.concatenate(
-            [
-                self._norm("pose", pose),
-                self._norm("delta", delta_prev),
-                self._norm("delta", delta_next),
-            ],
-            axis=1,
-        )
+    def inverse(self, window: np.ndarray) -> np.ndarray:
+        if self.idm_input == "paper":
+            h = np.concatenate([self._norm("pose", window[:, i]) for i in range(3)], axis=1)
+        else:
+            steps = pose_difference(window[:, 1:], window[:, :-1])
+            pose = self._norm("pose", window[:, -2])
+            head = pose if self.idm_input == "delta" else pose[:, 3:]
+            deltas = [self._norm("delta", steps[:, i]) for i in range(steps.shape[1])]
+            h = np.concatenate([head, *deltas], axis=1)
         for i, (weight, bias) in enumerate(self.idm):
             h = h @ weight + bias
             if i < len(self.idm) - 1:

@@ -147,9 +147,10 @@ def evaluate_feasibility(
 
 
 def model_errors(models: DynamicsModels, episodes: Sequence[RobotEpisode]) -> dict[str, Any]:
-    """Held-out IDM action MAE and FDM next-pose MAE per component (mm, mrad; mm/s, mrad/s)."""
-    data = transitions(episodes)
-    actions = models.inverse(data["prev"], data["pose"], data["next"])
+    """Held-out IDM action MAE and FDM next-pose MAE per component (mm, mrad; mm/s, mrad/s);
+    the actions are the kind the models were trained on (``models.idm_target``)."""
+    data = transitions(episodes, models.idm_past, models.idm_target, models.robot_limits, models.dt)
+    actions = models.inverse_window(data["window"])
     delta = models.forward_delta(data["prev"], data["pose"], data["action"])
     fdm_error = np.abs(pose_difference(data["next"] - data["pose"], delta))
     names = ["x", "y", "z", "roll", "pitch", "yaw"]

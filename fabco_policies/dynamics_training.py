@@ -5,6 +5,13 @@ the six FDMs are trained together (one optimiser, the sum of their L1 losses on 
 targets; their parameters are disjoint, so they learn independently). sigma_f is then
 calibrated on the calibration episodes (:func:`calibrate`): the smallest per-component scales
 under which feasible motion scores as the issue's bars require, with a margin.
+
+The action labels a demonstration gets are the IDM's outputs, so the defaults here are the
+ones measured to label held-out feasible motion without drift (``docs/labels.md``): the
+``"motion"`` input (no position, :data:`DEFAULT_IDM_PAST` past steps), the ``"executed"``
+target, and :data:`DEFAULT_POSE_NOISE` of motion-capture-like noise on the IDM's input
+poses during training. ``idm_input="paper", idm_target="commanded", pose_noise=0`` is the
+paper's IDM.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import torch
 from tqdm.auto import tqdm
 
 from fabco_envs.robot import RobotLimits
+from fabco_envs.robot_data import executed_twists
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.feasibility import calibrate_sigma_f, pose_difference
 
@@ -26,17 +34,26 @@ CALIBRATION_MEDIAN = 0.94
 """Calibration target: feasible held-out motion has at least this median f_t ..."""
 CALIBRATION_LOW_QUANTILE = (0.05, 0.75)
 """... and at most 5 % of its steps score below 0.75 (weight 1 needs f_t >= kappa = 0.7)."""
+DEFAULT_IDM_INPUT = "motion"
+DEFAULT_IDM_PAST = 3
+DEFAULT_IDM_TARGET = "executed"
+DEFAULT_POSE_NOISE = 0.0003
+"""Std (m) of the white noise added to the IDM's input positions while training (the
+targets stay the robot's): demonstrations come from motion capture, robot data do not."""
 
 
 @dataclass(frozen=True)
 class RobotEpisode:
-    """Robot data of one episode: poses (T, 6) in m/rad, commanded actions (T, 6) in m/s, rad/s.
+    """Robot data of one episode: poses (T, 6) in m/rad, commanded actions (T, 6) in m/s, rad/s
+    and the executed twists (T, 6) (None: computed from the commanded ones by
+    :func:`fabco_envs.robot_data.executed_twists`).
 
     ``poses[t + 1]`` is the result of ``actions[t]``.
     """
 
     poses: np.ndarray
     actions: np.ndarray
+    executed: np.ndarray | None = None
 
 
 @dataclass
@@ -68,20 +85,40 @@ def split_episodes(n: int, seed: int, fractions: tuple[float, float] = (0.1, 0.1
     return Split(order[n_cal + n_test :], order[:n_cal], order[n_cal : n_cal + n_test])
 
 
-def transitions(episodes: Sequence[RobotEpisode]) -> dict[str, np.ndarray]:
-    """Stack the transitions of episodes: ``prev``, ``pose``, ``next``, ``action`` (N, 6).
+def transitions(
+    episodes: Sequence[RobotEpisode],
+    past: int = 1,
+    target: str = "commanded",
+    limits: RobotLimits | None = None,
+    dt: float = 0.05,
+) -> dict[str, np.ndarray]:
+    """Stack the transitions of episodes: ``prev``, ``pose``, ``next``, ``action`` (N, 6) and
+    ``window`` (N, past + 2, 6), the poses ``p_{t-past} .. p_{t+1}``.
 
-    Each episode contributes its steps 0..T-2 with ``p_{-1} = p_0`` (the robot starts at rest).
+    Each episode contributes its steps 0..T-2 with ``p_{-i} = p_0`` (the robot starts at
+    rest). ``action`` is the ``"commanded"`` or the ``"executed"`` twist (the latter from the
+    episode, or from the commanded one with ``limits`` and ``dt``).
     """
-    parts: dict[str, list[np.ndarray]] = {"prev": [], "pose": [], "next": [], "action": []}
+    parts: dict[str, list[np.ndarray]] = {
+        "prev": [], "pose": [], "next": [], "action": [], "window": []
+    }  # fmt: skip
     for episode in episodes:
         poses = np.asarray(episode.poses, dtype=float)
         if len(poses) < 2:
             continue
+        padded = np.vstack([np.repeat(poses[:1], past, axis=0), poses])
+        n = len(poses) - 1
+        parts["window"].append(np.stack([padded[i : i + n] for i in range(past + 2)], axis=1))
         parts["prev"].append(np.vstack([poses[:1], poses[:-2]]))
         parts["pose"].append(poses[:-1])
         parts["next"].append(poses[1:])
-        parts["action"].append(np.asarray(episode.actions, dtype=float)[:-1])
+        if target == "commanded":
+            actions = episode.actions
+        elif episode.executed is not None:
+            actions = episode.executed
+        else:
+            actions = executed_twists(episode.actions, limits or RobotLimits(), dt)
+        parts["action"].append(np.asarray(actions, dtype=float)[:-1])
     if not parts["pose"]:
         raise ValueError("no robot transitions: every episode is shorter than 2 frames")
     return {key: np.concatenate(value) for key, value in parts.items()}
@@ -103,10 +140,18 @@ def train_dynamics(
     idm_hidden: int = 128,
     fdm_hidden: int = 64,
     fdm_velocity: bool = True,
+    idm_input: str = DEFAULT_IDM_INPUT,
+    idm_past: int = DEFAULT_IDM_PAST,
+    idm_target: str = DEFAULT_IDM_TARGET,
+    pose_noise: float = DEFAULT_POSE_NOISE,
     seed: int = 0,
     progress: bool = True,
 ) -> TrainingResult:
     """Train IDM + FDM on robot episodes and calibrate sigma_f on held-out episodes.
+
+    ``idm_input``, ``idm_past``, ``idm_target``: the IDM's parametrisation
+    (:class:`DynamicsModels`; ``idm_past`` applies to ``"motion"`` only); ``pose_noise``: std
+    (m) of the noise on the IDM's input positions during training (module docstring).
 
     The operating box is the bounding box of the training positions. Returns the models
     (estimator ``"fabco"``, calibrated sigma_f), the episode split and a
@@ -116,8 +161,11 @@ def train_dynamics(
     if epochs < 1 or batch_size < 1 or not lr > 0:
         raise ValueError("epochs and batch_size must be >= 1 and lr > 0")
     limits = robot_limits if robot_limits is not None else RobotLimits()
+    if not pose_noise >= 0:
+        raise ValueError(f"pose_noise must be >= 0, got {pose_noise!r}")
+    idm_past = idm_past if idm_input == "motion" else 1
     split = split_episodes(len(episodes), seed)
-    data = transitions([episodes[i] for i in split.train])
+    data = transitions([episodes[i] for i in split.train], idm_past, idm_target, limits, 1.0 / fps)
     delta_prev = pose_difference(data["pose"], data["prev"])
     delta_next = pose_difference(data["next"], data["pose"])
 
@@ -131,6 +179,9 @@ def train_dynamics(
             idm_hidden=idm_hidden,
             fdm_hidden=fdm_hidden,
             fdm_velocity=fdm_velocity,
+            idm_input=idm_input,
+            idm_past=idm_past,
+            idm_target=idm_target,
             operating_box=[positions.min(axis=0).tolist(), positions.max(axis=0).tolist()],
         )
     models.set_normalization(
@@ -141,6 +192,7 @@ def train_dynamics(
         }
     )
     tensors = {
+        "window": data["window"],
         "pose": data["pose"],
         "delta_prev": delta_prev,
         "delta_next": delta_next,
@@ -163,9 +215,11 @@ def train_dynamics(
         idm_total = fdm_total = 0.0
         for begin in range(0, len(order), batch_size):
             idx = order[begin : begin + batch_size]
-            idm_out = models.idm_normalized(
-                tensors["pose"][idx], tensors["delta_prev"][idx], tensors["delta_next"][idx]
-            )
+            window = tensors["window"][idx]
+            if pose_noise > 0:
+                noise = torch.randn(window.shape[:2] + (3,), generator=generator) * pose_noise
+                window = torch.cat([window[..., :3] + noise, window[..., 3:]], dim=-1)
+            idm_out = models.idm_normalized(window)
             fdm_out = models.fdm_normalized(
                 tensors["pose"][idx], tensors["delta_prev"][idx], tensors["action"][idx]
             )

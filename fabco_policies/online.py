@@ -46,10 +46,15 @@ class OnlineFeasibility:
         """Forget the poses of the previous demonstration."""
         self._prev: np.ndarray | None = None
         self._cur: np.ndarray | None = None
+        self._older: list[np.ndarray] = []
         self._step = 0
 
     def _score(self, prev: np.ndarray, cur: np.ndarray, nxt: np.ndarray) -> StepFeasibility:
-        result = self.models.transition_feasibility(prev[None], cur[None], nxt[None])
+        # The poses before p_{t-1} an IDM with more context sees (at rest before the first).
+        k = self.models.idm_past - 1
+        older = ([self._older[0]] * k + self._older)[-k:] if self._older else [prev] * k
+        history = np.array(older[-k:]).reshape(1, k, 6) if k else None
+        result = self.models.transition_feasibility(prev[None], cur[None], nxt[None], history)
         f_t = float(result.f_t[0])
         step = StepFeasibility(
             self._step, f_t, result.f_td[0], result.actions[0], float(haptic_pwm(f_t, self.tau))
@@ -66,6 +71,8 @@ class OnlineFeasibility:
             return None
         prev = self._cur if self._prev is None else self._prev
         result = self._score(prev, self._cur, pose)
+        if self._prev is not None:
+            self._older = [*self._older, self._prev][-max(self.models.idm_past - 1, 1) :]
         self._prev, self._cur = self._cur, pose
         return result
 
@@ -77,4 +84,5 @@ class OnlineFeasibility:
         prev = self._cur if self._prev is None else self._prev
         result = self._score(prev, self._cur, self._cur)
         self._prev = self._cur = None
+        self._older = []
         return result

@@ -108,3 +108,47 @@ def reach_excess(
     return np.maximum(
         0.0, np.maximum(reach[0] - tolerance - positions, positions - reach[1] - tolerance)
     )
+
+
+SERVO_TIME_CONSTANT = 0.01
+"""Time constant (s) of the simulated robot's joint velocity servos (2 kg effective mass,
+200 N s/m gain): with the command lag it makes the robot's response from command to motion
+close to one first-order lag of ``lag + SERVO_TIME_CONSTANT``."""
+
+
+def lag_inverted_twist(poses: np.ndarray, dt: float, time_constant: float) -> np.ndarray:
+    """The commanded twists (T, 6) that make a first-order-lag robot reproduce ``poses``.
+
+    The robot starts at rest; over step t it receives the constant command ``c_t`` and its
+    velocity ``v`` follows ``dv/dt = (c_t - v) / time_constant``, so with
+    ``a = exp(-dt / time_constant)`` and ``b = time_constant (1 - a)``:
+
+        p_{t+1} - p_t = c_t (dt - b) + v_t b,        v_{t+1} = c_t + (v_t - c_t) a,
+
+    solved for ``c_t`` step by step. After the last pose the robot is at rest
+    (``p_T = p_{T-1}``), as in :meth:`fabco_policies.dynamics.DynamicsModels.feasibility`.
+    Rotations use the world-frame increments ``E(euler) d_euler``. Noise on the poses is
+    amplified by about ``1 / (dt - b)`` (x62 at 20 Hz and 60 ms): smooth noisy poses first.
+
+    Args:
+        poses: (T, 6) m and rad at period ``dt`` (s).
+        dt: step period (s).
+        time_constant: the lag (s), e.g. ``limits.lag + SERVO_TIME_CONSTANT``.
+
+    Returns:
+        (T, 6) twists, m/s and rad/s (world-frame angular velocity).
+    """
+    poses = np.asarray(poses, dtype=float)
+    padded = np.vstack([poses, poses[-1:]])
+    steps = np.diff(padded, axis=0)
+    steps[:, 3:] = np.angle(np.exp(1j * steps[:, 3:]))
+    steps[:, 3:] = _to_world(padded[:-1, 3:], steps[:, 3:])
+    a = float(np.exp(-dt / time_constant))
+    b = time_constant * (1.0 - a)
+    commands = np.empty_like(steps)
+    velocity = np.zeros(6)
+    for t, step in enumerate(steps):
+        command = (step - velocity * b) / (dt - b)
+        commands[t] = command
+        velocity = command + (velocity - command) * a
+    return commands
