@@ -436,7 +436,9 @@ class DynamicsModels(
             return Feasibility(np.zeros(0), empty, empty, empty)
         k = self.idm_past
         padded = np.vstack([np.repeat(poses[:1], k, axis=0), poses, poses[-1:]])
-        history = np.stack([padded[i : i + len(poses)] for i in range(k - 1)], axis=1)
+        history = (
+            np.stack([padded[i : i + len(poses)] for i in range(k - 1)], axis=1) if k > 1 else None
+        )
         return self.transition_feasibility(
             padded[k - 1 : -2], padded[k:-1], padded[k + 1 :], history
         )
