@@ -37,8 +37,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from demo_families import FAMILIES, clean_family, family  # noqa: E402
 
-from fabco_datasets.session import label_demonstration  # noqa: E402
-from fabco_datasets.workflows import robot_episodes  # noqa: E402
+from fabco_pipelines.recording import label_demonstration  # noqa: E402
+from fabco_pipelines.workflows import robot_episodes  # noqa: E402
 from fabco_policies.dynamics import DynamicsModels  # noqa: E402
 from fabco_policies.dynamics_training import train_dynamics  # noqa: E402
 from fabco_policies.evaluation import evaluate_policy  # noqa: E402

@@ -214,7 +214,8 @@ def _ramped_angle(
 ) -> tuple[Callable[[np.ndarray], np.ndarray], float]:
     """Angle law (rad over time) at the angular pace ``speed_of_angle`` (rad/s as a function
     of the angle), scaled by a minimum-jerk ramp-up over ``ramp_up`` seconds and ramp-down
-    over the last ``ramp_down`` radians (never below 0.1x, so it ends in finite time); integrated numerically. Returns (law, duration)."""
+    over the last ``ramp_down`` radians (never below 0.1x, so it ends in finite time);
+    integrated numerically. Returns (law, duration)."""
     total = 2 * np.pi * LAPS
     dt = 1e-3
     angles, times, a, t = [0.0], [0.0], 0.0, 0.0

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from demo_families import FAMILIES, clean_family, family
 
-from fabco_datasets.session import label_demonstration
 from fabco_envs import RobotLimits
 from fabco_envs.robot_data import make_robot_env, robot_data_episodes
+from fabco_pipelines.recording import label_demonstration
 from fabco_policies.dynamics_training import RobotEpisode, train_dynamics
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.policy_training import train_policy
