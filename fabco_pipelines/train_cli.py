@@ -25,6 +25,7 @@ def _dynamics(args: argparse.Namespace) -> None:
         seed=args.seed,
         dataset_root=args.dataset_root,
         epochs=args.epochs,
+        paper_idm=args.paper_idm,
     )
     report = run.report
     errors = report["errors"]
@@ -110,6 +111,11 @@ def main(argv: list[str] | None = None) -> None:
     dynamics.add_argument("--seed", type=int, default=0)
     dynamics.add_argument(
         "--dataset-root", type=Path, help="robot-data dataset to read (recorded there if missing)"
+    )
+    dynamics.add_argument(
+        "--paper-idm",
+        action="store_true",
+        help="the paper's IDM (three poses -> commanded twist) instead of the default",
     )
     dynamics.set_defaults(run=_dynamics)
     policy = commands.add_parser("policy", help="labelled demonstrations -> chunking policy")

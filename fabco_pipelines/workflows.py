@@ -29,6 +29,8 @@ from fabco_policies.hub_models import load_model
 from fabco_policies.policy import ChunkingPolicy
 from fabco_policies.policy_training import plot_loss_curve, train_policy
 
+PAPER_IDM = {"idm_input": "paper", "idm_target": "commanded", "pose_noise": 0.0}
+"""``train_dynamics`` arguments of the paper's IDM."""
 ROBOT_DATA_DIR = "robot_data"
 """Where :func:`train_dynamics_models` records robot data inside its output folder."""
 REPORT_FILE = "report.json"
@@ -74,6 +76,7 @@ def train_dynamics_models(
     epochs: int = 100,
     robot_limits: RobotLimits | None = None,
     progress: bool = True,
+    paper_idm: bool = False,
 ) -> DynamicsRun:
     """Record (or read) robot data, train and calibrate the dynamics models, write them and
     ``report.json`` to ``output_dir``.
@@ -88,6 +91,8 @@ def train_dynamics_models(
         epochs: training epochs.
         robot_limits: the robot (default ``RobotLimits()``).
         progress: tqdm progress bars.
+        paper_idm: train the paper's IDM (three raw poses -> commanded twist, no input
+            noise) instead of the default (``docs/labels.md``).
     """
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
@@ -106,8 +111,9 @@ def train_dynamics_models(
             )
     data = robot_episodes(root, env_id)
     collect_s = time.perf_counter() - start
+    idm = PAPER_IDM if paper_idm else {}
     result = train_dynamics(
-        data, env_id, robot_limits=limits, epochs=epochs, seed=seed, progress=progress
+        data, env_id, robot_limits=limits, epochs=epochs, seed=seed, progress=progress, **idm
     )
     paper_sigma = paper_sigma_f(result.models, [data[i] for i in result.split.calibration])
     report = dynamics_report(result.models, paper_sigma, [data[i] for i in result.split.test], seed)
