@@ -108,9 +108,8 @@ def test_default_labels_do_not_drift_on_held_still_axes(peg_dynamics) -> None:
     assert error <= 25.0, error
 
 
-def test_the_papers_idm_stays_selectable(peg_dynamics) -> None:
-    _, episodes = peg_dynamics
-    few = [RobotEpisode(e.poses, e.actions) for e in episodes[:12]]
+def test_the_papers_idm_stays_selectable() -> None:
+    few = [RobotEpisode(e.poses, e.actions) for e in robot_data_episodes(PEG, 4, seed=3)]
     paper = train_dynamics(
         few, PEG, epochs=2, seed=0, progress=False,
         idm_input="paper", idm_target="commanded", pose_noise=0.0,
