@@ -7,17 +7,19 @@ finite-difference twist (:func:`fabco_policies.robot_prior.lag_inverted_twist`, 
 constant = command lag + servo); replayed open loop on the robot env it stays within
 0.07 mm of the demonstration.
 
-    # IDM variants on one robot-data recording (train.py dynamics writes OUT/robot_data)
-    python benchmarks/labels.py variants --robot-data outputs/dynamics/peg/robot_data \\
-        --output-dir outputs/labels/models --epochs 40
+    # IDM variants on one robot-data recording (train.py dynamics writes OUT/robot_data);
+    # they go to OUTPUT_DIR/models/NAME
+    python benchmarks/labels.py variants --robot-data outputs/dynamics/peg/robot_data --epochs 40
     # label drift and error of each model on held-out feasible motion
-    python benchmarks/labels.py drift --models outputs/dynamics/peg outputs/labels/models/*
+    python benchmarks/labels.py drift --models outputs/labels/models/*
     # the same policy trained on the same demonstrations with different labels
-    python benchmarks/labels.py ablation --models default=outputs/dynamics/peg \\
-        paper=outputs/labels/models/paper fixed=outputs/labels/models/motion3-executed-noise
-    # per-family success (both tasks) with the fixed labels
+    python benchmarks/labels.py ablation \\
+        --models fixed=outputs/labels/models/motion3-executed-noise \\
+        paper=outputs/labels/models/paper former=outputs/labels/models/delta-commanded
+    # per-family success (both tasks) with the default labels, FPL and the default trainer
     python benchmarks/labels.py families --peg-models DIR --circle-models DIR
 
+The figures and the exact commands behind them are in ``docs/labels.md``.
 Everything prints a table and writes JSON beside it under ``--output-dir``.
 """
 
