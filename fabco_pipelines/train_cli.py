@@ -38,6 +38,7 @@ def _dynamics(args: argparse.Namespace) -> None:
         seed=args.seed,
         dataset_root=args.dataset_root,
         epochs=args.epochs,
+        paper_idm=args.paper_idm,
     )
     report = run.report
     errors = report["errors"]
@@ -127,6 +128,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_config_arguments(dynamics, RobotDataConfig, only=("episodes",))
     add_config_arguments(dynamics, DynamicsTrainingConfig, only=("epochs", "seed"))
+    dynamics.add_argument(
+        "--paper-idm",
+        action="store_true",
+        help="the paper's IDM (three poses -> commanded twist) instead of the default",
+    )
     dynamics.set_defaults(run=_dynamics)
     policy = commands.add_parser("policy", help="labelled demonstrations -> chunking policy")
     policy.add_argument(

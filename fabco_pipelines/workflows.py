@@ -44,6 +44,8 @@ from fabco_policies.policy_training import (
     train_policy,
 )
 
+PAPER_IDM = {"idm_input": "paper", "idm_target": "commanded", "pose_noise": 0.0}
+"""``train_dynamics`` arguments of the paper's IDM."""
 ROBOT_DATA_DIR = "robot_data"
 """Where :func:`train_dynamics_models` records robot data inside its output folder."""
 REPORT_FILE = "report.json"
@@ -89,6 +91,7 @@ def train_dynamics_models(
     epochs: int = DynamicsTrainingConfig.epochs,
     robot_limits: RobotLimits | None = None,
     progress: bool = True,
+    paper_idm: bool = False,
 ) -> DynamicsRun:
     """Record (or read) robot data, train and calibrate the dynamics models, write them and
     ``report.json`` to ``output_dir``. Defaults: :class:`RobotDataConfig`,
@@ -104,6 +107,8 @@ def train_dynamics_models(
         epochs: training epochs.
         robot_limits: the robot (default ``RobotLimits()``).
         progress: tqdm progress bars.
+        paper_idm: train the paper's IDM (three raw poses -> commanded twist, no input
+            noise) instead of the default (``docs/labels.md``).
     """
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
@@ -122,8 +127,9 @@ def train_dynamics_models(
             )
     data = robot_episodes(root, env_id)
     collect_s = time.perf_counter() - start
+    idm = PAPER_IDM if paper_idm else {}
     result = train_dynamics(
-        data, env_id, robot_limits=limits, epochs=epochs, seed=seed, progress=progress
+        data, env_id, robot_limits=limits, epochs=epochs, seed=seed, progress=progress, **idm
     )
     paper_sigma = paper_sigma_f(result.models, [data[i] for i in result.split.calibration])
     report = dynamics_report(result.models, paper_sigma, [data[i] for i in result.split.test], seed)
