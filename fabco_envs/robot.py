@@ -19,7 +19,7 @@ the world frame). The robot does not do exactly what it is told:
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
@@ -65,12 +65,19 @@ class RobotLimits:
             "max_torque",
         ):
             value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
+            if not _is_number(value) or not np.isfinite(value) or value <= 0:
                 raise ValueError(f"RobotLimits.{name} must be a positive number, got {value!r}")
-        if not np.isfinite(self.reach_margin) or self.reach_margin < 0:
+        if (
+            not _is_number(self.reach_margin)
+            or not np.isfinite(self.reach_margin)
+            or self.reach_margin < 0
+        ):
             raise ValueError(f"RobotLimits.reach_margin must be >= 0, got {self.reach_margin!r}")
         if self.reachable_box is not None:
-            low, high = (np.asarray(b, dtype=float) for b in self.reachable_box)
+            try:
+                low, high = (np.asarray(b, dtype=float) for b in self.reachable_box)
+            except (TypeError, ValueError):
+                low = high = np.empty(0)
             if low.shape != (3,) or high.shape != (3,) or not np.all(low < high):
                 raise ValueError(
                     "RobotLimits.reachable_box must be ((xmin, ymin, zmin), (xmax, ymax, zmax))"
@@ -93,11 +100,37 @@ class RobotLimits:
 
     @classmethod
     def from_dict(cls, values: dict) -> RobotLimits:
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError`` naming them."""
         values = dict(values)
+        unknown = sorted(set(values) - {f.name for f in fields(cls)})
+        if unknown:
+            raise ValueError(
+                f"unknown RobotLimits field(s) {unknown}; known: {[f.name for f in fields(cls)]}"
+            )
         if values.get("reachable_box") is not None:
             values["reachable_box"] = tuple(tuple(b) for b in values["reachable_box"])
         return cls(**values)
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+
+
+def as_robot_limits(value: RobotLimits | dict | None) -> RobotLimits:
+    """``value`` as ``RobotLimits``: itself, the defaults for ``None``, or a dict of its fields.
+
+    Raises ``TypeError`` for any other type and ``ValueError`` for unknown or invalid fields.
+    """
+    if value is None:
+        return RobotLimits()
+    if isinstance(value, RobotLimits):
+        return value
+    if isinstance(value, dict):
+        return RobotLimits.from_dict(value)
+    raise TypeError(
+        "robot_limits must be a RobotLimits (or a dict of its fields), "
+        f"got {type(value).__name__} {value!r}"
+    )
 
 
 def _clip_norm(vector: list[float], limit: float) -> list[float]:

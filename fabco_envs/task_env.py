@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import os
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +27,13 @@ import numpy as np
 from gymnasium import error, spaces
 from gymnasium.envs.mujoco import MujocoEnv
 
-from fabco_envs.robot import RobotLimits, angular_velocity_to_euler_rates, limit_twist, wrap_angle
+from fabco_envs.robot import (
+    RobotLimits,
+    angular_velocity_to_euler_rates,
+    as_robot_limits,
+    limit_twist,
+    wrap_angle,
+)
 
 ASSETS = Path(__file__).parent / "assets"
 OBS_TYPES = ("pose", "environment_state_agent_pos", "pixels_agent_pos")
@@ -67,7 +73,7 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         render_mode: str | None = None,
         obs_type: str = "pose",
         mode: str = "robot",
-        robot_limits: RobotLimits | None = None,
+        robot_limits: RobotLimits | dict | None = None,
         reset_noise_scale: float = 0.002,
         width: int = 320,
         height: int = 240,
@@ -88,13 +94,14 @@ class FabcoTaskEnv(MujocoEnv, ABC):
                 "render_mode='human' needs a display, and none is set (DISPLAY is empty). "
                 "To render headless, set MUJOCO_GL=egl and use render_mode='rgb_array'."
             )
-        if reset_noise_scale < 0:
-            raise ValueError(f"reset_noise_scale must be >= 0, got {reset_noise_scale!r}")
+        for name, size in (("width", width), ("height", height)):
+            if not isinstance(size, int | np.integer) or isinstance(size, bool) or size <= 0:
+                raise ValueError(f"{name} must be a positive number of pixels, got {size!r}")
         self.obs_type = obs_type
         self.mode = mode
-        self.robot_limits = robot_limits if robot_limits is not None else RobotLimits()
-        self.reset_noise_scale = reset_noise_scale
+        self.robot_limits = as_robot_limits(robot_limits)
         self.reach = self.robot_limits.reach(self.workspace_low, self.workspace_high)
+        self.reset_noise_scale = self._checked_noise_scale(reset_noise_scale)
         self._workspace_bounds = (self.workspace_low.tolist(), self.workspace_high.tolist())
         self._pose = np.array(self.initial_pose, dtype=float)
         self._image_size = (height, width)
@@ -117,6 +124,26 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         self._command = np.zeros(6)
 
     # ----------------------------------------------------------------- set-up
+    def _checked_noise_scale(self, scale: object) -> float:
+        """A finite noise scale >= 0 that keeps every noisy initial pose inside the reach box."""
+        if (
+            not isinstance(scale, int | float | np.integer | np.floating)
+            or isinstance(scale, bool)
+            or not math.isfinite(scale)
+            or scale < 0
+        ):
+            raise ValueError(f"reset_noise_scale must be a finite number >= 0, got {scale!r}")
+        low, high = self.reach
+        start = np.asarray(self.initial_pose, dtype=float)
+        room = np.minimum(start[:3] - low, high - start[:3])
+        if scale > room.min():
+            axis = "xyz"[int(np.argmin(room))]
+            raise ValueError(
+                f"reset_noise_scale={scale!r} (m, rad) would put the initial pose outside the "
+                f"robot's reachable box along {axis}: at most {room.min():.3f} here"
+            )
+        return float(scale)
+
     def _configure_robot(self) -> None:
         """Write the robot's limits into the compiled model."""
         limits, model = self.robot_limits, self.model
@@ -233,6 +260,11 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         """Reset the scene; ``options`` may hold ``initial_pose`` (6,) and task options."""
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(
+                f"options must be a dict (e.g. {{'initial_pose': [...]}}), "
+                f"got {type(options).__name__} {options!r}"
+            )
         options = dict(options or {})
         unknown = set(options) - self.reset_option_names()
         if unknown:
@@ -299,6 +331,8 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         return self._observation(), reward, terminated, False, self._info(success)
 
     def _checked_action(self, action: np.ndarray) -> np.ndarray:
+        if np.iscomplexobj(action):
+            raise ValueError(f"action must be real numbers, got complex values {action!r}")
         array = np.asarray(action, dtype=np.float64)
         if array.shape != (6,):
             raise ValueError(f"action must have shape (6,), got {array.shape}")

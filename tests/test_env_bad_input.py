@@ -101,3 +101,52 @@ def test_robot_limits_round_trip_through_a_dict() -> None:
     limits = RobotLimits(max_linear_speed=0.3, reachable_box=((-1, -1, 0), (1, 1, 1)))
     assert RobotLimits.from_dict(limits.to_dict()) == limits
     assert fabco_envs.RobotLimits().to_dict()["max_linear_speed"] == 0.25
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -0.001, "0.002", None])
+def test_reset_noise_scale_must_be_a_finite_number(bad: object) -> None:
+    with pytest.raises(ValueError, match="reset_noise_scale must be a finite number"):
+        gym.make("fabco/PegInsertion-v0", reset_noise_scale=bad)
+
+
+def test_reset_noise_scale_larger_than_the_reach_box_allows_is_refused() -> None:
+    with pytest.raises(ValueError, match=r"reset_noise_scale=10 .*reachable box along z"):
+        gym.make("fabco/CircleTracing-v0", reset_noise_scale=10)
+    gym.make("fabco/CircleTracing-v0", reset_noise_scale=0.02).reset(seed=0)
+
+
+@pytest.mark.parametrize("size", [{"width": 0}, {"height": -5}, {"width": 32.5}, {"width": True}])
+def test_image_size_must_be_positive_pixels(size: dict) -> None:
+    name = next(iter(size))
+    with pytest.raises(ValueError, match=f"{name} must be a positive number of pixels"):
+        gym.make("fabco/PegInsertion-v0", obs_type="pixels_agent_pos", **size)
+
+
+def test_robot_limits_of_the_wrong_type_get_a_clear_error() -> None:
+    with pytest.raises(ValueError, match="max_linear_speed must be a positive number, got 'fast'"):
+        RobotLimits("fast")
+    with pytest.raises(TypeError, match="robot_limits must be a RobotLimits.*got str"):
+        gym.make("fabco/PegInsertion-v0", robot_limits="fast")
+    with pytest.raises(ValueError, match=r"unknown RobotLimits field\(s\) \['speed'\]"):
+        gym.make("fabco/PegInsertion-v0", robot_limits={"speed": 0.1})
+    with pytest.raises(ValueError, match="reachable_box must be"):
+        RobotLimits(reachable_box="big")
+    env = gym.make("fabco/PegInsertion-v0", robot_limits={"max_linear_speed": 0.1}).unwrapped
+    assert env.robot_limits == RobotLimits(max_linear_speed=0.1)
+
+
+@pytest.mark.parametrize("mode", ["robot", "demonstration"])
+def test_complex_action_is_refused(mode: str) -> None:
+    env = gym.make("fabco/PegInsertion-v0", mode=mode).unwrapped
+    obs, _ = env.reset(seed=0)
+    action = (obs if mode == "demonstration" else np.zeros(6)).astype(complex)
+    action[0] += 0.01j
+    with pytest.raises(ValueError, match="must be real numbers"):
+        env.step(action)
+
+
+@pytest.mark.parametrize("options", ["notadict", [("initial_pose", [0] * 6)], 3])
+def test_reset_options_must_be_a_dict(options: object) -> None:
+    env = gym.make("fabco/PegInsertion-v0")
+    with pytest.raises(TypeError, match="options must be a dict"):
+        env.reset(options=options)
