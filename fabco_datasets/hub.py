@@ -20,9 +20,12 @@ endpoint), then the ``v3.0`` tag is moved to it. One commit also means a failure
 data without its card.
 
 Hub commits are atomic, so a push interrupted mid-commit leaves the remote at its previous
-commit; ``push_dataset`` retries transient failures (connection errors, HTTP 5xx) a bounded
-number of times and then raises ``HubPushError``. A retried commit is idempotent: files already
-on the remote with the same content are skipped.
+commit; ``push_dataset`` retries transient failures (connection errors, timeouts, HTTP 5xx) a
+bounded number of times and then raises ``HubPushError``. A retried commit is idempotent: files
+already on the remote with the same content are skipped. Every request of ``push_dataset`` and
+``pull_dataset`` has connect and read timeouts (``timeout``, see
+:mod:`fabco_policies.hub_http`), so a Hub that accepts connections and never answers ends in a
+one-line error naming the endpoint instead of a hang.
 
 ``pull_dataset`` downloads through the ``huggingface_hub`` cache (``HF_HOME``), so with
 ``HF_HUB_OFFLINE=1`` a revision pulled before is served from the cache.
@@ -36,12 +39,10 @@ import json
 import logging
 import shutil
 import tempfile
-import time
 from collections.abc import Callable
 from fnmatch import fnmatch
 from pathlib import Path
 
-import httpx
 from huggingface_hub import (
     CommitOperationAdd,
     CommitOperationDelete,
@@ -49,13 +50,20 @@ from huggingface_hub import (
     HfApi,
     snapshot_download,
 )
-from huggingface_hub.errors import HfHubHTTPError, RevisionNotFoundError
+from huggingface_hub.errors import RevisionNotFoundError
 from huggingface_hub.utils import validate_repo_id
 from lerobot.datasets import LeRobotDataset
 from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
 from fabco_datasets.schema import SIDECAR_PATH
 from fabco_datasets.validation import INFO_PATH, validate_dataset
+from fabco_policies.hub_http import (
+    DEFAULT_MAX_ATTEMPTS,
+    HubTimeouts,
+    HubUnavailableError,
+    bounded,
+    retry,
+)
 from fabco_policies.hub_models import validate_revision
 
 logger = logging.getLogger(__name__)
@@ -65,12 +73,9 @@ DATASET_FILE_PATTERNS = ("*.json", "*.parquet", "*.md", "*.safetensors")
 CARD_PATH = "README.md"
 KEEP_ON_REMOTE = (".gitattributes",)
 """Remote files a push never deletes (the Hub creates ``.gitattributes`` with the repo)."""
-DEFAULT_MAX_ATTEMPTS = 3
-RETRY_DELAY_S = 0.5
-"""Wait before the first retry (s); it doubles with each further retry."""
 
 
-class HubPushError(RuntimeError):
+class HubPushError(HubUnavailableError):
     """A push step that still failed after its retries; the message says what the remote holds."""
 
 
@@ -82,6 +87,7 @@ def push_dataset(
     token: str | bool | None = None,
     *,
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+    timeout: HubTimeouts | float | None = None,
 ) -> str:
     """Push the FABCO dataset at ``root`` to the dataset repo ``repo_id``; returns the commit sha.
 
@@ -89,13 +95,15 @@ def push_dataset(
     exact copy of the dataset's files (``DATASET_FILE_PATTERNS``; remote files the dataset no
     longer has are deleted) plus a generated ``README.md`` (see ``dataset_card``), in one
     commit, and the ``v3.0`` tag is moved to that commit. ``endpoint`` defaults to
-    huggingface_hub's (``HF_ENDPOINT`` at import time). Raises ``ValueError`` for an invalid
+    huggingface_hub's (``HF_ENDPOINT`` at import time); ``timeout`` caps every request (s, or
+    ``HubTimeouts``; default 10 s connect / 60 s read). Raises ``ValueError`` for an invalid
     ``repo_id`` or dataset (before any network call), ``HubPushError`` when a transient failure
-    persists after ``max_attempts`` tries.
+    (including a timeout) persists after ``max_attempts`` tries.
     """
     validate_repo_id(repo_id)
     if max_attempts < 1:
         raise ValueError(f"max_attempts must be >= 1, got {max_attempts}")
+    timeouts = HubTimeouts.of(timeout)
     root = Path(root)
     problems = validate_dataset(root)
     if problems:
@@ -128,24 +136,33 @@ def push_dataset(
             api.delete_tag(repo_id, tag=CODEBASE_VERSION, repo_type="dataset")
         api.create_tag(repo_id, tag=CODEBASE_VERSION, revision=sha, repo_type="dataset")
 
-    _retry(
-        lambda: api.create_repo(repo_id, repo_type="dataset", private=private, exist_ok=True),
-        f"create the dataset repo {repo_id}",
-        max_attempts,
-        "nothing was pushed",
-    )
-    sha = _retry(
-        commit,
-        f"commit to {repo_id}",
-        max_attempts,
-        "Hub commits are atomic, so the remote keeps its previous commit",
-    )
-    _retry(
-        lambda: tag(sha),
-        f"tag {repo_id}@{sha} as {CODEBASE_VERSION}",
-        max_attempts,
-        f"the data are committed but the {CODEBASE_VERSION} tag may be missing; push again",
-    )
+    def step[T](run: Callable[[], T], what: str, consequence: str) -> T:
+        return retry(
+            run,
+            what,
+            endpoint=endpoint,
+            timeouts=timeouts,
+            max_attempts=max_attempts,
+            consequence=consequence,
+            error=HubPushError,
+        )
+
+    with bounded(timeouts):
+        step(
+            lambda: api.create_repo(repo_id, repo_type="dataset", private=private, exist_ok=True),
+            f"create the dataset repo {repo_id}",
+            "nothing was pushed",
+        )
+        sha = step(
+            commit,
+            f"commit to {repo_id}",
+            "Hub commits are atomic, so the remote keeps its previous commit",
+        )
+        step(
+            lambda: tag(sha),
+            f"tag {repo_id}@{sha} as {CODEBASE_VERSION}",
+            f"the data are committed but the {CODEBASE_VERSION} tag may be missing; push again",
+        )
     return sha
 
 
@@ -157,6 +174,8 @@ def pull_dataset(
     *,
     token: str | bool | None = None,
     cache_dir: str | Path | None = None,
+    max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+    timeout: HubTimeouts | float | None = None,
 ) -> LeRobotDataset:
     """Download the FABCO dataset ``repo_id`` at ``revision`` into ``root`` and load it.
 
@@ -165,26 +184,38 @@ def pull_dataset(
     offline mode serves revisions pulled before) and are then copied into ``root``, which must
     not exist or be empty; only ``DATASET_FILE_PATTERNS`` are fetched. Raises ``ValueError`` for
     an invalid ``repo_id``/``revision`` (before any network call) or a repo that is not a valid
-    FABCO dataset (naming what is missing; ``root`` is then left untouched), and
-    ``FileExistsError`` for a non-empty ``root``.
+    FABCO dataset (naming what is missing; ``root`` is then left untouched),
+    ``FileExistsError`` for a non-empty ``root``, and ``HubUnavailableError`` when the Hub
+    cannot be reached (or does not answer within ``timeout``) in ``max_attempts`` tries and
+    the revision is not cached.
     """
     validate_repo_id(repo_id)
     revision = CODEBASE_VERSION if revision is None else revision
     validate_revision(revision)
+    timeouts = HubTimeouts.of(timeout)
     root = Path(root)
     if root.exists() and any(root.iterdir()):
         raise FileExistsError(f"{root} is not empty; pull into a new folder")
-    snapshot = Path(
-        snapshot_download(
-            repo_id,
-            repo_type="dataset",
-            revision=revision,
-            endpoint=endpoint,
-            token=token,
-            cache_dir=cache_dir,
-            allow_patterns=list(DATASET_FILE_PATTERNS),
+    with bounded(timeouts):
+        snapshot = Path(
+            retry(
+                lambda: snapshot_download(
+                    repo_id,
+                    repo_type="dataset",
+                    revision=revision,
+                    endpoint=endpoint,
+                    token=token,
+                    cache_dir=cache_dir,
+                    allow_patterns=list(DATASET_FILE_PATTERNS),
+                    etag_timeout=timeouts.read,
+                ),
+                f"download {repo_id}@{revision}",
+                endpoint=endpoint,
+                timeouts=timeouts,
+                max_attempts=max_attempts,
+                consequence=f"nothing was written to {root}",
+            )
         )
-    )
     problems = validate_dataset(snapshot)
     if problems:
         raise ValueError(_problem_report(f"{repo_id}@{revision} is not a FABCO dataset", problems))
@@ -361,29 +392,3 @@ def _summary(root: Path) -> str:
 
 def _problem_report(headline: str, problems: list[str]) -> str:
     return headline + ":\n" + "\n".join(f"  - {p}" for p in problems)
-
-
-def _is_transient(err: Exception) -> bool:
-    """Connection-level failures and HTTP 5xx answers; 4xx answers are not retried."""
-    if isinstance(err, httpx.TransportError):
-        return True
-    return isinstance(err, HfHubHTTPError) and err.response.status_code >= 500
-
-
-def _retry[T](step: Callable[[], T], what: str, max_attempts: int, consequence: str) -> T:
-    """Run ``step``, retrying transient failures (after 0.5 s, 1 s, …) up to ``max_attempts``."""
-    attempt = 1
-    while True:
-        try:
-            return step()
-        except (httpx.TransportError, HfHubHTTPError) as err:
-            if not _is_transient(err):
-                raise
-            if attempt >= max_attempts:
-                raise HubPushError(
-                    f"could not {what} after {max_attempts} attempt(s): "
-                    f"{type(err).__name__}: {err}; {consequence}"
-                ) from err
-            logger.warning("%s failed (%s), retrying (%d/%d)", what, err, attempt, max_attempts)
-            time.sleep(RETRY_DELAY_S * 2 ** (attempt - 1))
-            attempt += 1

@@ -9,7 +9,10 @@ downloaded or loaded.
 
 Both functions take ``endpoint``: the mixin's own ``push_to_hub`` and ``from_pretrained`` build
 their Hub clients without one (they talk to ``HF_ENDPOINT`` as read when ``huggingface_hub``
-was imported), so a self-hosted Hub or a test server is reached through these instead.
+was imported), so a self-hosted Hub or a test server is reached through these instead. Every
+request has connect and read timeouts (``timeout``) and transient failures are retried
+(:mod:`fabco_policies.hub_http`), so an unresponsive Hub ends in a one-line
+``HubUnavailableError`` naming the endpoint.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from huggingface_hub import HfApi, constants, hf_hub_download, snapshot_download
 from huggingface_hub.utils import validate_repo_id
 
 from fabco_policies.checkpoint import CLASS_KEY, SafetensorsModelMixin, check_class
+from fabco_policies.hub_http import DEFAULT_MAX_ATTEMPTS, HubTimeouts, bounded, retry
 
 CARD_NAME = "README.md"
 MODEL_FILES = (constants.CONFIG_NAME, constants.SAFETENSORS_SINGLE_FILE, CARD_NAME)
@@ -67,6 +71,8 @@ def load_model[M: SafetensorsModelMixin](
     expected_task: str | None = None,
     token: str | bool | None = None,
     cache_dir: str | Path | None = None,
+    max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+    timeout: HubTimeouts | float | None = None,
 ) -> M:
     """Load a ``cls`` model (in eval mode) from a local folder or a Hub repo ``user/name``.
 
@@ -76,7 +82,9 @@ def load_model[M: SafetensorsModelMixin](
     ``model.safetensors`` and ``README.md`` at the same commit (through the huggingface_hub
     cache ``cache_dir``, default ``HF_HOME``'s). Raises ``ValueError`` when the config does not
     name ``cls`` (``"fabco_class"``) or, with ``expected_task``, names another task (a Gymnasium
-    env id), and ``FileNotFoundError`` when there is no ``model.safetensors``.
+    env id), ``FileNotFoundError`` when there is no ``model.safetensors``, and
+    ``HubUnavailableError`` when the Hub does not answer (``timeout``: s per request, default
+    10 s connect / 60 s read) in ``max_attempts`` tries.
     """
     source = str(path_or_repo_id)
     folder = Path(source)
@@ -89,28 +97,44 @@ def load_model[M: SafetensorsModelMixin](
         if revision is not None:
             validate_revision(revision)
         where = source if revision is None else f"{source}@{revision}"
-        config_file = Path(
-            hf_hub_download(
-                source,
-                constants.CONFIG_NAME,
-                revision=revision,
-                endpoint=endpoint,
-                token=token,
-                cache_dir=cache_dir,
+        timeouts = HubTimeouts.of(timeout)
+        with bounded(timeouts):
+            config_file = Path(
+                retry(
+                    lambda: hf_hub_download(
+                        source,
+                        constants.CONFIG_NAME,
+                        revision=revision,
+                        endpoint=endpoint,
+                        token=token,
+                        cache_dir=cache_dir,
+                        etag_timeout=timeouts.read,
+                    ),
+                    f"download {constants.CONFIG_NAME} of model repo {where}",
+                    endpoint=endpoint,
+                    timeouts=timeouts,
+                    max_attempts=max_attempts,
+                )
             )
-        )
-        _check_config(config_file, cls, where, expected_task)
-        commit = config_file.parent.name  # the cache's snapshots/<commit sha>/config.json
-        folder = Path(
-            snapshot_download(
-                source,
-                revision=commit,
-                endpoint=endpoint,
-                token=token,
-                cache_dir=cache_dir,
-                allow_patterns=list(MODEL_FILES),
+            _check_config(config_file, cls, where, expected_task)
+            commit = config_file.parent.name  # the cache's snapshots/<commit sha>/config.json
+            folder = Path(
+                retry(
+                    lambda: snapshot_download(
+                        source,
+                        revision=commit,
+                        endpoint=endpoint,
+                        token=token,
+                        cache_dir=cache_dir,
+                        allow_patterns=list(MODEL_FILES),
+                        etag_timeout=timeouts.read,
+                    ),
+                    f"download model repo {where}",
+                    endpoint=endpoint,
+                    timeouts=timeouts,
+                    max_attempts=max_attempts,
+                )
             )
-        )
     if not (folder / constants.SAFETENSORS_SINGLE_FILE).is_file():
         raise FileNotFoundError(
             f"{source}: no {constants.SAFETENSORS_SINGLE_FILE} (pickled weights such as "
@@ -126,26 +150,45 @@ def push_model(
     endpoint: str | None = None,
     private: bool = False,
     token: str | bool | None = None,
+    max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+    timeout: HubTimeouts | float | None = None,
 ) -> str:
     """Push ``model`` to the model repo ``repo_id`` at ``endpoint``; returns the commit sha.
 
     The repo is created if needed (``private`` applies only then); branch ``main`` becomes
     exactly what ``save_pretrained`` writes (``MODEL_FILES``; other remote files but
     ``.gitattributes`` are deleted), in one commit. Raises ``ValueError`` for an invalid
-    ``repo_id`` before any network call.
+    ``repo_id`` before any network call, ``HubUnavailableError`` when the Hub does not answer
+    (``timeout`` per request) in ``max_attempts`` tries (the commit is atomic: the remote then
+    keeps its previous commit).
     """
     validate_repo_id(repo_id)
     if not isinstance(model, SafetensorsModelMixin):
         raise TypeError(f"expected a FABCO model, got {type(model).__name__}")
+    timeouts = HubTimeouts.of(timeout)
     api = HfApi(endpoint=endpoint, token=token)
-    api.create_repo(repo_id, private=private, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="fabco-model-") as tmp:
+    with bounded(timeouts), tempfile.TemporaryDirectory(prefix="fabco-model-") as tmp:
+        retry(
+            lambda: api.create_repo(repo_id, private=private, exist_ok=True),
+            f"create the model repo {repo_id}",
+            endpoint=endpoint,
+            timeouts=timeouts,
+            max_attempts=max_attempts,
+            consequence="nothing was pushed",
+        )
         model.save_pretrained(tmp)
-        commit = api.upload_folder(
-            repo_id=repo_id,
-            folder_path=tmp,
-            commit_message=f"Upload {type(model).__name__}",
-            delete_patterns="*",
+        commit = retry(
+            lambda: api.upload_folder(
+                repo_id=repo_id,
+                folder_path=tmp,
+                commit_message=f"Upload {type(model).__name__}",
+                delete_patterns="*",
+            ),
+            f"commit to model repo {repo_id}",
+            endpoint=endpoint,
+            timeouts=timeouts,
+            max_attempts=max_attempts,
+            consequence="Hub commits are atomic, so the remote keeps its previous commit",
         )
     return commit.oid
 
