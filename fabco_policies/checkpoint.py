@@ -3,7 +3,8 @@
 The mixin writes ``config.json`` (the constructor arguments), ``model.safetensors`` and a model
 card ``README.md``. FABCO models add the key ``"fabco_class"`` (``CLASS_KEY``: the class name,
 ``"DynamicsModels"`` or ``"ChunkingPolicy"``) to ``config.json``, since the mixin records no
-class, and refuse to load a config that names another class. The mixin's loader falls back to
+class, and refuse to load a config that lacks the key, names another class or has keys the
+class does not take (the mixin would silently ignore them). The mixin's loader falls back to
 a pickled ``pytorch_model.bin`` and loads non-strictly; FABCO models read ``model.safetensors``
 only, with strict key checking, so loading a model from a Hub never runs code. For a Hub other
 than the default endpoint, see :mod:`fabco_policies.hub_models`.
@@ -11,6 +12,7 @@ than the default endpoint, see :mod:`fabco_policies.hub_models`.
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 from pathlib import Path
@@ -23,15 +25,49 @@ CLASS_KEY = "fabco_class"
 """Key of ``config.json`` naming the class that saved the checkpoint."""
 
 
-def check_class(config: dict, cls: type, source: str) -> None:
-    """Raise ``ValueError`` when ``config`` (of ``config.json`` at ``source``) names a class
-    other than ``cls``; a config without ``CLASS_KEY`` passes."""
-    saved = config.get(CLASS_KEY)
-    if saved is not None and saved != cls.__name__:
+def check_config(config: object, cls: type, source: str) -> None:
+    """Raise ``ValueError`` unless ``config`` (of ``config.json`` at ``source``) is a FABCO
+    config of ``cls``: a dict naming ``cls`` under ``CLASS_KEY`` whose other keys are all
+    constructor arguments of ``cls``."""
+    if not isinstance(config, dict) or CLASS_KEY not in config:
+        raise ValueError(
+            f"{source} is not a FABCO checkpoint: its {constants.CONFIG_NAME} has no {CLASS_KEY!r}"
+            f' (if you trust it, add "{CLASS_KEY}": "{cls.__name__}" to it)'
+        )
+    saved = config[CLASS_KEY]
+    if saved != cls.__name__:
         raise ValueError(
             f"{source} holds a {saved} checkpoint ({CLASS_KEY} in {constants.CONFIG_NAME}), "
             f"not a {cls.__name__}"
         )
+    known = set(inspect.signature(cls.__init__).parameters) - {"self"}
+    unknown = sorted(set(config) - known - {CLASS_KEY})
+    if unknown:
+        raise ValueError(
+            f"{source}: {constants.CONFIG_NAME} has key(s) {unknown} that {cls.__name__} does "
+            f"not take (known: {sorted(known)})"
+        )
+
+
+def check_task_rate(task: str | None, fps: object) -> float:
+    """``fps`` as a float after checking it is the control rate of ``task``'s env (Hz).
+
+    Raises ``ValueError`` for an unknown task or an ``fps`` other than the task's (the envs run
+    at one fixed rate; a model for another rate would be fed steps of the wrong length). With
+    ``task=None`` any finite ``fps > 0`` passes.
+    """
+    from fabco_envs import ENV_CLASSES
+
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 < fps < float("inf"):
+        raise ValueError(f"fps must be a finite number > 0 (Hz), got {fps!r}")
+    if task is None:
+        return float(fps)
+    if task not in ENV_CLASSES:
+        raise ValueError(f"unknown task {task!r}; known: {sorted(ENV_CLASSES)}")
+    rate = ENV_CLASSES[task].metadata["render_fps"]
+    if abs(float(fps) - rate) > 1e-9:
+        raise ValueError(f"fps={fps!r}, but {task} runs at {rate} Hz")
+    return float(fps)
 
 
 class SafetensorsModelMixin(PyTorchModelHubMixin):
@@ -80,8 +116,11 @@ class SafetensorsModelMixin(PyTorchModelHubMixin):
         strict: bool = True,
         **model_kwargs: Any,
     ) -> Any:
-        check_class(config or {}, cls, model_id)
-        model = cls(**model_kwargs)
+        check_config(config, cls, model_id)
+        try:
+            model = cls(**model_kwargs)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{model_id}: invalid {constants.CONFIG_NAME}: {err}") from err
         if os.path.isdir(model_id):
             model_file = os.path.join(model_id, constants.SAFETENSORS_SINGLE_FILE)
         else:

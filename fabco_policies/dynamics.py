@@ -54,7 +54,7 @@ from torch import nn
 
 from fabco_envs import ENV_CLASSES
 from fabco_envs.robot import RobotLimits
-from fabco_policies.checkpoint import SafetensorsModelMixin
+from fabco_policies.checkpoint import SafetensorsModelMixin, check_task_rate
 from fabco_policies.feasibility import (
     check_finite_poses,
     overall_feasibility,
@@ -95,6 +95,14 @@ class Feasibility:
 
 def _stat_buffer(module: nn.Module, name: str, size: int, fill: float) -> None:
     module.register_buffer(name, torch.full((size,), fill))
+
+
+OPERATING_BOX_TOLERANCE = 0.005
+"""How far (m) the robot data may lie past the reachable box (soft joint limits, contacts)."""
+
+
+def _finite_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
 
 
 class DynamicsModels(
@@ -141,17 +149,26 @@ class DynamicsModels(
             raise ValueError(f"unknown task {task!r}; known: {sorted(ENV_CLASSES)}")
         if estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
-        if not fps > 0:
-            raise ValueError(f"fps must be > 0, got {fps!r}")
         self.task = task
-        self.fps = float(fps)
+        self.fps = check_task_rate(task, fps)
         self.robot_limits = RobotLimits.from_dict(robot_limits or {})
         self.estimator = estimator
+        if not _finite_number(slack) or not 0 <= slack <= 1:
+            raise ValueError(f"slack must be a relative margin in [0, 1], got {slack!r}")
         self.slack = float(slack)
-        if not sigma_reach > 0:
+        for name, size in (("idm_hidden", idm_hidden), ("fdm_hidden", fdm_hidden)):
+            if not isinstance(size, int) or isinstance(size, bool) or size < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {size!r}")
+        if not isinstance(fdm_velocity, bool):
+            raise ValueError(f"fdm_velocity must be true or false, got {fdm_velocity!r}")
+        if not _finite_number(sigma_reach) or not sigma_reach > 0:
             raise ValueError(f"sigma_reach must be > 0, got {sigma_reach!r}")
         self.sigma_reach = float(sigma_reach)
-        if len(sigma_limit) != 2 or not all(s > 0 for s in sigma_limit):
+        if (
+            not isinstance(sigma_limit, list | tuple)
+            or len(sigma_limit) != 2
+            or not all(_finite_number(s) and s > 0 for s in sigma_limit)
+        ):
             raise ValueError(f"sigma_limit must be two values > 0 (m, rad), got {sigma_limit!r}")
         self.sigma_limit = (float(sigma_limit[0]), float(sigma_limit[1]))
         self._sigma_limit = np.repeat(self.sigma_limit, 3)
@@ -159,13 +176,24 @@ class DynamicsModels(
         self.fdm_velocity = bool(fdm_velocity)
         self.sigma_f = sigma_f  # validated by the setter
         env_class = ENV_CLASSES[task]
+        reach = self.robot_limits.reach(env_class.workspace_low, env_class.workspace_high)
         if operating_box is None:
-            box = self.robot_limits.reach(env_class.workspace_low, env_class.workspace_high)
+            box = reach
         else:
-            box = np.asarray(operating_box, dtype=float)
-            if box.shape != (2, 3) or not np.all(box[0] <= box[1]):
+            try:
+                box = np.asarray(operating_box, dtype=float)
+            except (TypeError, ValueError):
+                box = np.empty(0)
+            if box.shape != (2, 3) or not np.all(np.isfinite(box)) or not np.all(box[0] <= box[1]):
                 raise ValueError(
                     f"operating_box must be [[min x, y, z], [max x, y, z]], got {operating_box!r}"
+                )
+            past = np.maximum(reach[0] - box[0], box[1] - reach[1])
+            if np.any(past > OPERATING_BOX_TOLERANCE):
+                axis = "xyz"[int(np.argmax(past))]
+                raise ValueError(
+                    f"operating_box reaches {past.max() * 1000:.0f} mm past {task}'s reachable "
+                    f"box along {axis}: these models' robot data come from another task or robot"
                 )
         self.operating_box = box
 

@@ -25,7 +25,7 @@ from pathlib import Path
 from huggingface_hub import HfApi, constants, hf_hub_download, snapshot_download
 from huggingface_hub.utils import validate_repo_id
 
-from fabco_policies.checkpoint import CLASS_KEY, SafetensorsModelMixin, check_class
+from fabco_policies.checkpoint import SafetensorsModelMixin, check_config
 from fabco_policies.hub_http import DEFAULT_MAX_ATTEMPTS, HubTimeouts, bounded, retry
 
 CARD_NAME = "README.md"
@@ -201,13 +201,7 @@ def _check_config(path: Path, cls: type, source: str, expected_task: str | None)
         config = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"{source}: {constants.CONFIG_NAME} is not valid JSON ({err})") from err
-    if not isinstance(config, dict) or CLASS_KEY not in config:
-        raise ValueError(
-            f"{source} is not a FABCO checkpoint: its {constants.CONFIG_NAME} has no {CLASS_KEY!r}"
-            f" (a folder saved before that key existed: load it with {cls.__name__}"
-            ".from_pretrained and save it again)"
-        )
-    check_class(config, cls, source)
+    check_config(config, cls, source)
     if expected_task is not None and config.get("task") != expected_task:
         raise ValueError(
             f"{source} is a {cls.__name__} for task {config.get('task')!r}, not {expected_task!r}"

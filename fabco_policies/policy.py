@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from fabco_policies.checkpoint import SafetensorsModelMixin
+from fabco_policies.checkpoint import SafetensorsModelMixin, check_task_rate
 from fabco_policies.ensembling import TemporalEnsembler
 from fabco_policies.networks import five_layer_mlp
 
@@ -57,10 +57,17 @@ class ChunkingPolicy(
         robot_limits: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
-        if min(state_dim, action_dim, k, hidden) < 1:
-            raise ValueError("state_dim, action_dim, k and hidden must all be >= 1")
-        if not fps > 0:
-            raise ValueError(f"fps must be > 0, got {fps}")
+        for name, size in (
+            ("state_dim", state_dim),
+            ("action_dim", action_dim),
+            ("k", k),
+            ("hidden", hidden),
+        ):
+            if not isinstance(size, int) or isinstance(size, bool) or size < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {size!r}")
+        if not isinstance(newest_first, bool):
+            raise ValueError(f"newest_first must be true or false, got {newest_first!r}")
+        fps = check_task_rate(task, fps)
         try:
             # The mixin silently drops a non-JSON argument from config.json; refuse it here.
             robot_limits = None if robot_limits is None else json.loads(json.dumps(robot_limits))

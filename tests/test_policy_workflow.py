@@ -198,9 +198,8 @@ def test_evaluation_refuses_another_task_or_rate(circle_dynamics_dir: str, tmp_p
     wrong_task = ChunkingPolicy(task=PEG)
     with pytest.raises(ValueError, match="trained for task 'fabco/PegInsertion-v0'"):
         evaluate_policy(wrong_task, CIRCLE, 1)
-    wrong_rate = ChunkingPolicy(task=CIRCLE, fps=10.0)
-    with pytest.raises(ValueError, match="runs at 10 Hz"):
-        evaluate_policy(wrong_rate, CIRCLE, 1)
+    with pytest.raises(ValueError, match="runs at 20 Hz"):  # refused before any evaluation
+        ChunkingPolicy(task=CIRCLE, fps=10.0)
     root = tmp_path / "circle_demos"
     record_session(
         CIRCLE,

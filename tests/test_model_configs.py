@@ -1,0 +1,109 @@
+"""Model configs are validated at construction and by every loader, naming the field."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_hub_models import make_dynamics, make_policy
+
+from fabco_envs import CIRCLE_TRACING_ID, PEG_INSERTION_ID
+from fabco_policies.checkpoint import CLASS_KEY
+from fabco_policies.dynamics import DynamicsModels
+from fabco_policies.hub_models import load_model
+from fabco_policies.policy import ChunkingPolicy
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"slack": -5}, r"slack must be a relative margin in \[0, 1\], got -5"),
+        ({"slack": float("nan")}, "slack must be"),
+        ({"fps": 1000}, "fps=1000, but fabco/PegInsertion-v0 runs at 20 Hz"),
+        ({"fps": float("inf")}, "fps must be a finite number"),
+        ({"idm_hidden": 0}, "idm_hidden must be an integer >= 1"),
+        ({"fdm_velocity": "yes"}, "fdm_velocity must be true or false"),
+        ({"sigma_reach": float("nan")}, "sigma_reach must be > 0"),
+        ({"sigma_limit": 0.002}, "sigma_limit must be two values"),
+        ({"operating_box": [[0, 0, 0], [1, 1, np.nan]]}, "operating_box must be"),
+    ],
+)
+def test_dynamics_config_values_are_checked(kwargs: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        DynamicsModels(PEG_INSERTION_ID, **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"task": CIRCLE_TRACING_ID, "fps": 1000.0}, "runs at 20 Hz"),
+        ({"task": "fabco/Juggling-v0"}, "unknown task 'fabco/Juggling-v0'"),
+        ({"k": 0}, "k must be an integer >= 1"),
+        ({"hidden": 2.5}, "hidden must be an integer >= 1"),
+        ({"newest_first": "no"}, "newest_first must be true or false"),
+    ],
+)
+def test_policy_config_values_are_checked(kwargs: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        ChunkingPolicy(**kwargs)
+
+
+def _edit_config(folder: Path, edit: Callable[[dict], None]) -> None:
+    path = folder / "config.json"
+    config = json.loads(path.read_text())
+    edit(config)
+    path.write_text(json.dumps(config))
+
+
+MAKERS = {"dynamics": (make_dynamics, DynamicsModels), "policy": (make_policy, ChunkingPolicy)}
+
+
+@pytest.mark.parametrize("kind", sorted(MAKERS))
+def test_every_loader_refuses_a_config_without_the_class_tag(kind: str, tmp_path: Path) -> None:
+    make, cls = MAKERS[kind]
+    make().save_pretrained(tmp_path)
+    _edit_config(tmp_path, lambda c: c.pop(CLASS_KEY))
+    for load in (cls.from_pretrained, lambda p: load_model(cls, p)):
+        with pytest.raises(ValueError, match=f"not a FABCO checkpoint.*{CLASS_KEY}"):
+            load(tmp_path)
+
+
+@pytest.mark.parametrize("kind", sorted(MAKERS))
+def test_unknown_config_keys_are_refused(kind: str, tmp_path: Path) -> None:
+    make, cls = MAKERS[kind]
+    make().save_pretrained(tmp_path)
+    _edit_config(tmp_path, lambda c: c.update(chunk_size=16))
+    for load in (cls.from_pretrained, lambda p: load_model(cls, p)):
+        with pytest.raises(ValueError, match=r"key\(s\) \['chunk_size'\] that .* does not take"):
+            load(tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda c: c.update(slack=-5), "slack must be"),
+        (lambda c: c.update(fps=1000), "runs at 20 Hz"),
+        # peg models whose task was edited to the circle: their robot data lie past its reach
+        (lambda c: c.update(task=CIRCLE_TRACING_ID), "operating_box reaches .* past"),
+    ],
+)
+def test_edited_dynamics_configs_do_not_load(
+    edit: Callable[[dict], None], message: str, tmp_path: Path, peg_dynamics_dir: str
+) -> None:
+    folder = tmp_path / "models"
+    DynamicsModels.from_pretrained(peg_dynamics_dir).save_pretrained(folder)
+    DynamicsModels.from_pretrained(folder)  # loads as saved
+    _edit_config(folder, edit)
+    for load in (DynamicsModels.from_pretrained, lambda p: load_model(DynamicsModels, p)):
+        with pytest.raises(ValueError, match=message):
+            load(folder)
+
+
+def test_edited_policy_rate_does_not_load(tmp_path: Path) -> None:
+    make_policy().save_pretrained(tmp_path)
+    _edit_config(tmp_path, lambda c: c.update(fps=1000))
+    with pytest.raises(ValueError, match=f"invalid config.json: fps=1000, but {PEG_INSERTION_ID}"):
+        load_model(ChunkingPolicy, tmp_path)
