@@ -39,7 +39,7 @@ import json
 import logging
 import shutil
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from fnmatch import fnmatch
 from pathlib import Path
 
@@ -62,6 +62,7 @@ from fabco_policies.hub_http import (
     HubTimeouts,
     HubUnavailableError,
     bounded,
+    endpoint_of,
     retry,
 )
 from fabco_policies.hub_models import validate_revision
@@ -196,7 +197,7 @@ def pull_dataset(
     root = Path(root)
     if root.exists() and any(root.iterdir()):
         raise FileExistsError(f"{root} is not empty; pull into a new folder")
-    with bounded(timeouts):
+    with bounded(timeouts), _naming_unsafe_files(repo_id, revision, endpoint, root):
         snapshot = Path(
             retry(
                 lambda: snapshot_download(
@@ -223,6 +224,8 @@ def pull_dataset(
     staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
     try:
         for path, file in _dataset_files(snapshot, include_card=True).items():
+            if not (staging / path).resolve().is_relative_to(staging.resolve()):
+                raise ValueError(f"{repo_id}: file {path!r} would be written outside {root}")
             (staging / path).parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(file, staging / path)
         if root.exists():
@@ -232,6 +235,23 @@ def pull_dataset(
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return LeRobotDataset(repo_id, root=root, revision=snapshot.name)
+
+
+@contextlib.contextmanager
+def _naming_unsafe_files(
+    repo_id: str, revision: str, endpoint: str | None, root: Path
+) -> Iterator[None]:
+    """huggingface_hub refuses a listed file name that would escape the download folder
+    (``..``, an absolute path) with a ``ValueError``; say which repo and Hub sent it."""
+    try:
+        yield
+    except ValueError as err:
+        if "filename" not in str(err).lower():
+            raise
+        raise ValueError(
+            f"{repo_id}@{revision} at {endpoint_of(endpoint)} lists a file name that is not safe"
+            f" to write ({err}); nothing was written to {root}"
+        ) from err
 
 
 def dataset_card(root: str | Path, repo_id: str, license: str = "apache-2.0") -> str:

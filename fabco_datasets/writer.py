@@ -47,8 +47,13 @@ Reconcile rule (at :meth:`FabcoDatasetWriter.open` and before each episode): a s
 *without* a journal is an episode that was never committed and is deleted. After that, sidecar
 entries for episodes the dataset does not have (index >= ``total_episodes``) are dropped;
 dataset episodes without a sidecar entry cannot come from a crash (the sidecar is committed
-before ``info.json``) and make ``open`` refuse the dataset. Durable against process crashes
-(SIGKILL); no ``fsync``, so not against power loss.
+before ``info.json``) and make ``open`` refuse the dataset.
+
+Durable against process crashes (SIGKILL) and power loss: every staged file is ``fsync``-ed
+before the journal is written, the journal (and every JSON file written atomically) is
+``fsync``-ed before its rename and its folder after it, and each commit rename is followed by
+an ``fsync`` of the destination folder, so the renames reach the disk in journal order and
+``info.json`` (the commit point) never lands before the files it counts.
 """
 
 from __future__ import annotations
@@ -183,6 +188,9 @@ class FabcoDatasetWriter:
         except BaseException:
             shutil.rmtree(staging, ignore_errors=True)
             raise
+        for rel in moves:
+            _fsync(staging / rel)
+        _fsync_tree_dirs(staging)
         _write_json_atomic(staging / JOURNAL, {"episode_index": index, "moves": moves})
         self._recover()
         return index
@@ -245,6 +253,7 @@ class FabcoDatasetWriter:
                 if (staging / rel).exists():
                     (self.root / rel).parent.mkdir(parents=True, exist_ok=True)
                     os.replace(staging / rel, self.root / rel)
+                    _fsync((self.root / rel).parent)
         if staging.exists():
             if not journal.is_file():
                 logger.warning("discarding an episode that was not committed: %s", staging)
@@ -283,7 +292,12 @@ def _create(
         )
         dataset.finalize()
         _write_json_atomic(tmp / "dataset" / SIDECAR_PATH, sidecar)
+        for file in (tmp / "dataset").rglob("*"):
+            if file.is_file():
+                _fsync(file)
+        _fsync_tree_dirs(tmp / "dataset")
         os.replace(tmp / "dataset", root)
+        _fsync(root.parent)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -408,8 +422,26 @@ def _write_json_atomic(path: Path, data: dict) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         tmp.write_text(json.dumps(data, indent=2, allow_nan=False))
+        _fsync(tmp)
         os.replace(tmp, path)
+        _fsync(path.parent)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _fsync(path: Path) -> None:
+    """Flush ``path`` (a file, or a folder's entries) to the disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_tree_dirs(root: Path) -> None:
+    """``fsync`` every folder under ``root`` and ``root`` itself (new entries made durable)."""
+    for folder in sorted((p for p in root.rglob("*") if p.is_dir()), reverse=True):
+        _fsync(folder)
+    _fsync(root)

@@ -12,7 +12,9 @@ and ``repo.json`` maps branches and tags to shas. A commit becomes visible only 
 whole NDJSON body was received and parsed, its snapshot built and renamed into place, and
 ``repo.json`` atomically replaced — a dropped connection never leaves a half-written remote.
 ``HubServer.drop_next_commits(n)`` makes the next ``n`` commit requests close their
-connection after reading part of the body, to test retries and error reporting.
+connection after reading part of the body, to test retries and error reporting;
+``HubServer.serve_unsafe_names(files)`` makes it behave like a malicious Hub that lists and
+serves files whose names no honest Hub allows (``../x``, ``/abs/x``).
 
 Use in a test module::
 
@@ -124,6 +126,7 @@ class HubServer:
         self.requests: list[tuple[str, str]] = []
         self.commit_attempts = 0
         self._drops_left = 0
+        self.unsafe: dict[str, bytes] = {}
         self._httpd = ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
         self._httpd.daemon_threads = True
         self._httpd.hub = self  # type: ignore[attr-defined]
@@ -145,6 +148,12 @@ class HubServer:
         """Close the connection of the next ``n`` commit requests halfway through the body."""
         with self.lock:
             self._drops_left = n
+
+    def serve_unsafe_names(self, files: dict[str, bytes]) -> None:
+        """List ``files`` (names as given, unchecked) in every repo's info and tree, and serve
+        them from ``resolve``: what a malicious server could send a client."""
+        with self.lock:
+            self.unsafe = dict(files)
 
     def _take_drop(self) -> bool:
         with self.lock:
@@ -473,7 +482,11 @@ class _Handler(BaseHTTPRequestHandler):
         if action == "tree" and method == "GET":
             recursive = query.get("recursive", ["false"])[0].lower() in ("1", "true")
             sha = hub._resolve(repo, revision)
-            return self._send(200, _entries(repo, sha, "/".join(rest[2:]), recursive))
+            unsafe = [
+                {"type": "file", "path": name, "size": len(data), "oid": git_blob_oid(data)}
+                for name, data in hub.unsafe.items()
+            ]
+            return self._send(200, _entries(repo, sha, "/".join(rest[2:]), recursive) + unsafe)
         if action == "paths-info" and method == "POST":
             return self._paths_info(repo, hub._resolve(repo, revision))
         if action == "commits" and method == "GET":
@@ -483,6 +496,9 @@ class _Handler(BaseHTTPRequestHandler):
     def _info(self, repo: Repo, repo_id: str, sha: str) -> None:
         files = repo.files(sha)
         siblings = [{"rfilename": path, "size": p.stat().st_size} for path, p in files.items()]
+        siblings += [
+            {"rfilename": name, "size": len(data)} for name, data in self.hub.unsafe.items()
+        ]
         self._send(
             200,
             {
@@ -568,7 +584,12 @@ class _Handler(BaseHTTPRequestHandler):
         hub = self.hub
         repo = hub._existing(repo_type, repo_id)
         sha = hub._resolve(repo, revision)
-        target = repo.snapshot(sha) / _safe_path("/".join(path))
+        name = "/".join(path)
+        for unsafe, data in hub.unsafe.items():
+            if name == unsafe or name.endswith(unsafe.lstrip("/").split("/")[-1]):
+                headers = {"X-Repo-Commit": sha, "ETag": f'"{git_blob_oid(data)}"'}
+                return self._send(200, headers=headers, raw=data)
+        target = repo.snapshot(sha) / _safe_path(name)
         if not target.is_file():
             raise HubError(404, f"{'/'.join(path)} not found at {revision}", "EntryNotFound")
         content = target.read_bytes()

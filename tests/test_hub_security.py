@@ -126,3 +126,33 @@ def test_validate_of_a_repo_downloads_only_data(
 
     assert code == 0, capsys.readouterr()
     assert not any(name.endswith((".py", ".pkl", ".bin")) for name in downloaded(hub_server))
+
+
+def test_a_hub_serving_traversal_or_absolute_names_writes_nothing_outside(
+    hub_server: HubServer, tmp_path: Path, cache_dir: Path
+) -> None:
+    source = make_fabco_dataset(tmp_path / "source", DATASET_REPO)
+    push_dataset(source, DATASET_REPO, endpoint=hub_server.url)
+    absolute = tmp_path / "elsewhere" / "absolute.json"
+    evil = {
+        "../escaped.json": b"{}",
+        "../../escaped_twice.json": b"{}",
+        "data/../../escaped_nested.parquet": b"PAR1",
+        str(absolute): b"{}",
+        "meta\\..\\..\\escaped_windows.json": b"{}",
+    }
+    hub_server.serve_unsafe_names(evil)
+    work = tmp_path / "work"
+    work.mkdir()
+    before = {p for p in tmp_path.rglob("*") if "hub_storage" not in p.parts}
+
+    with pytest.raises(ValueError, match=f"at {hub_server.url} lists a file name that is not safe"):
+        pull_dataset(DATASET_REPO, work / "pulled", endpoint=hub_server.url, cache_dir=cache_dir)
+
+    after = {p for p in tmp_path.rglob("*") if "hub_storage" not in p.parts}
+    assert not absolute.exists()
+    assert not (work / "pulled").exists()
+    hf_home = cache_dir.parent  # the download cache: only what huggingface_hub keeps there
+    assert {p for p in after - before if p != hf_home and hf_home not in p.parents} == set()
+    names = {p.name for p in tmp_path.parent.rglob("escaped*")}
+    assert names == set()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -16,25 +17,31 @@ from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.schema import SIDECAR_PATH
 from fabco_datasets.validation import validate_dataset
 from fabco_datasets.writer import JOURNAL, STAGING_DIR, FabcoDatasetWriter
-from fabco_envs import PEG_INSERTION_ID, RobotLimits
+from fabco_envs import PEG_INSERTION_ID, PegInsertionEnv, RobotLimits
+from fabco_policies.feasibility import haptic_pwm, training_weights
 
 TASK = PEG_INSERTION_ID
 LIMITS = RobotLimits().to_dict()
 
 
 def demo_frames(length: int, seed: int = 0) -> dict[str, np.ndarray]:
-    """One demonstration episode of ``length`` frames with labels in range."""
+    """One demonstration episode of ``length`` frames: a smooth path in the peg workspace (m,
+    rad), the task's target, and labels that agree (f_t = min f_td; κ, γ, τ of demo_meta)."""
     rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, length)[:, None]
+    start, goal = rng.uniform(
+        [-0.2, -0.1, 0.02, -0.2, -0.2, -0.2], [0.2, 0.1, 0.2, 0.2, 0.2, 0.2], (2, 6)
+    )
     pose_f = rng.uniform(0.5, 1.0, (length, 6)).astype(np.float32)
     f = pose_f.min(axis=1)
     return {
-        "observation.state": rng.normal(0, 0.1, (length, 6)).astype(np.float32),
-        "observation.environment_state": np.tile([0.4, 0.0, 0.1], (length, 1)),
+        "observation.state": (start + (goal - start) * t).astype(np.float32),
+        "observation.environment_state": np.tile(PegInsertionEnv.target, (length, 1)),
         "action": rng.normal(0, 0.1, (length, 6)),
         "feasibility": f,
         "feasibility.pose": pose_f,
-        "weight": (f >= 0.7).astype(np.float32)[:, None],
-        "haptic.pwm": np.where(1 - f < 0.7, 0.0, 1 - f),
+        "weight": training_weights(f, 0.7, 10).astype(np.float32)[:, None],
+        "haptic.pwm": haptic_pwm(f, 0.7),
     }
 
 
@@ -251,3 +258,45 @@ def test_an_empty_folder_becomes_a_dataset(tmp_path: Path) -> None:
         assert writer.write_episode(demo_frames(4), "insert the peg", demo_meta(0)) == 0
     assert LeRobotDataset("fabco/test-demos", root=root).meta.total_episodes == 1
     assert not [p for p in tmp_path.iterdir() if p.name != "demos"]
+
+
+def test_a_commit_is_fsynced_in_journal_order(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Power loss: staged files and the journal reach the disk before any commit rename, and
+    each rename's folder is flushed before the next rename (``info.json``, the commit point,
+    last)."""
+    root = (tmp_path / "demos").resolve()
+    writer = open_demos(root)
+    events: list[tuple[str, str]] = []
+    real_fsync, real_replace = os.fsync, os.replace
+
+    def fsync(fd: int) -> None:
+        events.append(("fsync", os.readlink(f"/proc/self/fd/{fd}")))
+        real_fsync(fd)
+
+    def replace(src: str | Path, dst: str | Path) -> None:
+        real_replace(src, dst)
+        events.append(("replace", str(dst)))
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    monkeypatch.setattr(os, "replace", replace)
+    with writer:
+        writer.write_episode(demo_frames(5), "insert the peg", demo_meta(0))
+
+    staging = root / STAGING_DIR
+    journal_at = events.index(("replace", str(staging / JOURNAL)))
+    assert any(  # the journal's temporary file, before its rename
+        kind == "fsync" and Path(path).name.startswith(f".{JOURNAL}.")
+        for kind, path in events[:journal_at]
+    )
+    commits = [i for i, (kind, _) in enumerate(events) if kind == "replace" and i > journal_at]
+    assert Path(events[commits[-1]][1]) == root / "meta/info.json"
+    before_journal = {path for kind, path in events[:journal_at] if kind == "fsync"}
+    for n, i in enumerate(commits):
+        target = Path(events[i][1])
+        rel = target.relative_to(root)
+        assert str(staging / rel) in before_journal, rel
+        until = commits[n + 1] if n + 1 < len(commits) else len(events)
+        assert ("fsync", str(target.parent)) in events[i + 1 : until], rel
+    assert validate_dataset(root) == []
