@@ -18,6 +18,7 @@ dense (motion capture runs at 100-360 Hz) and pitch stays away from +-pi/2 (gimb
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -27,6 +28,7 @@ from typing import Any, Protocol, Self, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from fabco_envs.pose_checks import pose_range_problems, pose_unit_problems, sample_rate_problem
 from fabco_envs.robot import wrap_angle
 
 POSE_FIELDS: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -37,6 +39,9 @@ REPLAY_FIELDS: tuple[str, ...] = ("t", *POSE_FIELDS)
 
 MAX_GAP_FACTOR = 3.0
 """A replay file's time step may be at most this many times its median step."""
+
+MAX_IMPLAUSIBLE_SAMPLES = 20
+"""Consecutive LSL samples in impossible units (mm, degrees) after which the stream is refused."""
 
 _ANGLES = slice(3, 6)
 _HARDWARE_HINT = "install the hardware extra: pip install 'fabco[hardware]'"
@@ -109,7 +114,10 @@ class ReplaySource:
     the header is line 1) or NPZ frame (0-based) for: missing or unexpected columns,
     unparsable, NaN or infinite values, timestamps that are not strictly increasing, a gap
     (a time step more than :data:`MAX_GAP_FACTOR` = 3 times the file's median step; the
-    line or frame named is the sample after the gap), and fewer than 2 samples.
+    line or frame named is the sample after the gap), fewer than 2 samples, a binary file
+    given as CSV, and values in the wrong units (:mod:`fabco_envs.pose_checks`: timestamps
+    that imply a rate below 1 Hz — ms? —, positions beyond 5 m — mm? —, angles beyond ±2π —
+    degrees? —, steps faster than 5 m/s or 30 rad/s).
 
     Attributes:
         fps: output rate in Hz.
@@ -172,6 +180,10 @@ def read_replay_file(path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.
             f"gap of {steps[i - 1]:.6g} s before this sample (more than {MAX_GAP_FACTOR:g} x "
             f"the median step {median:.6g} s)",
         )
+    if problem := sample_rate_problem(t):
+        raise ReplayFileError(path, f"column 't': {problem}")
+    if problems := pose_unit_problems(poses, fps=1.0 / median):
+        raise ReplayFileError(path, "; ".join(problems))
     return t, poses
 
 
@@ -198,7 +210,15 @@ def _column_error(path: Path, found: list[str], line: int | None = None) -> Repl
 def _read_csv(path: Path) -> tuple[NDArray[np.float64], NDArray[np.float64], list[int]]:
     rows: list[list[float]] = []
     lines: list[int] = []
-    with path.open(newline="", encoding="utf-8-sig") as f:
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as err:
+        raise ReplayFileError(
+            path, f"not a text CSV file (byte {err.start} is not UTF-8: binary data?)"
+        ) from None
+    if "\x00" in text:
+        raise ReplayFileError(path, "not a text CSV file (it holds NUL bytes: binary data?)")
+    with io.StringIO(text, newline="") as f:
         reader = csv.reader(f)
         header = [name.strip() for name in next(reader, [])]
         if tuple(header) != REPLAY_FIELDS:
@@ -279,7 +299,10 @@ class LSLSource:
     the two samples around ``g``, and is yielded as soon as the first sample at or after
     ``g`` arrives: latency is one source sample period at most (e.g. 4 ms at 240 Hz).
     Samples with NaN/inf values (markers occluded) or a timestamp not after the previous one
-    are skipped and counted in ``n_skipped``; the grid interpolates across them. Every grid
+    are skipped and counted in ``n_skipped``; the grid interpolates across them. So are
+    samples no pose in m and rad can be (a position beyond 5 m, an angle beyond ±2π: a marker
+    glitch), but :data:`MAX_IMPLAUSIBLE_SAMPLES` of them in a row mean the stream is in other
+    units (mm, degrees), and ``ValueError`` says which. Every grid
     pose is yielded, in order, so a consumer slower than ``fps`` falls behind real time
     (samples wait in the inlet's buffer).
 
@@ -329,7 +352,7 @@ class LSLSource:
         period = 1.0 / self.fps
         t0 = t_prev = -math.inf
         p_prev = np.zeros(6)
-        k = 0
+        k = implausible = 0
         while True:
             sample, stamp = self._inlet.pull_sample(timeout=self.timeout)
             if sample is None:
@@ -340,6 +363,16 @@ class LSLSource:
             if not (np.all(np.isfinite(pose)) and stamp > t_prev):
                 self.n_skipped += 1
                 continue
+            if problems := pose_range_problems(pose):
+                self.n_skipped += 1
+                implausible += 1
+                if implausible >= MAX_IMPLAUSIBLE_SAMPLES:
+                    raise ValueError(
+                        f"LSL stream {self.stream_name!r}: {implausible} samples in a row in the "
+                        f"wrong units, e.g. {'; '.join(problems)}"
+                    )
+                continue
+            implausible = 0
             if k == 0:  # the grid starts at the first valid sample
                 t0 = stamp
                 k = 1

@@ -45,6 +45,7 @@ saved through ``PyTorchModelHubMixin`` (``config.json`` + ``model.safetensors``)
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -53,6 +54,7 @@ import torch
 from torch import nn
 
 from fabco_envs import ENV_CLASSES
+from fabco_envs.pose_checks import pose_range_problems, pose_step_problem
 from fabco_envs.robot import RobotLimits
 from fabco_policies.checkpoint import SafetensorsModelMixin, check_task_rate
 from fabco_policies.feasibility import (
@@ -382,11 +384,18 @@ class DynamicsModels(
         """Actions and feasibility of every step of a pose sequence (T, 6) at ``fps``.
 
         The demonstrator is at rest before the first and after the last pose (see the module
-        docstring). Raises ``ValueError`` naming frames that hold NaN or inf.
+        docstring). Raises ``ValueError`` naming frames that hold NaN or inf, and positions or
+        angles no pose in m and rad can have (mm? degrees?, :mod:`fabco_envs.pose_checks`);
+        warns (``UserWarning``) when steps are faster than any person or robot moves — they
+        are scored (as infeasible), but the warning names the likely unit mistake.
         """
         poses = check_finite_poses(poses)
-        if poses.ndim != 2:
+        if poses.ndim != 2 or poses.shape[-1] != 6:
             raise ValueError(f"poses must have shape (T, 6), got {poses.shape}")
+        if problems := pose_range_problems(poses):
+            raise ValueError("poses: " + "; ".join(problems))
+        if step := pose_step_problem(poses, self.fps):
+            warnings.warn(f"poses: {step}", UserWarning, stacklevel=2)
         if len(poses) == 0:
             empty = np.zeros((0, 6))
             return Feasibility(np.zeros(0), empty, empty, empty)

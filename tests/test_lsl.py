@@ -138,3 +138,29 @@ def test_missing_pylsl_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "pylsl", None)  # as if pylsl were not installed
     with pytest.raises(ImportError, match=r"pip install 'fabco\[hardware\]'"):
         LSLSource("anything")
+
+
+def test_a_stream_in_millimetres_is_refused_with_the_unit() -> None:
+    name, outlet = make_outlet()
+    stop = threading.Event()
+
+    def push() -> None:
+        for i in range(3000):
+            if stop.is_set():
+                return
+            pose = trajectory(np.array([i / 100.0]))[0]
+            pose[:3] *= 1000.0  # mm
+            outlet.push_sample(pose.tolist())
+            stop.wait(0.01)
+
+    thread = threading.Thread(target=push, daemon=True)
+    thread.start()
+    try:
+        with (
+            LSLSource(name, fps=20, timeout=5.0) as source,
+            pytest.raises(ValueError, match=f"'{name}': 20 samples in a row.*in mm\\?"),
+        ):
+            source.record(n_frames=10)
+    finally:
+        stop.set()
+        thread.join()
