@@ -18,7 +18,14 @@ fine. Checked:
   entry per dataset episode (keys are the episode indices as strings) and, for
   demonstrations, each entry's ``condition``, ``subject``, ``demonstration_index``,
   ``sigma_f`` (> 0, a scalar or one per pose component), ``kappa`` and ``tau`` (in [0, 1]),
-  ``gamma`` (an integer ≥ 1) and ``dynamics``.
+  ``gamma`` (an integer ≥ 1) and ``dynamics``;
+- consistency (see :func:`_check_consistency`): the task is a FABCO env id whose control rate
+  is ``info.json``'s fps and whose target is ``observation.environment_state``; states lie in
+  the task's observation volume (robot data: in the robot's reachable box) with angles in
+  [-π, π] and steps no faster than a person or the robot moves; actions of plausible size;
+  for demonstrations, ``feasibility`` is the aggregate (min for the ``fabco`` estimator, mean
+  for ``paper``) of ``feasibility.pose``, and ``weight`` and ``haptic.pwm`` are what f_t, κ, γ
+  and τ of the episode's sidecar entry give.
 """
 
 from __future__ import annotations
@@ -37,6 +44,11 @@ from fabco_datasets.schema import (
     SIDECAR_FORMAT_VERSION,
     SIDECAR_PATH,
 )
+from fabco_envs import ENV_CLASSES
+from fabco_envs.pose_checks import MAX_SPEED
+from fabco_envs.robot import RobotLimits, wrap_angle
+from fabco_envs.task_env import OBSERVATION_MARGIN
+from fabco_policies.feasibility import haptic_pwm, training_weights
 
 INFO_PATH = "meta/info.json"
 DEFAULT_COLUMNS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
@@ -59,6 +71,18 @@ DEMO_EPISODE_KEYS = (
 TIMESTAMP_TOLERANCE_S = 1e-4
 """Allowed deviation of a timestamp step from 1/fps (s); LeRobot's default ``tolerance_s``."""
 MIN_EPISODE_LENGTH = 2
+MAX_PLAUSIBLE_SPEED = MAX_SPEED
+"""Fastest plausible motion (m/s, rad/s) of a hand-held tool or the robot
+(:data:`fabco_envs.pose_checks.MAX_SPEED`); a step or an action beyond it is a unit mistake
+(mm, degrees) or corrupt data."""
+TARGET_TOLERANCE = 1e-4
+"""How far (m) ``observation.environment_state`` may lie from the task's target."""
+REACH_TOLERANCE = 0.005
+"""How far (m) robot data may lie past the reachable box (soft joint limits, contacts)."""
+LABEL_TOLERANCE = 1e-5
+"""Allowed float32 rounding of a stored label against the value recomputed from f_t."""
+AGGREGATIONS = {"fabco": "min", "paper": "mean"}
+"""Sidecar ``estimator`` -> how f_t aggregates ``feasibility.pose``."""
 
 
 def validate_dataset(root: str | Path) -> list[str]:
@@ -83,6 +107,8 @@ def validate_dataset(root: str | Path) -> list[str]:
         problems += _check_episode_meta(root, episodes)
     if isinstance(sidecar, dict):
         problems += _check_sidecar(sidecar, info, episodes)
+        if table is not None and kind in SCHEMAS:
+            problems += _check_consistency(table, sidecar, info)
     elif sidecar is not None:
         problems.append(f"{SIDECAR_PATH}: must hold a JSON object")
     return problems
@@ -344,6 +370,171 @@ def _check_demo_entry(entry: object) -> list[str]:
     if not (_is_number(gamma) and isinstance(gamma, int)) or gamma < 1:
         problems.append(f"gamma {gamma!r} must be an integer >= 1 (steps)")
     return problems
+
+
+def _check_consistency(table: pa.Table, sidecar: dict, info: dict) -> list[str]:
+    """Does the data fit the task, the robot and the labelling parameters of the sidecar?"""
+    task = sidecar.get("task")
+    if not isinstance(task, str) or not task:
+        return []  # reported by _check_sidecar
+    if task not in ENV_CLASSES:
+        return [f"{SIDECAR_PATH}: task {task!r} is not a FABCO task ({', '.join(ENV_CLASSES)})"]
+    env = ENV_CLASSES[task]
+    problems = []
+    rate = env.metadata["render_fps"]
+    if _is_number(info.get("fps")) and info["fps"] != rate:
+        problems.append(f"{INFO_PATH}: fps {info['fps']}, but {task} runs at {rate} Hz")
+    columns = {}
+    for key in (*DEMO_FEATURES, "episode_index", "frame_index"):
+        if key in table.column_names:
+            values, _, _ = _values(table[key])
+            width = int(np.prod(DEMO_FEATURES[key]["shape"])) if key in DEMO_FEATURES else 1
+            if (
+                values is None
+                or values.shape[1] != width
+                or not np.all(np.isfinite(values.astype(np.float64)))
+            ):
+                return problems  # reported by _check_values
+            columns[key] = values.astype(np.float64)
+    if "episode_index" not in columns or "frame_index" not in columns:
+        return problems
+    episode = columns["episode_index"][:, 0].astype(int)
+    frame = columns["frame_index"][:, 0].astype(int)
+
+    def where(bad: np.ndarray) -> str:
+        first = int(np.flatnonzero(bad)[0])
+        return f"{int(bad.sum())} frame(s), first at episode {episode[first]}, frame {frame[first]}"
+
+    target = columns.get("observation.environment_state")
+    if target is not None:
+        off = np.abs(target - env.target).max(axis=1) > TARGET_TOLERANCE
+        if off.any():
+            found = ", ".join(f"{v:.3f}" for v in target[np.flatnonzero(off)[0]])
+            problems.append(
+                f"observation.environment_state ({found}) is not {task}'s target "
+                f"({', '.join(f'{v:.3f}' for v in env.target)}) in {where(off)}: the sidecar's "
+                "task does not match the data"
+            )
+    state = columns.get("observation.state")
+    if state is not None:
+        problems += _check_states(state, episode, sidecar, env, info.get("fps"), where)
+    action = columns.get("action")
+    if action is not None:
+        fast = _faster_than_plausible(action)
+        if fast.any():
+            problems.append(
+                f"action: twists faster than {MAX_PLAUSIBLE_SPEED[0]:g} m/s or "
+                f"{MAX_PLAUSIBLE_SPEED[1]:g} rad/s in {where(fast)} (m/s, rad/s expected)"
+            )
+    if sidecar.get("kind") == "demonstrations" and isinstance(sidecar.get("episodes"), dict):
+        problems += _check_labels(columns, episode, sidecar["episodes"], where)
+    return problems
+
+
+def _faster_than_plausible(twist: np.ndarray) -> np.ndarray:
+    linear, angular = MAX_PLAUSIBLE_SPEED
+    return (np.linalg.norm(twist[:, :3], axis=1) > linear) | (
+        np.linalg.norm(twist[:, 3:], axis=1) > angular
+    )
+
+
+def _check_states(state, episode, sidecar, env, fps, where) -> list[str]:
+    """Positions in the task's volume, angles in [-π, π], steps of a plausible speed."""
+    problems = []
+    if sidecar.get("kind") == "robot":
+        try:
+            limits = RobotLimits.from_dict(sidecar.get("robot_limits") or {})
+        except (TypeError, ValueError) as err:
+            return [f"{SIDECAR_PATH}: robot_limits: {err}"]
+        low, high = limits.reach(env.workspace_low, env.workspace_high)
+        low, high, volume = low - REACH_TOLERANCE, high + REACH_TOLERANCE, "reachable box"
+    else:
+        low = env.workspace_low - OBSERVATION_MARGIN
+        high = env.workspace_high + OBSERVATION_MARGIN
+        volume = f"observation volume (workspace ± {OBSERVATION_MARGIN:g} m)"
+    outside = np.any((state[:, :3] < low) | (state[:, :3] > high), axis=1)
+    if outside.any():
+        biggest = float(np.abs(state[:, :3]).max())
+        hint = " (positions in mm?)" if biggest > 10 else ""
+        problems.append(
+            f"observation.state: positions outside {sidecar['task']}'s {volume} in "
+            f"{where(outside)}{hint}; the sidecar's task or the units do not match the data"
+        )
+    angles = np.abs(state[:, 3:]).max(axis=1) > np.pi + 1e-6
+    if angles.any():
+        problems.append(f"observation.state: angles outside [-π, π] in {where(angles)} (degrees?)")
+    if _is_number(fps) and fps > 0 and len(state) > 1:
+        same = episode[1:] == episode[:-1]
+        step = np.diff(state, axis=0)
+        step[:, 3:] = wrap_angle(step[:, 3:])
+        fast = np.zeros(len(state), dtype=bool)
+        fast[1:] = same & _faster_than_plausible(step * fps)
+        if fast.any():
+            problems.append(
+                f"observation.state: steps faster than {MAX_PLAUSIBLE_SPEED[0]:g} m/s or "
+                f"{MAX_PLAUSIBLE_SPEED[1]:g} rad/s at {fps} Hz in {where(fast)}"
+                " (mm, degrees or the wrong fps?)"
+            )
+    return problems
+
+
+def _check_labels(columns, episode, entries, where) -> list[str]:
+    """f_t against f_{t,d} and the estimator; w_t against f_t, κ, γ; s_PWM against f_t, τ."""
+    needed = ("feasibility", "feasibility.pose", "weight", "haptic.pwm")
+    if any(k not in columns for k in needed):
+        return []
+    f_t = columns["feasibility"][:, 0]
+    f_td = columns["feasibility.pose"]
+    labels = (f_t, f_td, columns["haptic.pwm"])
+    if (
+        any(np.any((v < 0) | (v > 1)) for v in labels)
+        or not np.isin(columns["weight"], (0, 1)).all()
+    ):
+        return []  # reported by _check_values
+    bad = {key: np.zeros(len(f_t), dtype=bool) for key in needed[:1] + needed[2:]}
+    said: dict[str, str] = {}
+    for key, entry in entries.items():
+        if not key.isdigit() or _check_demo_entry(entry):
+            continue  # reported by _check_sidecar
+        rows = episode == int(key)
+        if not rows.any():
+            continue
+        f = f_t[rows]
+        estimator = entry.get("estimator")
+        aggregation = AGGREGATIONS.get(estimator, entry.get("aggregation"))
+        if aggregation not in ("min", "mean"):
+            aggregation = None  # unnamed: either is accepted
+        candidates = [
+            f_td[rows].min(axis=1) if a == "min" else f_td[rows].mean(axis=1)
+            for a in ((aggregation,) if aggregation else ("min", "mean"))
+        ]
+        kappa, gamma, tau = entry["kappa"], entry["gamma"], entry["tau"]
+        near_kappa = np.abs(f - kappa) < LABEL_TOLERANCE
+        near_tau = np.abs(1.0 - f - tau) < LABEL_TOLERANCE
+        checks = {
+            "feasibility": (
+                np.min([np.abs(c - f) for c in candidates], axis=0) > LABEL_TOLERANCE,
+                f"the {aggregation} of feasibility.pose"
+                + (f" (estimator {estimator!r})" if estimator else "")
+                if aggregation
+                else "the min or the mean of feasibility.pose",
+            ),
+            "weight": (
+                (np.abs(training_weights(f, kappa, gamma) - columns["weight"][rows, 0]) > 0.5)
+                & ~near_kappa,
+                f"what feasibility, kappa {kappa} and gamma {gamma} give",
+            ),
+            "haptic.pwm": (
+                (np.abs(haptic_pwm(f, tau) - columns["haptic.pwm"][rows, 0]) > LABEL_TOLERANCE)
+                & ~near_tau,
+                f"what feasibility and tau {tau} give (0 if 1 - f_t < tau, else 1 - f_t)",
+            ),
+        }
+        for name, (mismatch, text) in checks.items():
+            bad[name][rows] = mismatch
+            if mismatch.any():
+                said.setdefault(name, text)  # the parameters of the first episode that disagrees
+    return [f"{key}: not {said[key]} in {where(mask)}" for key, mask in bad.items() if mask.any()]
 
 
 def _is_number(value: object) -> bool:

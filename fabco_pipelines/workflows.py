@@ -20,6 +20,7 @@ import numpy as np
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.robot_data import record_robot_data
+from fabco_datasets.validation import validate_dataset
 from fabco_envs.robot import RobotLimits
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_evaluation import dynamics_report
@@ -144,6 +145,18 @@ class PolicyRun:
     output_dir: Path
 
 
+def check_valid_dataset(root: Path) -> None:
+    """Raise ``ValueError`` (one line: the count and the first problem) unless
+    ``validate_dataset`` finds ``root`` a valid FABCO dataset."""
+    problems = validate_dataset(root)
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise ValueError(
+            f"{root} is not a valid FABCO dataset: {problems[0]}{more}; "
+            f"`fabco-dataset validate {root}` lists every problem"
+        )
+
+
 def _demonstration_sidecar(root: Path) -> dict[str, Any]:
     sidecar = read_sidecar(root)
     if sidecar.get("kind") != "demonstrations":
@@ -228,10 +241,12 @@ def train_policy_from_dataset(
     tag), ``loss.png`` (the loss curve) and ``training.json`` (dataset, task, episodes used,
     ``fpl``, seed, epochs, share of steps with weight 1, samples, final loss, time). The
     policy gets the dataset's task, fps and robot limits. ``epochs`` None: the trainer's
-    default. Raises ``ValueError`` before training when every used weight is zero (with
-    ``fpl``) or the dataset lacks labels.
+    default. Raises ``ValueError`` before training when ``validate_dataset`` finds a problem
+    (labels that disagree, a sidecar task that does not fit the data, implausible units, …),
+    every used weight is zero (with ``fpl``) or the dataset lacks labels.
     """
     dataset_root, output_dir = Path(dataset_root), Path(output_dir)
+    check_valid_dataset(dataset_root)
     sidecar = _demonstration_sidecar(dataset_root)
     data = policy_episodes(dataset_root, episodes)
     if not data:

@@ -23,6 +23,8 @@ from fabco_datasets.schema import (
     SIDECAR_FORMAT_VERSION,
     SIDECAR_PATH,
 )
+from fabco_envs import ENV_CLASSES
+from fabco_policies.feasibility import haptic_pwm, training_weights
 
 TASK = "fabco/PegInsertion-v0"
 FPS = 20
@@ -40,6 +42,8 @@ def demo_episode_entry(episode: int, dynamics: str = "fabco/test-dynamics") -> d
         "kappa": 0.7,
         "gamma": 10,
         "tau": 0.7,
+        "aggregation": "min",
+        "estimator": "fabco",
         "dynamics": dynamics,
     }
 
@@ -67,11 +71,23 @@ def write_sidecar(root: Path, sidecar: dict) -> None:
 
 
 def _frames(kind: str, length: int, rng: np.random.Generator) -> list[dict]:
-    """One episode of plausible frames: a smooth pose path (m, rad) and labels in range."""
+    """One episode of plausible frames: a smooth pose path (m, rad) inside the peg task's
+    workspace, the task's target, and labels that agree with each other (as
+    ``validate_dataset`` checks): f_t = min f_{t,d}, w_t from κ 0.7 and γ 10, s_PWM from τ 0.7."""
     t = np.linspace(0.0, 1.0, length, dtype=np.float32)[:, None]
-    start, goal = rng.uniform(-0.2, 0.2, (2, 6)).astype(np.float32)
+    env = ENV_CLASSES[TASK]
+    low = np.concatenate([env.workspace_low, [-0.2] * 3])
+    high = np.concatenate([env.workspace_high, [0.2] * 3])
+    start, goal = rng.uniform(low, high, (2, 6)).astype(np.float32)
     poses = start + (goal - start) * (3 * t**2 - 2 * t**3)
-    target = np.array([0.4, 0.0, 0.1], dtype=np.float32)
+    target = env.target.astype(np.float32)
+    pose_f = rng.uniform(0.72, 1.0, (length, 6))
+    dips = np.arange(2, length, 3)  # every third step infeasible along one component
+    pose_f[dips, rng.integers(0, 6, dips.size)] = rng.uniform(0.5, 0.69, dips.size)
+    pose_f = pose_f.astype(np.float32)
+    f = pose_f.min(axis=1)
+    weight = training_weights(f, 0.7, 10).astype(np.float32)
+    pwm = haptic_pwm(f, 0.7).astype(np.float32)
     frames = []
     for i in range(length):
         frame = {
@@ -80,14 +96,11 @@ def _frames(kind: str, length: int, rng: np.random.Generator) -> list[dict]:
             "action": rng.normal(0.0, 0.1, 6).astype(np.float32),
         }
         if kind == "demonstrations":
-            pose_f = rng.uniform(0.5, 1.0, 6).astype(np.float32)
-            f = np.float32(pose_f.min())
-            pwm = np.float32(0.0 if 1.0 - f < 0.7 else 1.0 - f)
             frame |= {
-                "feasibility": np.array([f], dtype=np.float32),
-                "feasibility.pose": pose_f,
-                "weight": np.array([1.0 if f >= 0.7 else 0.0], dtype=np.float32),
-                "haptic.pwm": np.array([pwm], dtype=np.float32),
+                "feasibility": f[i : i + 1],
+                "feasibility.pose": pose_f[i],
+                "weight": weight[i : i + 1],
+                "haptic.pwm": pwm[i : i + 1],
             }
         frames.append(frame)
     return frames

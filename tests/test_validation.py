@@ -225,3 +225,143 @@ def test_sidecar_inconsistent_with_the_dataset(
 
     assert f"{SIDECAR_PATH}: {message}" in problems
     assert len(problems) == 1 or "kind" in message  # an unknown kind also hides the schema
+
+
+# ---------------------------------------------------------------- consistency of the labels
+def test_weight_must_agree_with_feasibility_kappa_and_gamma(demo: Path) -> None:
+    f_t = _column(demo, "feasibility")
+    f_t[3] = 0.2  # episode 0, frame 3, weight stays 1
+    _set_column(demo, "feasibility", f_t, pa.float32())
+    pose = _column(demo, "feasibility.pose")
+    pose[3, 0] = 0.2
+    _set_column(demo, "feasibility.pose", pose, pa.float32())
+    pwm = _column(demo, "haptic.pwm")
+    pwm[3] = 1.0 - np.float32(0.2)
+    _set_column(demo, "haptic.pwm", pwm, pa.float32())
+
+    assert validate_dataset(demo) == [
+        "weight: not what feasibility, kappa 0.7 and gamma 10 give in 1 frame(s), "
+        "first at episode 0, frame 3"
+    ]
+
+
+def test_all_weights_zero_with_feasible_steps_is_a_problem(demo: Path) -> None:
+    _set_column(demo, "weight", np.zeros_like(_column(demo, "weight")), pa.float32())
+
+    (problem,) = validate_dataset(demo)
+    assert problem.startswith("weight: not what feasibility, kappa 0.7 and gamma 10 give")
+
+
+def test_a_changed_gamma_makes_the_weights_disagree(demo: Path) -> None:
+    # every third step of the factory's episodes is below kappa: gamma 1 rejects them all
+    _edit_json(demo / SIDECAR_PATH, lambda s: [e.update(gamma=1) for e in s["episodes"].values()])
+
+    assert validate_dataset(demo)[0].startswith(
+        "weight: not what feasibility, kappa 0.7 and gamma 1"
+    )
+
+
+def test_haptic_pwm_must_agree_with_feasibility_and_tau(demo: Path) -> None:
+    _edit_json(demo / SIDECAR_PATH, _episode0(tau=0.1))
+
+    (problem,) = validate_dataset(demo)
+    assert problem.startswith("haptic.pwm: not what feasibility and tau 0.1 give")
+    assert problem.endswith("first at episode 0, frame 0")
+
+
+def test_feasibility_must_be_the_estimators_aggregate(demo: Path) -> None:
+    _edit_json(demo / SIDECAR_PATH, _episode0(estimator="paper", aggregation="mean"))
+
+    (problem,) = validate_dataset(demo)
+    assert problem.startswith(
+        "feasibility: not the mean of feasibility.pose (estimator 'paper') in 12 frame(s)"
+    )
+
+
+def test_a_sidecar_whose_task_was_edited_does_not_match_the_data(demo: Path) -> None:
+    _edit_json(demo / SIDECAR_PATH, lambda s: s.update(task="fabco/CircleTracing-v0"))
+
+    problems = validate_dataset(demo)
+    assert problems[0].startswith(
+        "observation.environment_state (-0.150, 0.000, 0.060) is not fabco/CircleTracing-v0's "
+        "target (0.000, 0.000, 0.000) in 21 frame(s)"
+    )
+    assert problems[0].endswith("the sidecar's task does not match the data")
+
+
+def test_an_unknown_task_is_named(demo: Path) -> None:
+    _edit_json(demo / SIDECAR_PATH, lambda s: s.update(task="fabco/Juggling-v0"))
+
+    assert validate_dataset(demo) == [
+        f"{SIDECAR_PATH}: task 'fabco/Juggling-v0' is not a FABCO task "
+        "(fabco/PegInsertion-v0, fabco/CircleTracing-v0)"
+    ]
+
+
+def test_fps_other_than_the_tasks_rate(tmp_path: Path) -> None:
+    root = make_fabco_dataset(tmp_path / "fast", fps=1000, lengths=(5, 4))
+
+    assert f"{INFO}: fps 1000, but fabco/PegInsertion-v0 runs at 20 Hz" in validate_dataset(root)
+
+
+def test_states_in_millimetres_are_named(demo: Path) -> None:
+    state = _column(demo, "observation.state")
+    state[:, :3] *= 1000
+    _set_column(demo, "observation.state", state, pa.float32())
+
+    problems = validate_dataset(demo)
+    assert problems[0].startswith(
+        "observation.state: positions outside fabco/PegInsertion-v0's observation volume"
+    )
+    assert "(positions in mm?)" in problems[0]
+
+
+def test_angles_in_degrees_are_named(demo: Path) -> None:
+    state = _column(demo, "observation.state")
+    state[:, 3:] = np.degrees(state[:, 3:]) + 30
+    _set_column(demo, "observation.state", state, pa.float32())
+
+    assert any(
+        p.startswith("observation.state: angles outside [-π, π]") and p.endswith("(degrees?)")
+        for p in validate_dataset(demo)
+    )
+
+
+def test_a_jump_no_one_could_make_is_named(demo: Path) -> None:
+    state = _column(demo, "observation.state")
+    state[5, 0] += 0.4  # 0.4 m in 50 ms: 8 m/s
+    _set_column(demo, "observation.state", state, pa.float32())
+
+    assert validate_dataset(demo) == [
+        "observation.state: steps faster than 5 m/s or 30 rad/s at 20 Hz in 2 frame(s), "
+        "first at episode 0, frame 5 (mm, degrees or the wrong fps?)"
+    ]
+
+
+@pytest.mark.parametrize("kind", ["demonstrations", "robot"])
+def test_implausible_actions_are_named(
+    templates: dict[str, Path], tmp_path: Path, kind: str
+) -> None:
+    root = tmp_path / kind
+    shutil.copytree(templates[kind], root)
+    action = _column(root, "action")
+    action[7] = 1e6
+    _set_column(root, "action", action, pa.float32())
+
+    assert validate_dataset(root) == [
+        "action: twists faster than 5 m/s or 30 rad/s in 1 frame(s), first at episode 0, "
+        "frame 7 (m/s, rad/s expected)"
+    ]
+
+
+def test_robot_data_past_the_reachable_box(templates: dict[str, Path], tmp_path: Path) -> None:
+    root = tmp_path / "robot"
+    shutil.copytree(templates["robot"], root)
+    state = _column(root, "observation.state")
+    state[:, 2] -= 0.1  # 100 mm below the table: the robot cannot go there
+    _set_column(root, "observation.state", state, pa.float32())
+
+    (problem,) = validate_dataset(root)
+    assert problem.startswith(
+        "observation.state: positions outside fabco/PegInsertion-v0's reachable box"
+    )
