@@ -31,6 +31,8 @@ demonstrations without writing, which also checks that they reproduce the saved 
 
 from __future__ import annotations
 
+import json
+import shutil
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,6 +44,7 @@ from tqdm.auto import tqdm
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.plots import plot_feedback
+from fabco_datasets.validation import INFO_PATH, MIN_EPISODE_LENGTH
 from fabco_datasets.writer import FabcoDatasetWriter
 from fabco_demonstrators.haptics import HapticDevice, open_haptics
 from fabco_demonstrators.pose_sources import LSLSource, ReplaySource
@@ -123,7 +126,9 @@ class _Performer:
             if not argument:
                 raise ValueError("--demonstrator replay:FILE_OR_DIR needs a path")
             # Every file is read and checked before anything is written.
-            self.recorded = ReplaySource(argument, fps=fps).demonstrations()
+            source = ReplaySource(argument, fps=fps)
+            self.recorded = source.demonstrations()
+            self.paths = source.paths
         elif kind == "lsl":
             if not argument:
                 raise ValueError("--demonstrator lsl:STREAM needs a stream name")
@@ -132,6 +137,33 @@ class _Performer:
             raise ValueError(
                 f"unknown demonstrator {spec!r}: use sim, scripted, replay:PATH or lsl:STREAM"
             )
+
+    def check_replay(self, env: gym.Env, episodes: int) -> None:
+        """Raise ``ValueError`` naming the file unless each replayed demonstration to be
+        used can be performed whole: at least 2 poses, every pose inside the env's
+        observation volume, no more poses than the demonstration time limit."""
+        if self.kind != "replay":
+            return
+        space = env.unwrapped.action_space
+        for path, poses in list(zip(self.paths, self.recorded, strict=True))[:episodes]:
+            if len(poses) < MIN_EPISODE_LENGTH:
+                raise ValueError(
+                    f"{path}: {len(poses)} pose(s) at {self.fps:g} Hz, a demonstration needs at "
+                    f"least {MIN_EPISODE_LENGTH}"
+                )
+            if len(poses) > DEMONSTRATION_STEPS:
+                raise ValueError(
+                    f"{path}: {len(poses)} poses at {self.fps:g} Hz "
+                    f"({len(poses) / self.fps:g} s), longer than the {DEMONSTRATION_STEPS}-step "
+                    "limit of a demonstration: it would be cut off (t in ms?)"
+                )
+            outside = np.flatnonzero(np.any((poses < space.low) | (poses > space.high), axis=1))
+            if outside.size:
+                i = int(outside[0])
+                raise ValueError(
+                    f"{path}: pose {i} ({', '.join(f'{v:.4g}' for v in poses[i])}) lies outside "
+                    f"{self.task}'s observation volume (m, rad)"
+                )
 
     def available(self) -> int | None:
         """How many demonstrations a replay holds (None: unlimited)."""
@@ -245,7 +277,12 @@ def record_session(
         raise ValueError(
             f"{demonstrator} holds {performer.available()} demonstrations, {episodes} requested"
         )
+    performer.check_replay(env, episodes)
     root = Path(root)
+    if root.exists() and not root.is_dir():
+        raise ValueError(f"--root {root} is a file, not a dataset folder")
+    fresh = not root.exists() or not any(root.iterdir())
+    existed = root.exists()
     figures_dir = Path(figures_dir) if figures_dir is not None else root.parent / "figures"
     estimator = OnlineFeasibility(models, tau)
     meta_base = {
@@ -319,11 +356,28 @@ def record_session(
                 summaries.append(summary)
                 if on_demo is not None:
                     on_demo(summary)
+    except BaseException:
+        if fresh and not summaries:
+            _remove_fresh_dataset(root, existed)
+        raise
     finally:
         if device is not None:
             device.close()
         env.close()
     return summaries
+
+
+def _remove_fresh_dataset(root: Path, existed: bool) -> None:
+    """Undo the creation of a dataset at ``root`` that never got an episode: a failed first
+    record leaves ``root`` as it was (absent, or an empty folder)."""
+    try:
+        committed = int(json.loads((root / INFO_PATH).read_text())["total_episodes"])
+    except (OSError, ValueError, KeyError, TypeError):
+        committed = 0
+    if committed == 0 and root.is_dir():
+        shutil.rmtree(root)
+        if existed:
+            root.mkdir()
 
 
 def _task_text(env_id: str) -> str:
