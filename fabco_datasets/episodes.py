@@ -33,12 +33,28 @@ def read_sidecar(root: str | Path) -> dict:
         raise FileNotFoundError(f"{path}: no FABCO sidecar (not a FABCO dataset?)")
     try:
         sidecar = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"{path}: not valid JSON ({err})") from err
     if not isinstance(sidecar, dict) or sidecar.get("format_version") != SIDECAR_FORMAT_VERSION:
         raise ValueError(f"{path}: expected a JSON object with format_version 1")
     sidecar.setdefault("episodes", {})
     return sidecar
+
+
+def read_info(root: str | Path) -> dict:
+    """``meta/info.json`` of the LeRobot dataset at ``root``. Raises ``FileNotFoundError``
+    when there is none and ``ValueError`` naming the file when it is not a JSON object with
+    ``features``."""
+    path = Path(root) / INFO_PATH
+    if not path.is_file():
+        raise FileNotFoundError(f"{root}: not a LeRobot dataset (no {INFO_PATH})")
+    try:
+        info = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not valid JSON ({err})") from err
+    if not isinstance(info, dict) or not isinstance(info.get("features"), dict):
+        raise ValueError(f"{path}: expected a JSON object with 'features'")
+    return info
 
 
 def load_episodes(
@@ -56,10 +72,7 @@ def load_episodes(
     """
     root = Path(root)
     name = repo_id or root.name
-    info_path = root / INFO_PATH
-    if not info_path.is_file():
-        raise FileNotFoundError(f"{root}: not a LeRobot dataset (no {INFO_PATH})")
-    info = json.loads(info_path.read_text())
+    info = read_info(root)
     features = info["features"]
     if missing := [k for k in required if k not in features]:
         message = f"dataset {name} at {root} lacks required columns: {', '.join(missing)}"

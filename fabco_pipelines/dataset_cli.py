@@ -21,7 +21,6 @@ subcommands that talk to a Hub or record.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
@@ -30,8 +29,9 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from fabco_datasets.episodes import load_episodes, read_sidecar
-from fabco_datasets.validation import INFO_PATH, validate_dataset
+from fabco_datasets.episodes import load_episodes, read_info, read_sidecar
+from fabco_datasets.validation import validate_dataset
+from fabco_pipelines.cli_args import positive_int
 
 EXIT_OK, EXIT_PROBLEMS, EXIT_USAGE = 0, 1, 2
 
@@ -93,7 +93,7 @@ def _validate(args: argparse.Namespace) -> int:
 def _inspect(args: argparse.Namespace) -> int:
     root = _existing_dir(args.root)
     sidecar = read_sidecar(root)
-    fps = json.loads((root / INFO_PATH).read_text())["fps"]
+    fps = read_info(root)["fps"]
     entries = sidecar["episodes"]
     if sidecar.get("kind") == "demonstrations":
         headers = [
@@ -264,7 +264,7 @@ def _report(name: str, problems: list[str]) -> int:
 
 
 def _size(root: Path) -> str:
-    info = json.loads((root / INFO_PATH).read_text())
+    info = read_info(root)
     return f"{info['total_episodes']} episodes, {info['total_frames']} frames"
 
 
@@ -341,7 +341,9 @@ def build_parser() -> argparse.ArgumentParser:
         " replay:FILE_OR_DIR (CSV/NPZ) or lsl:STREAM",
     )
     p.add_argument("--subject", type=int, required=True, help="subject id")
-    p.add_argument("--episodes", type=int, required=True, help="demonstrations in the session")
+    p.add_argument(
+        "--episodes", type=positive_int, required=True, help="demonstrations in the session"
+    )
     p.add_argument("--dynamics", required=True, help="dynamics models: folder or Hub repo id")
     p.add_argument("--root", required=True, help="dataset folder (created or resumed)")
     p.add_argument("--repo-id", help="dataset name (default: the folder name)")

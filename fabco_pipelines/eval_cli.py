@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import fabco_envs
+from fabco_pipelines.cli_args import positive_int
 from fabco_pipelines.workflows import evaluate_policy_dir
 from fabco_policies.evaluation import EVAL_INFO, PATHS_FIGURE
 
@@ -30,7 +31,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--policy", required=True, help="policy folder or Hub repo id")
     parser.add_argument("--env", required=True, choices=fabco_envs.ENV_IDS)
-    parser.add_argument("--episodes", type=int, default=10, help="evaluation rollouts")
+    parser.add_argument("--episodes", type=positive_int, default=10, help="evaluation rollouts")
     parser.add_argument("--output-dir", required=True, type=Path)
     parser.add_argument(
         "--reference-dataset",
@@ -48,7 +49,7 @@ def main(argv: list[str] | None = None) -> None:
             reference_dataset=args.reference_dataset,
             seed=args.seed,
         )
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, OSError) as err:
         sys.exit(f"error: {err}")
     print(f"{args.policy} on {args.env}, {args.episodes} episodes:")
     for e in info["per_episode"]:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import fabco_envs
 from fabco_datasets.hub import pull_dataset
+from fabco_pipelines.cli_args import positive_int
 from fabco_pipelines.workflows import train_dynamics_models, train_policy_from_dataset
 
 
@@ -105,8 +106,10 @@ def main(argv: list[str] | None = None) -> None:
     dynamics = commands.add_parser("dynamics", help="robot data -> IDM + FDM + report.json")
     dynamics.add_argument("--env", required=True, choices=fabco_envs.ENV_IDS)
     dynamics.add_argument("--output-dir", required=True, type=Path)
-    dynamics.add_argument("--episodes", type=int, default=200, help="random references to record")
-    dynamics.add_argument("--epochs", type=int, default=100)
+    dynamics.add_argument(
+        "--episodes", type=positive_int, default=200, help="random references to record"
+    )
+    dynamics.add_argument("--epochs", type=positive_int, default=100)
     dynamics.add_argument("--seed", type=int, default=0)
     dynamics.add_argument(
         "--dataset-root", type=Path, help="robot-data dataset to read (recorded there if missing)"
@@ -133,12 +136,14 @@ def main(argv: list[str] | None = None) -> None:
         help="all, first-half (of each session) or a comma-separated list of episode indices",
     )
     policy.add_argument("--seed", type=int, default=0)
-    policy.add_argument("--epochs", type=int, help="training epochs (default: the trainer's)")
+    policy.add_argument(
+        "--epochs", type=positive_int, help="training epochs (default: the trainer's)"
+    )
     policy.set_defaults(run=_policy)
     args = parser.parse_args(argv)
     try:
         args.run(args)
-    except ValueError as err:
+    except (ValueError, OSError) as err:  # OSError: a missing or unreadable file or folder
         sys.exit(f"error: {err}")
 
 

@@ -22,6 +22,7 @@ from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.robot_data import record_robot_data
 from fabco_datasets.validation import validate_dataset
 from fabco_envs.robot import RobotLimits
+from fabco_pipelines.cli_args import check_output_dir
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_evaluation import dynamics_report
 from fabco_policies.dynamics_training import RobotEpisode, paper_sigma_f, train_dynamics
@@ -90,12 +91,17 @@ def train_dynamics_models(
         robot_limits: the robot (default ``RobotLimits()``).
         progress: tqdm progress bars.
     """
-    output_dir = Path(output_dir)
-    output_dir.mkdir(parents=True, exist_ok=True)
+    output_dir = check_output_dir(output_dir, "--output-dir")
     limits = robot_limits if robot_limits is not None else RobotLimits()
     root = Path(dataset_root) if dataset_root is not None else output_dir / ROBOT_DATA_DIR
+    if dataset_root is not None and root.exists() and not root.is_dir():
+        raise ValueError(f"--dataset-root {root} is a file, not a dataset folder")
+    fresh = not root.exists() or not any(root.iterdir())
+    if fresh:
+        check_output_dir(root, "--dataset-root")
+    output_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    if dataset_root is None or not root.exists():
+    if dataset_root is None or fresh:
         record_robot_data(
             env_id, root, episodes=episodes, seed=seed, robot_limits=limits, progress=progress
         )
@@ -245,7 +251,8 @@ def train_policy_from_dataset(
     (labels that disagree, a sidecar task that does not fit the data, implausible units, …),
     every used weight is zero (with ``fpl``) or the dataset lacks labels.
     """
-    dataset_root, output_dir = Path(dataset_root), Path(output_dir)
+    dataset_root = Path(dataset_root)
+    output_dir = check_output_dir(output_dir, "--output-dir")
     check_valid_dataset(dataset_root)
     sidecar = _demonstration_sidecar(dataset_root)
     data = policy_episodes(dataset_root, episodes)
@@ -319,6 +326,7 @@ def evaluate_policy_dir(
     another task), roll it out (:func:`fabco_policies.evaluation.evaluate_policy`) with the
     demonstrations of ``reference_dataset`` as reference paths, and write the results to
     ``output_dir``. Returns the eval info."""
+    check_output_dir(output_dir, "--output-dir")
     model = load_model(ChunkingPolicy, str(policy), expected_task=env_id)
     references = None
     if reference_dataset is not None:

@@ -76,7 +76,11 @@ def load_model[M: SafetensorsModelMixin](
 ) -> M:
     """Load a ``cls`` model (in eval mode) from a local folder or a Hub repo ``user/name``.
 
-    An existing directory is read as it is; anything else must be a valid repo id (and
+    An existing directory is read as it is. A ``Path``, or a string that can only be a local
+    path (absolute, ``./``/``../``/``~``, a backslash, more than one ``/``, or one whose
+    parent folder exists here, like ``outputs/pol`` where ``outputs/`` exists) and no
+    ``revision``, that is not a folder raises ``FileNotFoundError`` before any Hub lookup.
+    Anything else must be a valid repo id (and
     ``revision`` a valid branch, tag or sha; default ``main``), checked before any network
     call. From a repo, ``config.json`` is downloaded first and checked, then
     ``model.safetensors`` and ``README.md`` at the same commit (through the huggingface_hub
@@ -88,6 +92,13 @@ def load_model[M: SafetensorsModelMixin](
     """
     source = str(path_or_repo_id)
     folder = Path(source)
+    if not folder.is_dir() and (
+        isinstance(path_or_repo_id, Path) or (revision is None and _names_a_local_path(source))
+    ):
+        raise FileNotFoundError(
+            f"{source}: no such folder (it names a local path, so no Hub repo was tried; "
+            "a Hub repo id is user/name)"
+        )
     if folder.is_dir():
         if revision is not None:
             raise ValueError(f"{source} is a local folder: a revision applies to Hub repos only")
@@ -141,6 +152,14 @@ def load_model[M: SafetensorsModelMixin](
             f"{constants.PYTORCH_WEIGHTS_NAME} are never loaded)"
         )
     return cls.from_pretrained(folder)
+
+
+def _names_a_local_path(source: str) -> bool:
+    """Whether ``source`` can only mean a local path (see :func:`load_model`)."""
+    if source.startswith(("/", "./", "../", "~")) or "\\" in source or source.endswith("/"):
+        return True
+    parts = source.split("/")
+    return len(parts) != 2 or Path(parts[0]).is_dir()
 
 
 def push_model(
