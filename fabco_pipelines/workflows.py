@@ -253,11 +253,11 @@ def train_policy_from_dataset(
     """
     dataset_root = Path(dataset_root)
     output_dir = check_output_dir(output_dir, "--output-dir")
-    check_valid_dataset(dataset_root)
     sidecar = _demonstration_sidecar(dataset_root)
-    data = policy_episodes(dataset_root, episodes)
+    data = policy_episodes(dataset_root, episodes)  # names missing label columns first
     if not data:
         raise ValueError(f"{dataset_root}: no episodes selected by {episodes!r}")
+    check_valid_dataset(dataset_root)
     weights = np.concatenate([e["weights"] for e in data])
     if fpl and not weights.sum() > 0:
         raise ValueError(
