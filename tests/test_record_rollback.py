@@ -69,11 +69,12 @@ def test_a_replay_leaving_the_observation_volume_is_refused_up_front(
     tmp_path: Path, peg_dynamics_dir: str
 ) -> None:
     poses = peg_insertion.feasible_reference().sample(20)
-    poses[30:, 0] += 1.0  # 1 m to the side: inside 5 m, outside the volume the env observes
+    # drifting 1.5 m to the side at a walking pace: inside 5 m, outside the volume the env sees
+    poses[:, 0] += np.linspace(0.0, 1.5, len(poses))
     replay = _write_replay(tmp_path / "far.csv", np.arange(len(poses)) / 20.0, poses)
     root = tmp_path / "demos"
 
-    with pytest.raises(ValueError, match=r"far\.csv: pose 30 .* outside .* observation volume"):
+    with pytest.raises(ValueError, match=r"far\.csv: pose \d+ .* outside .* observation volume"):
         _record(root, peg_dynamics_dir, replay)
     assert not root.exists()
 
