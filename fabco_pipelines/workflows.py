@@ -20,8 +20,10 @@ import numpy as np
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.robot_data import record_robot_data
+from fabco_datasets.validation import validate_dataset
 from fabco_envs.robot import RobotLimits
 from fabco_envs.robot_data import RobotDataConfig
+from fabco_pipelines.cli_support import check_output_dir
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_evaluation import dynamics_report
 from fabco_policies.dynamics_training import (
@@ -110,12 +112,17 @@ def train_dynamics_models(
         paper_idm: train the paper's IDM (three raw poses -> commanded twist, no input
             noise) instead of the default (``docs/labels.md``).
     """
-    output_dir = Path(output_dir)
-    output_dir.mkdir(parents=True, exist_ok=True)
+    output_dir = check_output_dir(output_dir, "--output-dir")
     limits = robot_limits if robot_limits is not None else RobotLimits()
     root = Path(dataset_root) if dataset_root is not None else output_dir / ROBOT_DATA_DIR
+    if dataset_root is not None and root.exists() and not root.is_dir():
+        raise ValueError(f"--dataset-root {root} is a file, not a dataset folder")
+    fresh = not root.exists() or not any(root.iterdir())
+    if fresh:
+        check_output_dir(root, "--dataset-root")
+    output_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    if dataset_root is None or not root.exists():
+    if dataset_root is None or fresh:
         record_robot_data(
             env_id, root, episodes=episodes, seed=seed, robot_limits=limits, progress=progress
         )
@@ -164,6 +171,18 @@ class PolicyRun:
     policy: ChunkingPolicy
     report: dict[str, Any]
     output_dir: Path
+
+
+def check_valid_dataset(root: Path) -> None:
+    """Raise ``ValueError`` (one line: the count and the first problem) unless
+    ``validate_dataset`` finds ``root`` a valid FABCO dataset."""
+    problems = validate_dataset(root)
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise ValueError(
+            f"{root} is not a valid FABCO dataset: {problems[0]}{more}; "
+            f"`fabco-dataset validate {root}` lists every problem"
+        )
 
 
 def _demonstration_sidecar(root: Path) -> dict[str, Any]:
@@ -252,14 +271,18 @@ def train_policy_from_dataset(
     ``fpl``, seed, epochs, share of steps with weight 1, samples, final loss, time). The
     policy gets the dataset's task, fps and robot limits. Defaults:
     :class:`PolicyTrainingConfig` (``epochs`` None: its default too). Raises
-    :class:`NoFeasibleStepsError` (a ``ValueError``) before training when every used weight
-    is zero (with ``fpl``), ``ValueError`` when the dataset lacks labels.
+    ``ValueError`` before training when ``validate_dataset`` finds a problem (labels that
+    disagree, a sidecar task that does not fit the data, implausible units, …) or the
+    dataset lacks labels, and :class:`NoFeasibleStepsError` (a ``ValueError``) when every
+    used weight is zero (with ``fpl``).
     """
-    dataset_root, output_dir = Path(dataset_root), Path(output_dir)
+    dataset_root = Path(dataset_root)
+    output_dir = check_output_dir(output_dir, "--output-dir")
     sidecar = _demonstration_sidecar(dataset_root)
-    data = policy_episodes(dataset_root, episodes)
+    data = policy_episodes(dataset_root, episodes)  # names missing label columns first
     if not data:
         raise ValueError(f"{dataset_root}: no episodes selected by {episodes!r}")
+    check_valid_dataset(dataset_root)
     weights = np.concatenate([e["weights"] for e in data])
     if fpl and not weights.sum() > 0:
         raise NoFeasibleStepsError(
@@ -331,6 +354,7 @@ def evaluate_policy_dir(
     demonstrations of ``reference_dataset`` as reference paths, and write the results to
     ``output_dir``. Returns the eval info. A folder written by ``lerobot-train
     --policy.type=fabco_chunking`` (``.../pretrained_model``) loads as the same policy."""
+    check_output_dir(output_dir, "--output-dir")
     config = Path(policy) / "config.json"
     if config.is_file() and lerobot_policy_type(config) is not None:
         model = load_lerobot_chunking_policy(policy, expected_task=env_id)

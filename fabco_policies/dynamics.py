@@ -60,6 +60,7 @@ saved through ``PyTorchModelHubMixin`` (``config.json`` + ``model.safetensors``)
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -67,9 +68,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from fabco_envs.pose_checks import pose_range_problems, pose_step_problem
 from fabco_envs.robot import RobotLimits
 from fabco_envs.tasks import task_spec
-from fabco_policies.checkpoint import SafetensorsModelMixin
+from fabco_policies.checkpoint import SafetensorsModelMixin, check_task_rate
 from fabco_policies.feasibility import (
     check_finite_poses,
     overall_feasibility,
@@ -114,6 +116,14 @@ class Feasibility:
 
 def _stat_buffer(module: nn.Module, name: str, size: int, fill: float) -> None:
     module.register_buffer(name, torch.full((size,), fill))
+
+
+OPERATING_BOX_TOLERANCE = 0.005
+"""How far (m) the robot data may lie past the reachable box (soft joint limits, contacts)."""
+
+
+def _finite_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
 
 
 class DynamicsModels(
@@ -178,27 +188,49 @@ class DynamicsModels(
             )
         self.idm_input, self.idm_past, self.idm_target = idm_input, int(idm_past), idm_target
         self.task = task
-        self.fps = float(fps)
+        self.fps = check_task_rate(task, fps)
         self.robot_limits = RobotLimits.from_dict(robot_limits or {})
         self.estimator = estimator
+        if not _finite_number(slack) or not 0 <= slack <= 1:
+            raise ValueError(f"slack must be a relative margin in [0, 1], got {slack!r}")
         self.slack = float(slack)
-        if not sigma_reach > 0:
+        for name, size in (("idm_hidden", idm_hidden), ("fdm_hidden", fdm_hidden)):
+            if not isinstance(size, int) or isinstance(size, bool) or size < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {size!r}")
+        if not isinstance(fdm_velocity, bool):
+            raise ValueError(f"fdm_velocity must be true or false, got {fdm_velocity!r}")
+        if not _finite_number(sigma_reach) or not sigma_reach > 0:
             raise ValueError(f"sigma_reach must be > 0, got {sigma_reach!r}")
         self.sigma_reach = float(sigma_reach)
-        if len(sigma_limit) != 2 or not all(s > 0 for s in sigma_limit):
+        if (
+            not isinstance(sigma_limit, list | tuple)
+            or len(sigma_limit) != 2
+            or not all(_finite_number(s) and s > 0 for s in sigma_limit)
+        ):
             raise ValueError(f"sigma_limit must be two values > 0 (m, rad), got {sigma_limit!r}")
         self.sigma_limit = (float(sigma_limit[0]), float(sigma_limit[1]))
         self._sigma_limit = np.repeat(self.sigma_limit, 3)
         self.idm_hidden, self.fdm_hidden = idm_hidden, fdm_hidden
         self.fdm_velocity = bool(fdm_velocity)
         self.sigma_f = sigma_f  # validated by the setter
+        reach = self.robot_limits.reach(*workspace)
         if operating_box is None:
-            box = self.robot_limits.reach(*workspace)
+            box = reach
         else:
-            box = np.asarray(operating_box, dtype=float)
-            if box.shape != (2, 3) or not np.all(box[0] <= box[1]):
+            try:
+                box = np.asarray(operating_box, dtype=float)
+            except (TypeError, ValueError):
+                box = np.empty(0)
+            if box.shape != (2, 3) or not np.all(np.isfinite(box)) or not np.all(box[0] <= box[1]):
                 raise ValueError(
                     f"operating_box must be [[min x, y, z], [max x, y, z]], got {operating_box!r}"
+                )
+            past = np.maximum(reach[0] - box[0], box[1] - reach[1])
+            if np.any(past > OPERATING_BOX_TOLERANCE):
+                axis = "xyz"[int(np.argmax(past))]
+                raise ValueError(
+                    f"operating_box reaches {past.max() * 1000:.0f} mm past {task}'s reachable "
+                    f"box along {axis}: these models' robot data come from another task or robot"
                 )
         self.operating_box = box
 
@@ -416,11 +448,18 @@ class DynamicsModels(
         """Actions and feasibility of every step of a pose sequence (T, 6) at ``fps``.
 
         The demonstrator is at rest before the first and after the last pose (see the module
-        docstring). Raises ``ValueError`` naming frames that hold NaN or inf.
+        docstring). Raises ``ValueError`` naming frames that hold NaN or inf, and positions or
+        angles no pose in m and rad can have (mm? degrees?, :mod:`fabco_envs.pose_checks`);
+        warns (``UserWarning``) when steps are faster than any person or robot moves — they
+        are scored (as infeasible), but the warning names the likely unit mistake.
         """
         poses = check_finite_poses(poses)
-        if poses.ndim != 2:
+        if poses.ndim != 2 or poses.shape[-1] != 6:
             raise ValueError(f"poses must have shape (T, 6), got {poses.shape}")
+        if problems := pose_range_problems(poses):
+            raise ValueError("poses: " + "; ".join(problems))
+        if step := pose_step_problem(poses, self.fps):
+            warnings.warn(f"poses: {step}", UserWarning, stacklevel=2)
         if len(poses) == 0:
             empty = np.zeros((0, 6))
             return Feasibility(np.zeros(0), empty, empty, empty)
