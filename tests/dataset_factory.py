@@ -23,7 +23,7 @@ from fabco_datasets.schema import (
     SIDECAR_FORMAT_VERSION,
     SIDECAR_PATH,
 )
-from fabco_envs import ENV_CLASSES
+from fabco_envs.tasks import task_spec
 from fabco_policies.feasibility import haptic_pwm, training_weights
 
 TASK = "fabco/PegInsertion-v0"
@@ -75,7 +75,7 @@ def _frames(kind: str, length: int, rng: np.random.Generator) -> list[dict]:
     workspace, the task's target, and labels that agree with each other (as
     ``validate_dataset`` checks): f_t = min f_{t,d}, w_t from κ 0.7 and γ 10, s_PWM from τ 0.7."""
     t = np.linspace(0.0, 1.0, length, dtype=np.float32)[:, None]
-    env = ENV_CLASSES[TASK]
+    env = task_spec(TASK).env_class
     low = np.concatenate([env.workspace_low, [-0.2] * 3])
     high = np.concatenate([env.workspace_high, [0.2] * 3])
     start, goal = rng.uniform(low, high, (2, 6)).astype(np.float32)
