@@ -18,7 +18,16 @@ import sys
 from pathlib import Path
 from typing import Any
 
-IGNORED_KEYS = {"timing_s", "train_time_s", "time_s", "wall_s", "seconds"}
+IGNORED_KEYS = {
+    "timing_s",
+    "train_time_s",
+    "time_s",
+    "wall_s",
+    "seconds",
+    "elapsed_s",
+    "eval_s",
+    "eval_ep_s",
+}
 """Wall-clock figures: they differ between any two runs."""
 
 

@@ -57,15 +57,13 @@ def check_task_rate(task: str | None, fps: object) -> float:
     at one fixed rate; a model for another rate would be fed steps of the wrong length). With
     ``task=None`` any finite ``fps > 0`` passes.
     """
-    from fabco_envs import ENV_CLASSES
+    from fabco_envs.tasks import task_spec
 
     if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 < fps < float("inf"):
         raise ValueError(f"fps must be a finite number > 0 (Hz), got {fps!r}")
     if task is None:
         return float(fps)
-    if task not in ENV_CLASSES:
-        raise ValueError(f"unknown task {task!r}; known: {sorted(ENV_CLASSES)}")
-    rate = ENV_CLASSES[task].metadata["render_fps"]
+    rate = task_spec(task).fps
     if abs(float(fps) - rate) > 1e-9:
         raise ValueError(f"fps={fps!r}, but {task} runs at {rate} Hz")
     return float(fps)
