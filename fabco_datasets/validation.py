@@ -378,7 +378,7 @@ def _check_consistency(table: pa.Table, sidecar: dict, info: dict) -> list[str]:
     if not isinstance(task, str) or not task:
         return []  # reported by _check_sidecar
     if task not in TASKS:
-        return [f"{SIDECAR_PATH}: task {task!r} is not a FABCO task ({', '.join(TASKS)})"]
+        return [f"{SIDECAR_PATH}: task {task!r} is not a FABCO task ({', '.join(sorted(TASKS))})"]
     env = TASKS[task].env_class
     problems = []
     rate = env.metadata["render_fps"]

@@ -55,8 +55,9 @@ def add_config_arguments(
 
     Type, default and help come from the field: ``metadata["help"]`` (required for a flag),
     ``metadata["choices"]``; a ``bool`` becomes ``--name/--no-name``, a fixed-length tuple
-    takes that many values, ``X | None`` takes an ``X``. A field without a default is a
-    required flag. The help shows the default.
+    takes that many values, ``X | None`` takes an ``X``; an ``int`` is a count (>= 1,
+    :func:`positive_int`) except a ``seed`` (>= 0). A field without a default is a required
+    flag. The help shows the default.
     """
     hints = typing.get_type_hints(config)
     fields = {f.name: f for f in dataclasses.fields(config)}
@@ -84,6 +85,8 @@ def add_config_arguments(
             else:
                 kwargs.update(nargs=len(items), type=items[0])
             kwargs["metavar"] = name.upper()
+        elif annotation is int:
+            kwargs["type"] = non_negative_int if name == "seed" else positive_int
         else:
             kwargs["type"] = annotation
         if "choices" in field.metadata:
@@ -175,6 +178,17 @@ def positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """An ``argparse`` type: an integer >= 0 (a seed)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
     return value
 
 

@@ -65,7 +65,7 @@ def check_task_rate(task: str | None, fps: object) -> float:
         return float(fps)
     rate = task_spec(task).fps
     if abs(float(fps) - rate) > 1e-9:
-        raise ValueError(f"fps={fps!r}, but {task} runs at {rate} Hz")
+        raise ValueError(f"fps={fps!r}, but {task} runs at {rate:g} Hz")
     return float(fps)
 
 

@@ -203,7 +203,9 @@ def test_private_push_creates_a_private_repo(hub_server: HubServer) -> None:
 def test_invalid_repo_id_or_revision_fails_before_any_network_call(
     hub_server: HubServer, cache_dir: Path, repo_id: str, revision: str | None
 ) -> None:
-    with pytest.raises(ValueError):
+    # A string that can only name a local path is reported as a missing folder; the rest
+    # as an invalid repo id or revision. Either way, before any request.
+    with pytest.raises((ValueError, FileNotFoundError)):
         load_model(
             ChunkingPolicy,
             repo_id,

@@ -18,7 +18,7 @@ PEG = "fabco/PegInsertion-v0"
 
 
 def test_a_missing_local_policy_folder_is_reported_before_any_hub_lookup(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
 ) -> None:
     (tmp_path / "out").mkdir()
     monkeypatch.chdir(tmp_path)
@@ -28,17 +28,19 @@ def test_a_missing_local_policy_folder_is_reported_before_any_hub_lookup(
             load_model(ChunkingPolicy, missing)
     with pytest.raises(FileNotFoundError, match="no such folder"):
         load_model(ChunkingPolicy, Path("pol"))
-    with pytest.raises(SystemExit, match="out/pol_pegg: no such folder"):
-        eval_cli.main(["--policy", "out/pol_pegg", "--env", PEG, "--output-dir", "ev"])
+    assert eval_cli.main(["--policy", "out/pol_pegg", "--env", PEG, "--output-dir", "ev"]) == 1
+    assert "out/pol_pegg: no such folder" in capsys.readouterr().err
 
 
-def test_output_paths_that_are_files_or_read_only_are_refused_before_work(tmp_path: Path) -> None:
+def test_output_paths_that_are_files_or_read_only_are_refused_before_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
     a_file = tmp_path / "taken"
     a_file.write_text("x")
     with pytest.raises(ValueError, match="--output-dir .*taken is a file"):
         train_dynamics_models(PEG, a_file, episodes=1, epochs=1, progress=False)
-    with pytest.raises(SystemExit, match="taken is a file"):
-        train_cli.main(["dynamics", "--env", PEG, "--output-dir", str(a_file)])
+    assert train_cli.main(["dynamics", "--env", PEG, "--output-dir", str(a_file)]) == 1
+    assert "taken is a file" in capsys.readouterr().err
     with pytest.raises(ValueError, match="taken/sub: .*taken is a file"):
         check_output_dir(a_file / "sub")
     locked = tmp_path / "locked"
@@ -72,16 +74,13 @@ def test_an_empty_dataset_root_gets_the_robot_data(tmp_path: Path) -> None:
 def test_non_positive_counts_are_usage_errors_naming_the_value(
     argv: list[str], capsys: pytest.CaptureFixture
 ) -> None:
-    with pytest.raises(SystemExit) as exit_:
-        train_cli.main(argv)
-    assert exit_.value.code == 2
+    assert train_cli.main(argv) == 2
     assert f"must be an integer >= 1, got {argv[-1]}" in capsys.readouterr().err
 
 
 def test_eval_and_record_episode_counts_are_checked(capsys: pytest.CaptureFixture) -> None:
-    with pytest.raises(SystemExit) as exit_:
-        eval_cli.main(["--policy", "p", "--env", PEG, "--output-dir", "o", "--episodes", "-3"])
-    assert exit_.value.code == 2 and "got -3" in capsys.readouterr().err
+    argv = ["--policy", "p", "--env", PEG, "--output-dir", "o", "--episodes", "-3"]
+    assert eval_cli.main(argv) == 2 and "got -3" in capsys.readouterr().err
     argv = ["record", "--env", PEG, "--condition", "none", "--demonstrator", "sim"]
     argv += ["--subject", "0", "--episodes", "-3", "--dynamics", "d", "--root", "r"]
     assert dataset_cli.main(argv) == 2

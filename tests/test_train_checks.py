@@ -13,7 +13,9 @@ from fabco_pipelines import train_cli
 from fabco_pipelines.workflows import train_policy_from_dataset
 
 
-def test_policy_training_refuses_a_sidecar_whose_task_was_edited(tmp_path: Path) -> None:
+def test_policy_training_refuses_a_sidecar_whose_task_was_edited(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
     root = make_fabco_dataset(tmp_path / "peg")
     sidecar = json.loads((root / SIDECAR_PATH).read_text())
     sidecar["task"] = "fabco/CircleTracing-v0"
@@ -24,8 +26,8 @@ def test_policy_training_refuses_a_sidecar_whose_task_was_edited(tmp_path: Path)
         ValueError, match="not a valid FABCO dataset: observation.environment_state"
     ):
         train_policy_from_dataset(root, out, epochs=1, progress=False)
-    with pytest.raises(SystemExit, match="is not fabco/CircleTracing-v0's target"):
-        train_cli.main(["policy", "--dataset-root", str(root), "--output-dir", str(out)])
+    assert train_cli.main(["policy", "--dataset-root", str(root), "--output-dir", str(out)]) == 1
+    assert "is not fabco/CircleTracing-v0's target" in capsys.readouterr().err
     assert not out.exists()
 
 

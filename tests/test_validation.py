@@ -13,6 +13,7 @@ import pyarrow.parquet as pq
 import pytest
 from dataset_factory import make_fabco_dataset
 
+import fabco_envs
 from fabco_datasets.schema import SIDECAR_PATH
 from fabco_datasets.validation import validate_dataset
 
@@ -294,7 +295,7 @@ def test_an_unknown_task_is_named(demo: Path) -> None:
 
     assert validate_dataset(demo) == [
         f"{SIDECAR_PATH}: task 'fabco/Juggling-v0' is not a FABCO task "
-        "(fabco/PegInsertion-v0, fabco/CircleTracing-v0)"
+        f"({', '.join(sorted(fabco_envs.task_ids()))})"
     ]
 
 
