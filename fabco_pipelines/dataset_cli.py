@@ -14,7 +14,7 @@ Exit status: 0 success, 1 a problem with the data, the Hub or the files (reporte
 or one line per problem for ``validate``), 2 a usage error (bad arguments, an invalid repo id
 or revision). The commands are thin: the work is done by :mod:`fabco_datasets.hub`,
 :mod:`fabco_datasets.validation`, :mod:`fabco_datasets.episodes`, :mod:`fabco_datasets.plots`
-and :mod:`fabco_datasets.session`; lerobot (slow to import) is imported only by the
+and :mod:`fabco_pipelines.recording`; lerobot (slow to import) is imported only by the
 subcommands that talk to a Hub or record.
 """
 
@@ -143,7 +143,7 @@ def _inspect(args: argparse.Namespace) -> int:
 
 def _plot(args: argparse.Namespace) -> int:
     from fabco_datasets.plots import plot_feedback
-    from fabco_envs import ENV_CLASSES
+    from fabco_envs.tasks import TASKS
 
     root = _existing_dir(args.root)
     sidecar = read_sidecar(root)
@@ -158,8 +158,7 @@ def _plot(args: argparse.Namespace) -> int:
     ep = episodes[args.episode]
     entry = sidecar["episodes"].get(str(args.episode), {})
     task = sidecar.get("task")
-    env_class = ENV_CLASSES.get(task)
-    workspace = None if env_class is None else (env_class.workspace_low, env_class.workspace_high)
+    workspace = TASKS[task].workspace if task in TASKS else None
     output = (
         Path(args.output)
         if args.output is not None
@@ -186,7 +185,7 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _record(args: argparse.Namespace) -> int:
-    from fabco_datasets.session import DemoSummary, record_session
+    from fabco_pipelines.recording import DemoSummary, record_session
 
     if args.repo_id is not None:
         _check_repo_id(args.repo_id)
