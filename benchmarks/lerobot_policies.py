@@ -42,7 +42,7 @@ import torch
 from fpl_ablation import _record
 
 from fabco_datasets.episodes import read_sidecar
-from fabco_datasets.workflows import policy_episodes, reference_paths, train_dynamics_models
+from fabco_pipelines.workflows import policy_episodes, reference_paths, train_dynamics_models
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.lerobot_plugin.conversion import load_lerobot_chunking_policy
 from fabco_policies.lerobot_plugin.rollout import LeRobotRunner

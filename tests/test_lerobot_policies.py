@@ -217,7 +217,7 @@ def test_act_fpl_with_unit_weights_is_lerobot_act(tmp_path: Path) -> None:
 
 
 def test_the_plugin_and_train_py_share_the_loss_and_the_statistics(demos: Path) -> None:
-    from fabco_datasets.workflows import policy_episodes
+    from fabco_pipelines.workflows import policy_episodes
     from fabco_policies.fpl_loss import weighted_chunk_l1
     from fabco_policies.policy_training import make_chunks, weighted_stats
 
@@ -294,7 +294,7 @@ def test_lerobot_train_then_lerobot_eval(policy_type: str, demos: Path, workdir:
 def test_eval_py_rolls_out_a_lerobot_train_checkpoint(
     chunking_checkpoint: Path, demos: Path, workdir: Path
 ) -> None:
-    from fabco_datasets.workflows import evaluate_policy_dir
+    from fabco_pipelines.workflows import evaluate_policy_dir
     from fabco_policies.lerobot_plugin.rollout import LeRobotRunner
 
     config = json.loads((chunking_checkpoint / "config.json").read_text())
