@@ -213,7 +213,7 @@ def test_act_fpl_with_unit_weights_is_lerobot_act(tmp_path: Path) -> None:
     ours, _ = policy.forward(batch)
     torch.manual_seed(1)
     theirs, _ = ACTPolicy.forward(policy, batch)
-    assert float(ours) == pytest.approx(float(theirs), rel=1e-6)
+    assert float(ours.detach()) == pytest.approx(float(theirs.detach()), rel=1e-6)
 
 
 def test_the_plugin_and_train_py_share_the_loss_and_the_statistics(demos: Path) -> None:
