@@ -150,15 +150,9 @@ class ArmTaskMixin:
         _, error = self.controller.solve_pose(self.data, np.asarray(pose, dtype=float), self._home)
         return error <= REACH_TOLERANCE
 
-    def _initial_pose_from(self, value: Any) -> np.ndarray:
-        if value is None:
-            return np.array(self.initial_pose, dtype=float)
-        pose = np.asarray(value, dtype=float)
-        if pose.shape != (6,) or not np.all(np.isfinite(pose)):
-            raise ValueError(f"options['initial_pose'] must be 6 finite numbers, got {value!r}")
-        if self.mode == "demonstration":
-            self._checked_action(pose)
-        return pose
+    def _check_start_reachable(self, pose: np.ndarray) -> None:
+        """The arm's reach is not a box: a start pose it cannot reach is refused when the IK
+        places the arm there (:meth:`_set_pose`)."""
 
     def _set_pose(self, pose: np.ndarray, velocity: np.ndarray | None = None) -> None:
         """Place the arm by IK with the tool at ``pose``; the observation becomes ``pose`` in

@@ -316,7 +316,13 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         if self.mode == "demonstration":
             # The hand-held interface may start anywhere the observation volume covers.
             self._checked_action(pose)
-            return pose
+        else:
+            self._check_start_reachable(pose)
+        return pose
+
+    def _check_start_reachable(self, pose: np.ndarray) -> None:
+        """Raise ``ValueError`` naming the axes where a robot-mode start pose (6,) lies
+        outside the robot's reachable box."""
         low, high = self.reach
         outside = [
             f"{name}={pose[i]:.3f} not in [{low[i]:.3f}, {high[i]:.3f}]"
@@ -328,7 +334,6 @@ class FabcoTaskEnv(MujocoEnv, ABC):
                 "options['initial_pose'] is outside the robot's reachable box: "
                 + ", ".join(outside)
             )
-        return pose
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Advance one control step (dt = 0.05 s); see the task class for the rules."""
