@@ -94,10 +94,13 @@ def test_sigkill_during_recording_keeps_episodes_and_resumes(tmp_path: Path) -> 
 
 def _frames(length: int, seed: int) -> dict[str, np.ndarray]:
     rng = np.random.default_rng(seed)
+    # A slow random walk from 50 mm above the circle's centre: plausible robot data, which
+    # validate_dataset checks (inside the reachable box, human-possible speeds).
+    state = np.cumsum(rng.normal(0, 0.002, (length, 6)), axis=0) + [0, 0, 0.05, 0, 0, 0]
     return {
-        "observation.state": rng.normal(0, 0.1, (length, 6)).astype(np.float32),
+        "observation.state": state.astype(np.float32),
         "observation.environment_state": np.zeros((length, 3), np.float32),
-        "action": rng.normal(0, 0.1, (length, 6)).astype(np.float32),
+        "action": rng.normal(0, 0.05, (length, 6)).astype(np.float32),
     }
 
 
@@ -111,10 +114,13 @@ root, point = sys.argv[1], sys.argv[2]
 
 def frames(length, seed):
     rng = np.random.default_rng(seed)
+    # A slow random walk from 50 mm above the circle's centre: plausible robot data, which
+    # validate_dataset checks (inside the reachable box, human-possible speeds).
+    state = np.cumsum(rng.normal(0, 0.002, (length, 6)), axis=0) + [0, 0, 0.05, 0, 0, 0]
     return {
-        "observation.state": rng.normal(0, 0.1, (length, 6)).astype(np.float32),
+        "observation.state": state.astype(np.float32),
         "observation.environment_state": np.zeros((length, 3), np.float32),
-        "action": rng.normal(0, 0.1, (length, 6)).astype(np.float32),
+        "action": rng.normal(0, 0.05, (length, 6)).astype(np.float32),
     }
 
 def die():
