@@ -138,7 +138,9 @@ def train_dynamics_models(
     result = train_dynamics(
         data, env_id, robot_limits=limits, epochs=epochs, seed=seed, progress=progress, **idm
     )
-    paper_sigma = paper_sigma_f(result.models, [data[i] for i in result.split.calibration])
+    calibration = [data[i] for i in result.split.calibration]
+    noise = idm.get("pose_noise", DynamicsTrainingConfig.pose_noise)
+    paper_sigma = paper_sigma_f(result.models, calibration, noise, seed)
     report = dynamics_report(result.models, paper_sigma, [data[i] for i in result.split.test], seed)
     report.update(
         {

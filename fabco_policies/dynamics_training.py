@@ -11,8 +11,8 @@ The action labels a demonstration gets are the IDM's outputs, so the defaults he
 ones measured to label held-out feasible motion without drift (``docs/labels.md``): the
 ``"motion"`` input (no position, :data:`DEFAULT_IDM_PAST` past steps), the ``"executed"``
 target, and :data:`DEFAULT_POSE_NOISE` of motion-capture-like noise on the IDM's input
-poses during training. ``idm_input="paper", idm_target="commanded", pose_noise=0`` is the
-paper's IDM.
+poses during training and on the calibration episodes' poses.
+``idm_input="paper", idm_target="commanded", pose_noise=0`` is the paper's IDM.
 """
 
 from __future__ import annotations
@@ -81,7 +81,10 @@ class DynamicsTrainingConfig:
     )
     pose_noise: float = field(
         default=DEFAULT_POSE_NOISE,
-        metadata={"help": "std (m) of the noise on the IDM's input positions in training"},
+        metadata={
+            "help": "std (m) of motion-capture-like noise on positions: on the IDM's inputs "
+            "in training and on the calibration episodes"
+        },
     )
     seed: int = field(default=0, metadata={"help": "seeds the split and the training"})
 
@@ -181,7 +184,8 @@ def train_dynamics(
 
     ``idm_input``, ``idm_past``, ``idm_target``: the IDM's parametrisation
     (:class:`DynamicsModels`; ``idm_past`` applies to ``"motion"`` only); ``pose_noise``: std
-    (m) of the noise on the IDM's input positions during training (module docstring).
+    (m) of the noise on the IDM's input positions during training and on the calibration
+    episodes (module docstring, :func:`calibrate`).
 
     The operating box is the bounding box of the training positions. Returns the models
     (estimator ``"fabco"``, calibrated sigma_f), the episode split and a
@@ -268,12 +272,23 @@ def train_dynamics(
     history["train_time_s"] = time.perf_counter() - start
     history["train_transitions"] = len(action_target)
 
-    calibrate(models, [episodes[i] for i in split.calibration])
+    calibrate(models, [episodes[i] for i in split.calibration], pose_noise, seed)
     return TrainingResult(models, split, history)
 
 
-def calibrate(models: DynamicsModels, episodes: Sequence[RobotEpisode]) -> np.ndarray:
+def calibrate(
+    models: DynamicsModels,
+    episodes: Sequence[RobotEpisode],
+    pose_noise: float = 0.0,
+    seed: int = 0,
+) -> np.ndarray:
     """Set ``models.sigma_f`` from feasible robot episodes never used in training.
+
+    ``pose_noise``: std (m) of white noise added to the episodes' positions first (seeded by
+    ``seed``), so that sigma_f is calibrated on poses that look like demonstrations, which
+    reach the estimator through motion capture; calibrated on the robot's exact poses, the
+    same feasible motion with 0.3 mm of such noise scored a median f_t of 0.77 instead of
+    0.92 and lost a fifth of its steps to weight 0 (``docs/estimator.md``).
 
     The shape across components is each component's 90th-percentile error
     (:func:`fabco_policies.feasibility.calibrate_sigma_f`); one common factor then scales all
@@ -283,7 +298,7 @@ def calibrate(models: DynamicsModels, episodes: Sequence[RobotEpisode]) -> np.nd
     term is 0 on the robot's own motion), so the factor is solved for directly.
     Returns the new sigma_f (6,).
     """
-    errors = np.vstack([models.errors(e.poses) for e in episodes])
+    errors = np.vstack([models.errors(p) for p in noisy_poses(episodes, pose_noise, seed)])
     shape = calibrate_sigma_f(errors)
     worst = (errors / shape).max(axis=1)
     quantile, floor = CALIBRATION_LOW_QUANTILE
@@ -295,13 +310,35 @@ def calibrate(models: DynamicsModels, episodes: Sequence[RobotEpisode]) -> np.nd
     return models.sigma_f
 
 
-def paper_sigma_f(models: DynamicsModels, episodes: Sequence[RobotEpisode]) -> float:
-    """A single sigma_f for the paper's estimator, calibrated like the per-component one.
+def paper_sigma_f(
+    models: DynamicsModels,
+    episodes: Sequence[RobotEpisode],
+    pose_noise: float = 0.0,
+    seed: int = 0,
+) -> float:
+    """A single sigma_f for the paper's estimator, calibrated like the per-component one
+    (``pose_noise``, ``seed``: as in :func:`calibrate`).
 
     Pools the per-component errors of the paper estimator (no prior) on ``episodes``: the
     pooled 90th-percentile error scores 0.9. Metres and radians are pooled as the paper's
     single sigma_f does.
     """
     paper = models.with_estimator("paper", 1.0)
-    errors = np.concatenate([paper.errors(e.poses).ravel() for e in episodes])
+    poses = noisy_poses(episodes, pose_noise, seed)
+    errors = np.concatenate([paper.errors(p).ravel() for p in poses])
     return float(calibrate_sigma_f(np.tile(errors[:, None], (1, 6)))[0])
+
+
+def noisy_poses(
+    episodes: Sequence[RobotEpisode], pose_noise: float, seed: int = 0
+) -> list[np.ndarray]:
+    """The episodes' poses (T, 6) with white noise of std ``pose_noise`` (m) on the positions,
+    as motion capture adds it; the poses themselves when ``pose_noise`` is 0."""
+    rng = np.random.default_rng(seed)
+    noisy = []
+    for episode in episodes:
+        poses = np.array(episode.poses, dtype=float)
+        if pose_noise > 0:
+            poses[:, :3] += rng.normal(0.0, pose_noise, poses[:, :3].shape)
+        noisy.append(poses)
+    return noisy
