@@ -311,6 +311,7 @@ PEG_ARM_SPEC = register_task(
         entry_point="fabco_envs.arm_task_env:PegInsertionArmEnv",
         seed_code=101,
         subjects_of=peg_insertion.SPEC.name,
+        estimator="kinematic",
     )
 )
 CIRCLE_ARM_SPEC = register_task(
@@ -321,5 +322,6 @@ CIRCLE_ARM_SPEC = register_task(
         entry_point="fabco_envs.arm_task_env:CircleTracingArmEnv",
         seed_code=102,
         subjects_of=circle_tracing.SPEC.name,
+        estimator="kinematic",
     )
 )

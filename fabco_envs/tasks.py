@@ -53,6 +53,9 @@ class TaskSpec:
         subjects_of: the short name of the task whose simulated subjects demonstrate this
             one (the same people, drawn with that task's seed code), or None for its own;
             e.g. the arm's peg insertion is demonstrated by the peg insertion's subjects.
+        estimator: the feasibility estimator dynamics models of this task are trained with
+            (:class:`fabco_policies.dynamics.DynamicsModels`): ``"fabco"`` (box and norm
+            priors, the floating v0 robot) or ``"kinematic"`` (the arm's own model, v1).
     """
 
     name: str
@@ -69,6 +72,7 @@ class TaskSpec:
     scene_curve: Callable[[], np.ndarray] | None = None
     figure_views: tuple[tuple[int, int], ...] = ((0, 2), (0, 1))
     subjects_of: str | None = None
+    estimator: str = "fabco"
 
     @cached_property
     def env_class(self) -> type[FabcoTaskEnv]:

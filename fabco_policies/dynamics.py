@@ -46,6 +46,11 @@ Two estimator settings (``DynamicsModels.estimator``):
   (2 mm, 10 mrad) and sigma_reach (2 mm) are design constants, independent of how noisy
   the networks are. ``f_t`` is the minimum over the components, so an infeasible motion
   along any single axis is caught;
+- ``"kinematic"`` (default for the v1 arm envs, :attr:`fabco_envs.tasks.TaskSpec.estimator`):
+  the ``"fabco"`` form with the operating box replaced by the arm's own model: the pose
+  sequence is followed by warm-started IK and scored from the joint velocities and
+  accelerations it needs, the twist the arm can reach at each configuration and the
+  distance to the closest pose it reaches (:mod:`fabco_policies.kinematic_feasibility`);
 - ``"paper"``: the paper's formula as written: no prior, ``f_t`` the mean over components.
 
 Boundaries: the demonstrator is taken to be at rest before the first and after the last
@@ -77,10 +82,18 @@ from fabco_policies.feasibility import (
     overall_feasibility,
     pose_difference,
 )
+from fabco_policies.kinematic_feasibility import (
+    ARM_SLACK,
+    DEFAULT_SIGMA_REACH_ARM,
+    ArmKinematics,
+    is_arm_task,
+    robot_description,
+    robot_mismatch,
+)
 from fabco_policies.networks import IndependentMLPs, five_layer_mlp, numpy_forward, numpy_layers
 from fabco_policies.robot_prior import DEFAULT_SLACK, project_onto_limits, reach_excess
 
-ESTIMATORS = ("fabco", "paper")
+ESTIMATORS = ("fabco", "kinematic", "paper")
 IDM_INPUTS = ("paper", "delta", "motion")
 IDM_TARGETS = ("commanded", "executed")
 DEFAULT_SIGMA_LIMIT = (0.002, 0.01)
@@ -140,7 +153,8 @@ class DynamicsModels(
         robot_limits: :meth:`fabco_envs.RobotLimits.to_dict` of the robot.
         sigma_f: per-component scale of the pose-level feasibility (6,), m and rad (or one
             value for all); set by calibration after training.
-        estimator: ``"fabco"`` or ``"paper"`` (see the module docstring).
+        estimator: ``"fabco"``, ``"kinematic"`` (v1 arm tasks only) or ``"paper"`` (see the
+            module docstring).
         idm_hidden, fdm_hidden: hidden widths of the IDM and of each FDM network.
         slack: relative margin on the limits in the ``"fabco"`` estimator.
         sigma_reach: scale (m) of the operating-box penalty in the ``"fabco"`` estimator.
@@ -152,6 +166,10 @@ class DynamicsModels(
         idm_past: past pose differences the ``"motion"`` IDM sees (>= 1; 1 otherwise).
         idm_target: ``"commanded"`` or ``"executed"``: what the IDM predicts and the FDM
             takes (module docstring; provenance, set by training).
+        robot: :func:`fabco_policies.kinematic_feasibility.robot_description` of the robot
+            the data came from (MJCF, its hash, the arm's limits); None: this installation's
+            robot for ``task``. A description of another robot (another MJCF, tool
+            attachment, limits or env) is refused with a ``ValueError``.
     """
 
     def __init__(
@@ -171,6 +189,7 @@ class DynamicsModels(
         idm_input: str = "delta",
         idm_past: int = 1,
         idm_target: str = "commanded",
+        robot: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
         workspace = task_spec(task).workspace
@@ -188,9 +207,16 @@ class DynamicsModels(
             )
         self.idm_input, self.idm_past, self.idm_target = idm_input, int(idm_past), idm_target
         self.task = task
+        installed = robot_description(task)
+        if robot is not None and (mismatch := robot_mismatch(robot, installed)):
+            raise ValueError(f"these dynamics models were trained for another robot: {mismatch}")
+        self.robot = installed if robot is None else robot
         self.fps = check_task_rate(task, fps)
         self.robot_limits = RobotLimits.from_dict(robot_limits or {})
         self.estimator = estimator
+        self._kinematics: ArmKinematics | None = None
+        if estimator == "kinematic":
+            self._kinematics = ArmKinematics(task)
         if not _finite_number(slack) or not 0 <= slack <= 1:
             raise ValueError(f"slack must be a relative margin in [0, 1], got {slack!r}")
         self.slack = float(slack)
@@ -226,7 +252,8 @@ class DynamicsModels(
                     f"operating_box must be [[min x, y, z], [max x, y, z]], got {operating_box!r}"
                 )
             past = np.maximum(reach[0] - box[0], box[1] - reach[1])
-            if np.any(past > OPERATING_BOX_TOLERANCE):
+            # An arm's reach is not the v0 robot's box: its data may lie past it.
+            if not is_arm_task(task) and np.any(past > OPERATING_BOX_TOLERANCE):
                 axis = "xyz"[int(np.argmax(past))]
                 raise ValueError(
                     f"operating_box reaches {past.max() * 1000:.0f} mm past {task}'s reachable "
@@ -262,8 +289,21 @@ class DynamicsModels(
 
     @property
     def aggregation(self) -> str:
-        """How f_t aggregates the components: ``"min"`` (fabco) or ``"mean"`` (paper)."""
-        return "min" if self.estimator == "fabco" else "mean"
+        """How f_t aggregates the components: ``"min"`` (fabco, kinematic) or ``"mean"``
+        (paper)."""
+        return "mean" if self.estimator == "paper" else "min"
+
+    @property
+    def kinematics(self) -> ArmKinematics | None:
+        """The arm's kinematic model (``estimator="kinematic"``), else None."""
+        return self._kinematics
+
+    def arm_penalty(self, poses: np.ndarray) -> np.ndarray:
+        """The arm's terms of ``-ln f_{t,d}`` (T, 6) for the steps of a pose sequence (T, 6)
+        (:meth:`fabco_policies.kinematic_feasibility.ArmKinematics.penalty`)."""
+        if self._kinematics is None:
+            raise ValueError(f"estimator {self.estimator!r} has no arm model")
+        return self._kinematics.penalty(poses, self.dt, self.sigma_limit, DEFAULT_SIGMA_REACH_ARM)
 
     def _save_pretrained(self, save_directory: Any) -> None:
         # sigma_f is calibrated after construction: config.json is written from ``config``
@@ -421,9 +461,14 @@ class DynamicsModels(
         poses: np.ndarray,
         poses_next: np.ndarray,
         history: np.ndarray | None = None,
+        arm_penalty: np.ndarray | None = None,
     ) -> Feasibility:
         """Feasibility of the N transitions ``p_t -> p_{t+1}`` given ``p_{t-1}`` (N, 6 each)
-        and, for an IDM with ``idm_past > 1``, the ``history`` before it (see :meth:`inverse`)."""
+        and, for an IDM with ``idm_past > 1``, the ``history`` before it (see :meth:`inverse`).
+
+        ``arm_penalty`` (N, 6): the kinematic estimator's arm terms of these transitions
+        (from a sequence followed by the IK, :meth:`arm_penalty`); None: each transition is
+        followed on its own from the arm's home posture (slower, no warm start)."""
         actions = self.inverse(poses_prev, poses, poses_next, history)
         delta = self.forward_delta(poses_prev, poses, actions)
         demonstrated = pose_difference(poses_next, poses)
@@ -440,6 +485,24 @@ class DynamicsModels(
             scaled += np.abs(demonstrated - allowed) / self._sigma_limit
             excess = reach_excess(poses_next[:, :3], self.operating_box)
             scaled[:, :3] += excess / self.sigma_reach
+        elif self.estimator == "kinematic":
+            allowed = project_onto_limits(
+                poses,
+                pose_difference(poses, poses_prev),
+                demonstrated,
+                self.robot_limits,
+                self.dt,
+                ARM_SLACK,
+            )
+            scaled += np.abs(demonstrated - allowed) / self._sigma_limit
+            if arm_penalty is None:
+                arm_penalty = np.vstack(
+                    [
+                        self.arm_penalty(np.stack([a, b, c]))[1]
+                        for a, b, c in zip(poses_prev, poses, poses_next, strict=True)
+                    ]
+                )
+            scaled += arm_penalty
         f_td = np.exp(-scaled)
         predicted = poses + delta
         return Feasibility(overall_feasibility(f_td, self.aggregation), f_td, actions, predicted)
@@ -463,20 +526,29 @@ class DynamicsModels(
         if len(poses) == 0:
             empty = np.zeros((0, 6))
             return Feasibility(np.zeros(0), empty, empty, empty)
+        penalty = None
+        if self._kinematics is not None:
+            self._kinematics.check_reach(poses)
+            penalty = self.arm_penalty(poses)
+        return self.transition_feasibility(*self._sequence_transitions(poses), penalty)
+
+    def _sequence_transitions(self, poses: np.ndarray) -> tuple[Any, ...]:
+        """``p_{t-1}``, ``p_t``, ``p_{t+1}`` (T, 6 each) and the IDM's older ``history`` of the
+        T steps of ``poses`` (T >= 1), at rest before the first and after the last pose."""
         k = self.idm_past
         padded = np.vstack([np.repeat(poses[:1], k, axis=0), poses, poses[-1:]])
         history = (
             np.stack([padded[i : i + len(poses)] for i in range(k - 1)], axis=1) if k > 1 else None
         )
-        return self.transition_feasibility(
-            padded[k - 1 : -2], padded[k:-1], padded[k + 1 :], history
-        )
+        return padded[k - 1 : -2], padded[k:-1], padded[k + 1 :], history
 
     def errors(self, poses: np.ndarray) -> np.ndarray:
-        """Per-step, per-component |p~_{t+1} - p_{t+1}| (T, 6) of a pose sequence (m, rad)."""
-        result = self.feasibility(poses)
-        padded_next = np.vstack([poses[1:], poses[-1:]])
-        return np.abs(pose_difference(result.predicted, padded_next))
+        """Per-step, per-component |p~_{t+1} - p_{t+1}| (T, 6) of a pose sequence (m, rad):
+        the learned models' error alone, whatever the estimator."""
+        poses = check_finite_poses(poses)
+        prev, cur, nxt, history = self._sequence_transitions(poses)
+        delta = self.forward_delta(prev, cur, self.inverse(prev, cur, nxt, history))
+        return np.abs(pose_difference(cur + delta, nxt))
 
 
 class _NumpyNetworks:

@@ -29,6 +29,7 @@ from tqdm.auto import tqdm
 
 from fabco_envs.robot import RobotLimits
 from fabco_envs.robot_data import RobotEpisode, executed_twists
+from fabco_envs.tasks import task_spec
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.feasibility import calibrate_sigma_f, pose_difference
 
@@ -184,8 +185,9 @@ def train_dynamics(
     (m) of the noise on the IDM's input positions during training (module docstring).
 
     The operating box is the bounding box of the training positions. Returns the models
-    (estimator ``"fabco"``, calibrated sigma_f), the episode split and a
-    history with per-epoch training losses (``idm_loss``, ``fdm_loss``) and ``train_time_s``.
+    (the task's estimator, :attr:`fabco_envs.tasks.TaskSpec.estimator`; calibrated sigma_f),
+    the episode split and a history with per-epoch training losses (``idm_loss``,
+    ``fdm_loss``) and ``train_time_s``.
     Seeded: same data and seed, same models. Defaults: :class:`DynamicsTrainingConfig`.
     """
     if epochs < 1 or batch_size < 1 or not lr > 0:
@@ -212,6 +214,7 @@ def train_dynamics(
             idm_input=idm_input,
             idm_past=idm_past,
             idm_target=idm_target,
+            estimator=task_spec(task).estimator,
             operating_box=[positions.min(axis=0).tolist(), positions.max(axis=0).tolist()],
         )
     models.set_normalization(
@@ -279,8 +282,9 @@ def calibrate(models: DynamicsModels, episodes: Sequence[RobotEpisode]) -> np.nd
     (:func:`fabco_policies.feasibility.calibrate_sigma_f`); one common factor then scales all
     components to the smallest sigma_f (the most sensitive estimator) under which these
     episodes have a median f_t of :data:`CALIBRATION_MEDIAN` and at most 5 % of steps below
-    0.75. With the minimum over components, ``f_t = exp(-max_d e_d / sigma_d)`` (the reach
-    term is 0 on the robot's own motion), so the factor is solved for directly.
+    0.75. With the minimum over components, ``f_t = exp(-max_d e_d / sigma_d)`` (the models'
+    error alone: the prior terms are design constants, not calibrated), so the factor is
+    solved for directly.
     Returns the new sigma_f (6,).
     """
     errors = np.vstack([models.errors(e.poses) for e in episodes])

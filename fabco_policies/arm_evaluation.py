@@ -1,0 +1,377 @@
+"""Held-out evaluation sets for the arm (v1), and the figures of an estimator on them.
+
+Every set is built here from held-out robot episodes (never from the training data); each
+step ``t`` (the transition ``p_t -> p_{t+1}``) is labelled feasible or infeasible by
+construction, from ground truth that does not use the estimator's warm-started IK:
+
+- ``feasible``: the poses the arm executed (all steps feasible);
+- ``overspeed_2x``: each executed path re-timed to twice the linear speed limit (all steps);
+- ``past_reach_50mm``: from a random step, a detour along the horizontal direction away from
+  the arm's base (a minimum-jerk move at a feasible 0.1 m/s peak) to 50 mm past the arm's
+  reach there, a 0.5 s hold and back; the reach along that ray is found by bisection with a
+  multi-start IK (:func:`reachable`: the home posture and four fixed random configurations,
+  300 iterations each, joint ranges enforced). Infeasible: the steps to a pose past it;
+- ``unreachable_orientation``: at a step whose position lies inside the task box, the tool
+  turns (0.6 rad/s peak, a feasible pace) to an orientation the multi-start IK cannot reach
+  there, holds 0.5 s and turns back. Infeasible: the steps past the orientation (bisection
+  on the turn) where it stops being reachable;
+- ``singular_fast``: a motion of its own (the arm placed at its start from the home posture,
+  as the env's reset places it) from such a pose: the tool moves slowly (0.05 m/s) out along
+  the ray to 40 mm inside the arm's reach, then twice fast (0.24 m/s peak, under the 0.25
+  m/s Cartesian limit, so no Cartesian prior objects) to 1 mm inside it and back: the arm
+  stretches towards its elbow singularity, where the joint speeds this needs grow without
+  bound. Infeasible: the steps whose least-norm joint rates, at the configuration a
+  200-iteration IK finds for each pose, exceed a joint speed limit by more than the
+  estimator's 20 % slack (the arm model's own statement; see the note below);
+- ``joint_limit``: a motion of its own from the peg-down pose at such a step's position (the
+  arm placed there from the home posture): the tool spins about
+  the vertical at 0.8 rad/s (a feasible pace) towards joint 7's nearer range end until 0.3
+  rad past it, holds and spins back. With the peg down the spin is joint 7's motion alone,
+  so the joint angle the motion needs is known exactly; infeasible: the steps that need it
+  past its range (less the controller's 0.01 rad margin).
+
+Note: the ``singular_fast`` labels use the same joint-rate model as the kinematic
+estimator (at a converged rather than warm-started configuration): the set tests that the
+estimator applies the arm's limits at the configuration it follows, and that box priors miss
+them; it does not test the rate model against the simulated servos.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from fabco_envs.robot import RobotLimits
+from fabco_envs.robot_data import RobotEpisode
+from fabco_envs.tasks import task_spec
+from fabco_envs.tracking import minimum_jerk
+from fabco_policies.dynamics import DynamicsModels
+from fabco_policies.dynamics_evaluation import _auroc, _summary, overspeed_replay
+from fabco_policies.feasibility import DEFAULT_KAPPA, DEFAULT_TAU, wrap_angle
+from fabco_policies.kinematic_feasibility import (
+    ARM_SLACK,
+    REACH_TOLERANCE,
+    ArmKinematics,
+    joint_rates,
+    pose_twists,
+    velocity_scale,
+)
+
+PAST_REACH = 0.05
+"""How far (m) the ``past_reach_50mm`` detour goes past the arm's reach."""
+ARM_SETS = (
+    "feasible",
+    "overspeed_2x",
+    "past_reach_50mm",
+    "unreachable_orientation",
+    "singular_fast",
+    "joint_limit",
+)
+MULTISTART = 4
+"""Random configurations (besides the home posture) the ground-truth IK starts from."""
+GROUND_TRUTH_ITERATIONS = 300
+
+
+@dataclass(frozen=True)
+class LabelledMotion:
+    """A test motion: ``poses`` (T, 6) and ``infeasible`` (T,) bool per step t
+    (the transition ``p_t -> p_{t+1}``)."""
+
+    poses: np.ndarray
+    infeasible: np.ndarray
+
+
+def _starts(kinematics: ArmKinematics, seed: int = 0) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    low, high = kinematics.joint_range.T
+    return [kinematics.home, *(rng.uniform(low, high) for _ in range(MULTISTART))]
+
+
+def reachable(kinematics: ArmKinematics, pose: np.ndarray, starts: Sequence[np.ndarray]) -> bool:
+    """Whether the IK reaches ``pose`` (6,) within 1 mm / 0.01 rad from any of ``starts``."""
+    for start in starts:
+        _, residual = kinematics.solve(pose, start, GROUND_TRUTH_ITERATIONS)
+        if (
+            np.abs(residual[:3]).max() <= REACH_TOLERANCE[0]
+            and np.abs(residual[3:]).max() <= REACH_TOLERANCE[1]
+        ):
+            return True
+    return False
+
+
+def _bisect(inside: Any, high: float, tolerance: float) -> float:
+    """Largest ``s`` in [0, high] with ``inside(s)`` (``inside(0)`` assumed true, monotone)."""
+    if inside(high):
+        return high
+    low = 0.0
+    while high - low > tolerance:
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if inside(mid) else (low, mid)
+    return low
+
+
+def _move(a: np.ndarray, b: np.ndarray, peak: float, dt: float, angular: bool) -> np.ndarray:
+    """Minimum-jerk move (N, 6) from pose ``a`` to ``b`` (excluding ``a``) with peak linear
+    (m/s) or angular (rad/s) speed ``peak``; orientations slerped."""
+    ra, rb = Rotation.from_euler("xyz", [a[3:], b[3:]])
+    distance = (
+        float(np.linalg.norm((rb * ra.inv()).as_rotvec()))
+        if angular
+        else float(np.linalg.norm(b[:3] - a[:3]))
+    )
+    steps = max(2, int(np.ceil(1.875 * distance / (peak * dt))))
+    s = minimum_jerk(np.linspace(0.0, 1.0, steps + 1)[1:])
+    slerp = Slerp([0.0, 1.0], Rotation.from_euler("xyz", [a[3:], b[3:]]))
+    return np.column_stack([a[:3] + s[:, None] * (b[:3] - a[:3]), slerp(s).as_euler("xyz")])
+
+
+def _hold(pose: np.ndarray, seconds: float, dt: float) -> np.ndarray:
+    return np.repeat(pose[None], max(1, round(seconds / dt)), axis=0)
+
+
+def _outward(kinematics: ArmKinematics, position: np.ndarray) -> np.ndarray:
+    """Horizontal unit vector from the arm's shoulder towards ``position``."""
+    direction = np.array([*(position[:2] - kinematics.shoulder[:2]), 0.0])
+    return direction / max(float(np.linalg.norm(direction)), 1e-9)
+
+
+def _inside_box(poses: np.ndarray, task: str) -> np.ndarray:
+    low, high = task_spec(task).workspace
+    return np.flatnonzero(np.all((poses[:, :3] >= low) & (poses[:, :3] <= high), axis=1))
+
+
+def _next_mask(values: np.ndarray) -> np.ndarray:
+    """Label step t by its next pose (the last step's next pose is itself)."""
+    return np.concatenate([values[1:], values[-1:]])
+
+
+def past_reach_motion(
+    kinematics: ArmKinematics, episode: np.ndarray, rng: np.random.Generator, dt: float
+) -> LabelledMotion:
+    """The ``past_reach_50mm`` motion of one episode's poses (module docstring)."""
+    starts = _starts(kinematics)
+    start = int(rng.integers(len(episode)))
+    origin = episode[start]
+    direction = _outward(kinematics, origin[:3])
+
+    def at(s: float) -> np.ndarray:
+        return np.concatenate([origin[:3] + s * direction, origin[3:]])
+
+    boundary = _bisect(lambda s: reachable(kinematics, at(s), starts), 1.5, 1e-3)
+    out = _move(origin, at(boundary + PAST_REACH), 0.1, dt, angular=False)
+    detour = np.vstack([out, _hold(out[-1], 0.5, dt), out[::-1][1:], origin[None]])
+    poses = np.vstack([episode[: start + 1], detour, episode[start + 1 :]])
+    along = (poses[:, :3] - origin[:3]) @ direction
+    past = np.zeros(len(poses), dtype=bool)
+    span = slice(start + 1, start + 1 + len(detour))
+    past[span] = along[span] > boundary + REACH_TOLERANCE[0]
+    return LabelledMotion(poses, _next_mask(past))
+
+
+def orientation_motion(
+    kinematics: ArmKinematics,
+    episode: np.ndarray,
+    rng: np.random.Generator,
+    dt: float,
+    task: str,
+    tries: int = 12,
+) -> LabelledMotion | None:
+    """The ``unreachable_orientation`` motion of one episode (module docstring), or None if
+    no unreachable orientation was found in ``tries`` draws."""
+    starts = _starts(kinematics)
+    inside = _inside_box(episode, task)
+    if inside.size == 0:
+        return None
+    start = int(rng.choice(inside))
+    origin = episode[start]
+    rotation = Rotation.from_euler("xyz", origin[3:])
+    for _ in range(tries):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        target_rot = Rotation.from_rotvec(rng.uniform(1.2, 2.6) * axis) * rotation
+        target = np.concatenate([origin[:3], target_rot.as_euler("xyz")])
+        if not reachable(kinematics, target, starts):
+            break
+    else:
+        return None
+    slerp = Slerp([0.0, 1.0], Rotation.concatenate([rotation, target_rot]))
+
+    def at(s: float) -> np.ndarray:
+        return np.concatenate([origin[:3], slerp(s).as_euler("xyz")])
+
+    boundary = _bisect(lambda s: reachable(kinematics, at(s), starts), 1.0, 0.01)
+    turn = _move(origin, target, 0.6, dt, angular=True)
+    detour = np.vstack([turn, _hold(turn[-1], 0.5, dt), turn[::-1][1:], origin[None]])
+    poses = np.vstack([episode[: start + 1], detour, episode[start + 1 :]])
+    angle = np.linalg.norm((target_rot * rotation.inv()).as_rotvec())
+    turned = np.linalg.norm(
+        (Rotation.from_euler("xyz", poses[:, 3:]) * rotation.inv()).as_rotvec(), axis=1
+    )
+    past = np.zeros(len(poses), dtype=bool)
+    span = slice(start + 1, start + 1 + len(detour))
+    past[span] = turned[span] > boundary * angle + REACH_TOLERANCE[1]
+    return LabelledMotion(poses, _next_mask(past))
+
+
+def singular_motion(
+    kinematics: ArmKinematics,
+    episode: np.ndarray,
+    rng: np.random.Generator,
+    dt: float,
+    task: str,
+) -> LabelledMotion | None:
+    """The ``singular_fast`` motion of one episode (module docstring), or None when the
+    reach along the ray is under 40 mm away."""
+    starts = _starts(kinematics)
+    inside = _inside_box(episode, task)
+    if inside.size == 0:
+        return None
+    start = int(rng.choice(inside))
+    origin = episode[start]
+    direction = _outward(kinematics, origin[:3])
+
+    def at(s: float) -> np.ndarray:
+        return np.concatenate([origin[:3] + s * direction, origin[3:]])
+
+    boundary = _bisect(lambda s: reachable(kinematics, at(s), starts), 1.5, 1e-3)
+    if boundary < 0.05:
+        return None
+    near, edge = at(boundary - 0.04), at(boundary - 0.001)
+    approach = _move(origin, near, 0.05, dt, angular=False)
+    fast_out = _move(near, edge, 0.24, dt, angular=False)
+    fast_in = _move(edge, near, 0.24, dt, angular=False)
+    poses = np.vstack(
+        [
+            _hold(origin, 0.25, dt),
+            approach,
+            fast_out,
+            fast_in,
+            fast_out,
+            fast_in,
+            approach[::-1][1:],
+            _hold(origin, 0.25, dt),
+        ]
+    )
+    # The arm's configurations along the motion: placed at its start from the home posture
+    # (as the env's reset and the estimator do), then a converged IK per pose, warm-started.
+    q, path_jac = kinematics.home, []
+    for pose in poses:
+        q, _ = kinematics.solve(pose, q, 200)
+        path_jac.append(kinematics.jacobian())
+    rates = joint_rates(np.array(path_jac), pose_twists(poses, dt))
+    caps = np.repeat(kinematics.max_velocity[None], len(poses), axis=0)
+    return LabelledMotion(poses, velocity_scale(rates, caps, ARM_SLACK) < 1.0)
+
+
+def joint_limit_motion(
+    kinematics: ArmKinematics,
+    episode: np.ndarray,
+    rng: np.random.Generator,
+    dt: float,
+    task: str,
+) -> LabelledMotion | None:
+    """The ``joint_limit`` motion of one episode (module docstring), or None when the
+    peg-down pose there is out of reach."""
+    inside = _inside_box(episode, task)
+    if inside.size == 0:
+        return None
+    start = int(rng.choice(inside))
+    origin = episode[start]
+    down = np.concatenate([origin[:3], [0.0, 0.0, origin[5]]])
+    q, residual = kinematics.solve(down, kinematics.home)
+    if np.abs(residual[:3]).max() > REACH_TOLERANCE[0] or np.abs(residual[3:]).max() > 0.01:
+        return None
+    # d(tool yaw)/d(q7): joint 7's axis is the peg's, vertical with the peg down.
+    gain = float(kinematics.jacobian()[5, 6])
+    low, high = kinematics.joint_range[6] + np.array([1, -1]) * kinematics.limits.joint_margin
+    # Spin towards the nearer end, to 0.3 rad past it.
+    q7 = q[6]
+    end = high if high - q7 < q7 - low else low
+    spin = (end - q7 + np.sign(end - q7) * 0.3) * gain
+    steps = max(2, int(np.ceil(1.875 * abs(spin) / (0.8 * dt))))
+    yaw = down[5] + spin * minimum_jerk(np.linspace(0.0, 1.0, steps + 1)[1:])
+    spin_out = np.column_stack([np.repeat(down[None, :5], steps, 0), wrap_angle(yaw)])
+    rest = round(0.25 / dt)
+    needed = np.concatenate(
+        [
+            np.full(rest, q7),
+            q7 + (yaw - down[5]) / gain,
+            np.full(2 * rest, q7 + spin / gain),
+            q7 + (yaw[::-1][1:] - down[5]) / gain,
+            np.full(rest + 1, q7),
+        ]
+    )
+    poses = np.vstack(
+        [
+            _hold(down, 0.25, dt),
+            spin_out,
+            _hold(spin_out[-1], 0.5, dt),
+            spin_out[::-1][1:],
+            _hold(down, 0.25 + dt, dt),
+        ]
+    )
+    return LabelledMotion(poses, _next_mask((needed < low) | (needed > high)))
+
+
+def arm_evaluation_sets(
+    task: str, episodes: Sequence[RobotEpisode], seed: int = 0
+) -> dict[str, list[LabelledMotion]]:
+    """The six held-out sets of :data:`ARM_SETS` from robot ``episodes`` of the v1 ``task``
+    (module docstring); seeded: same episodes and seed, same sets."""
+    spec = task_spec(task)
+    kinematics = ArmKinematics(spec.env_id)
+    dt = 1.0 / spec.fps
+    speed = RobotLimits().max_linear_speed
+    rng = np.random.default_rng(seed)
+    sets: dict[str, list[LabelledMotion]] = {name: [] for name in ARM_SETS}
+    for episode in episodes:
+        poses = np.asarray(episode.poses, dtype=float)
+        sets["feasible"].append(LabelledMotion(poses, np.zeros(len(poses), dtype=bool)))
+        replay = overspeed_replay(poses, 2 * speed, dt)
+        if len(replay) >= 2:
+            sets["overspeed_2x"].append(LabelledMotion(replay, np.ones(len(replay), dtype=bool)))
+        sets["past_reach_50mm"].append(past_reach_motion(kinematics, poses, rng, dt))
+        for name, build in (
+            ("unreachable_orientation", orientation_motion),
+            ("singular_fast", singular_motion),
+            ("joint_limit", joint_limit_motion),
+        ):
+            motion = build(kinematics, poses, rng, dt, spec.env_id)
+            if motion is not None and motion.infeasible.any():
+                sets[name].append(motion)
+    return sets
+
+
+def evaluate_arm_feasibility(
+    models: DynamicsModels,
+    sets: dict[str, list[LabelledMotion]],
+    kappa: float = DEFAULT_KAPPA,
+    tau: float = DEFAULT_TAU,
+) -> dict[str, Any]:
+    """Median f_t, weight-1 and vibration shares per set (on its labelled steps: all steps
+    of ``feasible``, the infeasible ones of the others) and the AUROC of each infeasible set
+    against ``feasible``; ``auroc_all`` pools every infeasible set."""
+    scored: dict[str, np.ndarray] = {}
+    for name, motions in sets.items():
+        values = [models.feasibility(m.poses).f_t for m in motions]
+        keep = [~m.infeasible if name == "feasible" else m.infeasible for m in motions]
+        scored[name] = (
+            np.concatenate([v[k] for v, k in zip(values, keep, strict=True)])
+            if values
+            else np.zeros(0)
+        )
+    feasible = scored["feasible"]
+    figures: dict[str, Any] = {}
+    for name, f_t in scored.items():
+        entry = _summary(f_t, kappa, tau) if len(f_t) else {"steps": 0}
+        entry["motions"] = len(sets[name])
+        if name != "feasible" and len(f_t) and len(feasible):
+            entry["auroc"] = _auroc(feasible, f_t)
+        figures[name] = entry
+    infeasible = [f for n, f in scored.items() if n != "feasible" and len(f)]
+    figures["auroc_all"] = _auroc(feasible, np.concatenate(infeasible)) if infeasible else None
+    return figures
