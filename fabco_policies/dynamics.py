@@ -208,6 +208,8 @@ class DynamicsModels(
         self.idm_input, self.idm_past, self.idm_target = idm_input, int(idm_past), idm_target
         self.task = task
         installed = robot_description(task)
+        if robot is not None and not isinstance(robot, dict):
+            raise ValueError(f"robot must be a robot description (an object), got {robot!r}")
         if robot is not None and (mismatch := robot_mismatch(robot, installed)):
             raise ValueError(f"these dynamics models were trained for another robot: {mismatch}")
         self.robot = installed if robot is None else robot
@@ -270,6 +272,21 @@ class DynamicsModels(
             _stat_buffer(self, f"{name}_std", 6, 1.0)
 
     # ------------------------------------------------------------------ config
+    @classmethod
+    def check_saved_config(cls, config: dict[str, Any], source: str) -> None:
+        """Refuse (one-line ``ValueError``) a saved ``config.json`` whose robot is not this
+        installation's robot for its task (another MJCF, tool attachment, arm limits or env);
+        :func:`fabco_policies.hub_models.load_model` calls it before fetching any weights."""
+        robot, task = config.get("robot"), config.get("task")
+        if robot is None or not isinstance(task, str):
+            return
+        if not isinstance(robot, dict):
+            raise ValueError(f"{source}: 'robot' in config.json must be an object, got {robot!r}")
+        if mismatch := robot_mismatch(robot, robot_description(task)):
+            raise ValueError(
+                f"{source}: these dynamics models were trained for another robot: {mismatch}"
+            )
+
     @property
     def sigma_f(self) -> np.ndarray:
         """Per-component sigma_f (6,), m for x, y, z and rad for the angles."""
@@ -542,13 +559,19 @@ class DynamicsModels(
         )
         return padded[k - 1 : -2], padded[k:-1], padded[k + 1 :], history
 
+    def replay(self, poses: np.ndarray) -> np.ndarray:
+        """The FDM's replayed next poses p~_{t+1} (T, 6) of the steps of a pose sequence
+        (T, 6), the learned models alone (no prior, whatever the estimator)."""
+        poses = check_finite_poses(poses)
+        prev, cur, nxt, history = self._sequence_transitions(poses)
+        return cur + self.forward_delta(prev, cur, self.inverse(prev, cur, nxt, history))
+
     def errors(self, poses: np.ndarray) -> np.ndarray:
         """Per-step, per-component |p~_{t+1} - p_{t+1}| (T, 6) of a pose sequence (m, rad):
         the learned models' error alone, whatever the estimator."""
         poses = check_finite_poses(poses)
-        prev, cur, nxt, history = self._sequence_transitions(poses)
-        delta = self.forward_delta(prev, cur, self.inverse(prev, cur, nxt, history))
-        return np.abs(pose_difference(cur + delta, nxt))
+        nxt = np.vstack([poses[1:], poses[-1:]])
+        return np.abs(pose_difference(self.replay(poses), nxt))
 
 
 class _NumpyNetworks:

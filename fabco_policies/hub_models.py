@@ -221,6 +221,10 @@ def _check_config(path: Path, cls: type, source: str, expected_task: str | None)
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"{source}: {constants.CONFIG_NAME} is not valid JSON ({err})") from err
     check_config(config, cls, source)
+    # A class may refuse a saved config on its own terms before its weights are fetched
+    # (DynamicsModels: models of another robot).
+    if (check_saved := getattr(cls, "check_saved_config", None)) is not None:
+        check_saved(config, source)
     if expected_task is not None and config.get("task") != expected_task:
         raise ValueError(
             f"{source} is a {cls.__name__} for task {config.get('task')!r}, not {expected_task!r}"

@@ -63,7 +63,6 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from fabco_envs import arm as arm_module
 from fabco_envs.arm import (
@@ -102,6 +101,8 @@ FOLLOW_ITERATIONS = 4
 Newton steps converge in one or two for steps the arm can make)."""
 START_ITERATIONS = 200
 """IK iterations for the first pose (from the home posture, as the env's reset)."""
+_EYE6 = np.eye(6)
+_IK_REGULARISER = IK_DAMPING**2 * np.eye(6)
 FAR_OUTSIDE_REACH = 0.5
 """Poses this far (m) beyond the arm's longest reach are refused as input errors (another
 frame or unit), not scored."""
@@ -123,15 +124,48 @@ class KinematicTrace:
 
 
 # ----------------------------------------------------------------------------- pure maths
+def euler_matrices(euler: np.ndarray) -> np.ndarray:
+    """Rotation matrices (T, 3, 3) of extrinsic xyz Euler angles (T, 3) (rad):
+    ``R = Rz(yaw) Ry(pitch) Rx(roll)``, the pose convention of :mod:`fabco_envs.arm`."""
+    c, s = np.cos(euler), np.sin(euler)
+    cr, cp, cy = c[:, 0], c[:, 1], c[:, 2]
+    sr, sp, sy = s[:, 0], s[:, 1], s[:, 2]
+    return np.stack(
+        [
+            np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], axis=-1),
+            np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], axis=-1),
+            np.stack([-sp, cp * sr, cp * cr], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def rotation_vectors(matrices: np.ndarray) -> np.ndarray:
+    """Rotation vectors (T, 3) (rad) of rotation matrices (T, 3, 3) with angles below pi
+    (``log R``; exact at 0, within 1e-6 rad of pi)."""
+    trace = np.einsum("tii->t", matrices)
+    angle = np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
+    skew = np.stack(
+        [
+            matrices[:, 2, 1] - matrices[:, 1, 2],
+            matrices[:, 0, 2] - matrices[:, 2, 0],
+            matrices[:, 1, 0] - matrices[:, 0, 1],
+        ],
+        axis=-1,
+    )
+    sin = np.sin(angle)
+    factor = np.where(sin > 1e-9, angle / np.maximum(2.0 * sin, 1e-18), 0.5)
+    return skew * factor[:, None]
+
+
 def pose_twists(poses: np.ndarray, dt: float) -> np.ndarray:
     """World-frame tool twists (T, 6) of the steps ``p_t -> p_{t+1}`` of ``poses`` (T, 6),
     the last pose held (``xi_{T-1} = 0``): ``(p_{t+1} - p_t) / dt`` and
     ``log(R_{t+1} R_t^T) / dt`` (rotation vector, rad/s); m/s and rad/s."""
     poses = np.asarray(poses, dtype=float)
     nxt = np.vstack([poses[1:], poses[-1:]])
-    rot = Rotation.from_euler("xyz", poses[:, 3:])
-    rot_next = Rotation.from_euler("xyz", nxt[:, 3:])
-    angular = (rot_next * rot.inv()).as_rotvec()
+    rot, rot_next = euler_matrices(poses[:, 3:]), euler_matrices(nxt[:, 3:])
+    angular = rotation_vectors(rot_next @ np.swapaxes(rot, 1, 2))
     return np.hstack([nxt[:, :3] - poses[:, :3], angular]) / dt
 
 
@@ -140,7 +174,7 @@ def joint_rates(
 ) -> np.ndarray:
     """Least-norm joint velocities (T, 7) for tool twists (T, 6) at Jacobians (T, 6, 7):
     ``qdot = J^T (J J^T + mu^2 I)^-1 xi``."""
-    jjt = jacobian @ np.swapaxes(jacobian, 1, 2) + damping**2 * np.eye(6)
+    jjt = jacobian @ np.swapaxes(jacobian, 1, 2) + damping**2 * _EYE6
     return np.einsum("tji,tj->ti", jacobian, np.linalg.solve(jjt, twists[..., None])[..., 0])
 
 
@@ -379,7 +413,7 @@ class ArmKinematics:
             free = np.ones(7)
             for _pass in range(3 if redistribute else 1):
                 jf = jac * free
-                step = jf.T @ np.linalg.solve(jf @ jf.T + IK_DAMPING**2 * np.eye(6), error)
+                step = jf.T @ np.linalg.solve(jf @ jf.T + _IK_REGULARISER, error)
                 step = np.clip(step, -IK_MAX_STEP, IK_MAX_STEP)
                 blocked = ((q + step < self._low) | (q + step > self._high)) & (free > 0)
                 if not blocked.any():
@@ -399,7 +433,7 @@ class ArmKinematics:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Joint configuration (7,) putting the tool at ``pose`` (6,) from ``start`` (7,),
         and the residual ``pose - FK(q)`` (6,) (m, rad)."""
-        rotation = Rotation.from_euler("xyz", pose[3:]).as_matrix()
+        rotation = euler_matrices(np.asarray(pose[3:], dtype=float)[None])[0]
         q = self._iterate(np.asarray(pose[:3], dtype=float), rotation, start, iterations)
         return q, pose_difference(pose, self.tool_pose())
 
@@ -432,7 +466,7 @@ class ArmKinematics:
         poses = np.asarray(poses, dtype=float)
         n = len(poses)
         q_all, residual, jacobian = np.empty((n, 7)), np.empty((n, 6)), np.empty((n, 6, 7))
-        rotations = Rotation.from_euler("xyz", poses[:, 3:]).as_matrix() if n else None
+        rotations = euler_matrices(poses[:, 3:])
         q = self.home if start is None else np.asarray(start, dtype=float)
         for t in range(n):
             placing = t == 0 and start is None
@@ -466,3 +500,69 @@ class ArmKinematics:
             sigma_reach,
         )
 
+
+
+class ArmFollower:
+    """:meth:`ArmKinematics.follow` one pose at a time, and the arm's terms of each step as
+    soon as its next pose is known (the same numbers as :meth:`ArmKinematics.penalty` on the
+    whole sequence).
+
+    Args:
+        kinematics: the arm's model.
+        dt: step period (s).
+        sigma_limit, sigma_reach: the scales of :func:`kinematic_penalty` (m, rad).
+    """
+
+    def __init__(
+        self,
+        kinematics: ArmKinematics,
+        dt: float,
+        sigma_limit: tuple[float, float],
+        sigma_reach: tuple[float, float] = DEFAULT_SIGMA_REACH_ARM,
+    ) -> None:
+        self.kinematics, self.dt = kinematics, dt
+        self.sigma_limit, self.sigma_reach = sigma_limit, sigma_reach
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new sequence (the next pose is placed from the home posture)."""
+        self._rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+
+    def push(self, pose: np.ndarray) -> None:
+        """Follow the next pose (6,) (m, rad) from the previous one's configuration."""
+        k = self.kinematics
+        pose = np.asarray(pose, dtype=float)
+        k.check_reach(pose[None])
+        start = self._rows[-1][1] if self._rows else None
+        trace = k.follow(pose[None], start)
+        self._rows = [*self._rows[-2:], (pose, trace.q[0], trace.residual[0], trace.jacobian[0])]
+
+    def step_penalty(self, last: bool = False) -> np.ndarray:
+        """The arm's terms (6,) of the step from the second-last pushed pose to the last,
+        after the one before (at rest before the first); ``last=True``: of the last pose's
+        step, the demonstrator at rest after it."""
+        rows = self._rows
+        if not rows or (len(rows) == 1 and not last):
+            raise ValueError("the step needs the poses before and after it")
+        if last:
+            window = [rows[-2] if len(rows) > 1 else rows[-1], rows[-1], rows[-1]]
+        else:
+            window = [rows[-3] if len(rows) > 2 else rows[-2], rows[-2], rows[-1]]
+        poses = np.array([r[0] for r in window])
+        trace = KinematicTrace(
+            np.array([r[1] for r in window]),
+            np.array([r[2] for r in window]),
+            np.array([r[3] for r in window]),
+        )
+        k = self.kinematics
+        return kinematic_penalty(
+            poses,
+            trace,
+            k.joint_range,
+            k.max_velocity,
+            k.max_accel,
+            k.limits.joint_margin,
+            self.dt,
+            self.sigma_limit,
+            self.sigma_reach,
+        )[1]

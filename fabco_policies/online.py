@@ -3,7 +3,9 @@
 The feasibility of step t needs ``p_{t+1}``, so each new pose yields the feasibility and the
 haptic PWM value of the *previous* step; that is the one-step (50 ms at 20 Hz) latency of
 the feedback. :meth:`OnlineFeasibility.finish` scores the last step, with the demonstrator
-at rest after it — exactly what :meth:`DynamicsModels.feasibility` gives offline.
+at rest after it — exactly what :meth:`DynamicsModels.feasibility` gives offline. With the
+``"kinematic"`` estimator (the v1 arm) each pose is also followed by the arm's IK as it
+arrives (:class:`fabco_policies.kinematic_feasibility.ArmFollower`).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.feasibility import DEFAULT_TAU, check_finite_poses, haptic_pwm
+from fabco_policies.kinematic_feasibility import DEFAULT_SIGMA_REACH_ARM, ArmFollower
 
 
 @dataclass(frozen=True)
@@ -40,6 +43,13 @@ class OnlineFeasibility:
         haptic_pwm(np.ones(1), tau)  # validates tau
         self.models = models
         self.tau = tau
+        self._follower = (
+            None
+            if models.kinematics is None
+            else ArmFollower(
+                models.kinematics, models.dt, models.sigma_limit, DEFAULT_SIGMA_REACH_ARM
+            )
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -48,13 +58,20 @@ class OnlineFeasibility:
         self._cur: np.ndarray | None = None
         self._older: list[np.ndarray] = []
         self._step = 0
+        if self._follower is not None:
+            self._follower.reset()
 
-    def _score(self, prev: np.ndarray, cur: np.ndarray, nxt: np.ndarray) -> StepFeasibility:
+    def _score(
+        self, prev: np.ndarray, cur: np.ndarray, nxt: np.ndarray, last: bool = False
+    ) -> StepFeasibility:
         # The poses before p_{t-1} an IDM with more context sees (at rest before the first).
         k = self.models.idm_past - 1
         older = ([self._older[0]] * k + self._older)[-k:] if self._older else [prev] * k
         history = np.array(older[-k:]).reshape(1, k, 6) if k else None
-        result = self.models.transition_feasibility(prev[None], cur[None], nxt[None], history)
+        arm = None if self._follower is None else self._follower.step_penalty(last)[None]
+        result = self.models.transition_feasibility(
+            prev[None], cur[None], nxt[None], history, arm
+        )
         f_t = float(result.f_t[0])
         step = StepFeasibility(
             self._step, f_t, result.f_td[0], result.actions[0], float(haptic_pwm(f_t, self.tau))
@@ -66,6 +83,10 @@ class OnlineFeasibility:
         """Take the next pose (6,) (m, rad); return the previous step's feasibility, or None
         for the first pose of a demonstration. Raises ``ValueError`` on NaN/inf."""
         pose = check_finite_poses(pose, "pose")
+        if pose.ndim != 1:
+            raise ValueError(f"pose: expected one pose (6,), got shape {pose.shape}")
+        if self._follower is not None:
+            self._follower.push(pose)
         if self._cur is None:
             self._cur = pose
             return None
@@ -82,7 +103,7 @@ class OnlineFeasibility:
         if self._cur is None:
             return None
         prev = self._cur if self._prev is None else self._prev
-        result = self._score(prev, self._cur, self._cur)
+        result = self._score(prev, self._cur, self._cur, last=True)
         self._prev = self._cur = None
         self._older = []
         return result

@@ -1,0 +1,308 @@
+"""The kinematic estimator of the v1 arm: its maths, the held-out arm sets, online use,
+models that know their robot, and bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hub_server import HubServer, hub_server_fixture  # noqa: F401
+from huggingface_hub import HfApi
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from scipy.spatial.transform import Rotation
+
+from fabco_envs.robot_data import make_robot_env, robot_data_episodes
+from fabco_envs.tasks import task_spec
+from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy
+from fabco_policies.arm_evaluation import (
+    arm_evaluation_sets,
+    evaluate_arm_feasibility,
+    joint_limit_motion,
+    reachable,
+)
+from fabco_policies.dynamics import DynamicsModels
+from fabco_policies.dynamics_training import train_dynamics
+from fabco_policies.hub_models import load_model
+from fabco_policies.kinematic_feasibility import (
+    ARM_SLACK,
+    ArmKinematics,
+    acceleration_scale,
+    euler_matrices,
+    joint_rates,
+    joint_speed_caps,
+    reach_excess_pose,
+    rotation_vectors,
+    unmade_step,
+    velocity_scale,
+)
+from fabco_policies.online import OnlineFeasibility
+
+PEG_V1 = "fabco/PegInsertion-v1"
+SMALL = {"episodes": 12, "epochs": 10}
+"""Robot references and epochs of the tests' v1 models (the kinematic terms do not depend on
+them; the learned terms are only calibrated)."""
+
+finite = st.floats(-3.0, 3.0, allow_nan=False)
+
+
+# ----------------------------------------------------------------------------- the maths
+@given(arrays(np.float64, (5, 3), elements=finite))
+def test_euler_matrices_are_extrinsic_xyz(euler: np.ndarray) -> None:
+    expected = Rotation.from_euler("xyz", euler).as_matrix()
+    np.testing.assert_allclose(euler_matrices(euler), expected, atol=1e-12)
+
+
+@given(arrays(np.float64, (4, 3), elements=st.floats(-1.7, 1.7, allow_nan=False)))
+def test_rotation_vectors_invert_the_exponential(vectors: np.ndarray) -> None:
+    matrices = Rotation.from_rotvec(vectors).as_matrix()
+    np.testing.assert_allclose(rotation_vectors(matrices), vectors, atol=1e-9)
+
+
+@given(
+    arrays(np.float64, (3, 6, 7), elements=finite),
+    arrays(np.float64, (3, 6), elements=st.floats(-0.5, 0.5, allow_nan=False)),
+)
+def test_joint_rates_produce_the_twist_where_the_jacobian_is_well_conditioned(
+    jacobian: np.ndarray, twists: np.ndarray
+) -> None:
+    singular = np.linalg.svd(jacobian, compute_uv=False)[:, -1]
+    rates = joint_rates(jacobian, twists)
+    for t in np.flatnonzero(singular > 0.1):
+        np.testing.assert_allclose(jacobian[t] @ rates[t], twists[t], atol=1e-5)
+
+
+@given(arrays(np.float64, (6, 7), elements=st.floats(-20.0, 20.0, allow_nan=False)))
+def test_velocity_scale_is_the_largest_share_within_the_caps(rates: np.ndarray) -> None:
+    caps = np.full((6, 7), 2.0)
+    scale = velocity_scale(rates, caps)
+    assert np.all((scale >= 0) & (scale <= 1))
+    scaled = np.abs(rates) * scale[:, None]
+    assert np.all(scaled <= caps * (1 + ARM_SLACK) + 1e-9)
+    within = np.all(np.abs(rates) <= caps * (1 + ARM_SLACK), axis=1)
+    assert np.all(scale[within] == 1.0)
+    # No larger share fits: some joint sits at its cap where the scale is below 1.
+    tight = scale < 1
+    assert np.allclose(scaled[tight].max(axis=1), 2.0 * (1 + ARM_SLACK))
+
+
+@given(arrays(np.float64, (8, 7), elements=st.floats(-5.0, 5.0, allow_nan=False)))
+def test_acceleration_scale_bounds_the_change_of_joint_rates(rates: np.ndarray) -> None:
+    limits = np.full(7, 10.0)
+    scale = acceleration_scale(rates, limits, 0.05)
+    change = np.abs(np.diff(np.vstack([np.zeros((1, 7)), rates]), axis=0))
+    assert np.all(change * scale[:, None] <= 10.0 * 0.05 * (1 + ARM_SLACK) + 1e-9)
+    assert np.all(scale[np.all(change <= 0.5 * (1 + ARM_SLACK), axis=1)] == 1.0)
+
+
+@given(
+    arrays(np.float64, (6, 6), elements=st.floats(-0.02, 0.02, allow_nan=False)),
+    arrays(np.float64, (6,), elements=st.floats(0.0, 1.0, allow_nan=False)),
+    arrays(np.float64, (6,), elements=st.floats(0.0, 1.0, allow_nan=False)),
+)
+def test_unmade_step_is_the_share_of_the_step_the_arm_cannot_make(
+    steps: np.ndarray, s_velocity: np.ndarray, s_accel: np.ndarray
+) -> None:
+    unmade = unmade_step(steps, s_velocity, s_accel)
+    assert np.all(unmade >= 0)
+    np.testing.assert_array_equal(unmade_step(steps, np.ones(6), np.ones(6)), 0.0)
+    np.testing.assert_allclose(unmade_step(steps, np.zeros(6), np.ones(6)), np.abs(steps))
+
+
+@given(arrays(np.float64, (5, 6), elements=st.floats(-0.1, 0.1, allow_nan=False)))
+def test_reach_excess_counts_only_past_the_tolerance(residual: np.ndarray) -> None:
+    excess = reach_excess_pose(residual)
+    tolerance = np.array([0.001] * 3 + [0.01] * 3)
+    np.testing.assert_allclose(excess, np.maximum(np.abs(residual) - tolerance, 0.0))
+    np.testing.assert_array_equal(reach_excess_pose(residual * 0.0), 0.0)
+
+
+def test_speed_caps_close_at_the_end_of_a_joint_range() -> None:
+    joint_range = np.array([[-1.0, 1.0]] * 7)
+    q = np.zeros((2, 7))
+    q[1, 0] = 1.0 - 0.01  # joint 1 at its range's end less the margin
+    rates = np.ones((2, 7))
+    caps = joint_speed_caps(q, rates, joint_range, np.full(7, 2.0), 0.01, 0.05)
+    assert caps[0, 0] == 2.0
+    assert caps[1, 0] == 0.0  # moving on towards the end: no speed left
+    away = joint_speed_caps(q, -rates, joint_range, np.full(7, 2.0), 0.01, 0.05)
+    assert away[1, 0] == 2.0
+
+
+# ----------------------------------------------------------------------------- the arm model
+@pytest.fixture(scope="module")
+def kinematics() -> ArmKinematics:
+    return ArmKinematics(PEG_V1)
+
+
+def test_the_arm_follows_poses_of_its_own_joint_path(kinematics: ArmKinematics) -> None:
+    path = kinematics.home + np.linspace(0, 1, 40)[:, None] * np.array(
+        [0.3, -0.2, 0.2, 0.3, -0.3, 0.2, 0.5]
+    )
+    poses = []
+    for q in path:
+        kinematics.solve(kinematics.tool_pose(), q, 0)  # sets q, computes FK
+        poses.append(kinematics.tool_pose())
+    trace = kinematics.follow(np.array(poses))
+    assert np.abs(trace.residual[:, :3]).max() < 1e-4
+    assert np.abs(trace.residual[:, 3:]).max() < 1e-3
+    penalty = kinematics.penalty(np.array(poses), 0.05, (0.002, 0.01), trace=trace)
+    assert np.exp(-penalty).min() > 0.99  # slow joint motion within every limit
+
+
+def test_the_estimator_is_for_arm_tasks_only() -> None:
+    with pytest.raises(ValueError, match="has no arm"):
+        DynamicsModels("fabco/PegInsertion-v0", estimator="kinematic")
+
+
+# ----------------------------------------------------------------------------- trained models
+@pytest.fixture(scope="module")
+def arm_models() -> DynamicsModels:
+    episodes = list(robot_data_episodes(PEG_V1, SMALL["episodes"], seed=1))
+    result = train_dynamics(episodes, PEG_V1, epochs=SMALL["epochs"], seed=0, progress=False)
+    return result.models
+
+
+@pytest.fixture(scope="module")
+def arm_sets() -> dict:
+    return arm_evaluation_sets(PEG_V1, list(robot_data_episodes(PEG_V1, 3, seed=1000)), seed=0)
+
+
+def test_v1_models_default_to_the_kinematic_estimator(arm_models: DynamicsModels) -> None:
+    assert arm_models.estimator == "kinematic"
+    assert arm_models.robot["mjcf_sha256"]
+    assert arm_models.robot["arm_limits"]["max_joint_velocity"][0] == pytest.approx(2.175)
+
+
+def test_held_out_sets_hold_what_they_say(arm_sets: dict, kinematics: ArmKinematics) -> None:
+    assert all(arm_sets[name] for name in arm_sets), {k: len(v) for k, v in arm_sets.items()}
+    assert not any(m.infeasible.any() for m in arm_sets["feasible"])
+    starts = [kinematics.home]
+    for motion in arm_sets["past_reach_50mm"]:
+        far = motion.poses[np.flatnonzero(motion.infeasible) + 1]
+        assert not reachable(kinematics, far[len(far) // 2], starts)
+    low, high = task_spec(PEG_V1).workspace
+    for motion in arm_sets["unreachable_orientation"]:
+        turned = motion.poses[np.flatnonzero(motion.infeasible) + 1]
+        assert np.all((turned[:, :3] >= low) & (turned[:, :3] <= high))  # inside the box
+        assert not reachable(kinematics, turned[len(turned) // 2], starts)
+
+
+def test_the_simulated_arm_cannot_follow_the_joint_limit_motion(
+    kinematics: ArmKinematics,
+) -> None:
+    episode = next(robot_data_episodes(PEG_V1, 1, seed=1000))
+    motion = joint_limit_motion(kinematics, episode.poses, np.random.default_rng(0), 0.05, PEG_V1)
+    env = make_robot_env(PEG_V1)
+    obs, _ = env.reset(seed=0, options={"initial_pose": motion.poses[0]})
+    reference = ReferenceTrajectory(np.arange(len(motion.poses)) * 0.05, motion.poses)
+    policy = TrackingPolicy(reference, dt=0.05)
+    lag = []
+    for pose in motion.poses:
+        yaw = float(np.asarray(obs)[5])
+        lag.append(abs(np.angle(np.exp(1j * (pose[5] - yaw)))))
+        space = env.action_space
+        action = np.clip(policy(np.asarray(obs, float)), space.low, space.high)
+        obs, *_ = env.step(action.astype(np.float32))
+    env.close()
+    lag = np.array(lag)
+    infeasible = np.flatnonzero(motion.infeasible)
+    assert lag[: infeasible[0]].max() < 0.1  # follows the spin up to the limit
+    assert np.median(lag[infeasible]) > 0.1  # stops there while the demonstration goes on
+
+
+def test_kinematic_estimator_separates_every_arm_set(
+    arm_models: DynamicsModels, arm_sets: dict
+) -> None:
+    figures = evaluate_arm_feasibility(arm_models, arm_sets)
+    assert figures["feasible"]["weight_one_share"] >= 0.9
+    for name in ("overspeed_2x", "past_reach_50mm", "unreachable_orientation", "joint_limit"):
+        assert figures[name]["auroc"] >= 0.9, (name, figures[name])
+        assert figures[name]["median_f"] < 0.3, (name, figures[name])
+
+
+def test_online_equals_offline_on_the_arm(arm_models: DynamicsModels, arm_sets: dict) -> None:
+    poses = arm_sets["joint_limit"][0].poses
+    offline = arm_models.feasibility(poses)
+    online = OnlineFeasibility(arm_models)
+    steps = [s for s in (online.update(p) for p in poses) if s is not None]
+    steps.append(online.finish())
+    np.testing.assert_allclose([s.f_td for s in steps], offline.f_td, atol=1e-5)
+    np.testing.assert_allclose([s.action for s in steps], offline.actions, atol=1e-4)
+
+
+# ----------------------------------------------------------------------------- bad input
+def test_bad_input_is_named_in_one_line(arm_models: DynamicsModels) -> None:
+    poses = np.tile([0.0, 0.0, 0.1, 0.0, 0.0, 0.0], (5, 1))
+    poses[2, 0] = np.nan
+    with pytest.raises(ValueError, match=r"1 frame\(s\) hold NaN or inf, at frame indices \[2\]"):
+        arm_models.feasibility(poses)
+    far = np.tile([0.0, 0.0, 0.1, 0.0, 0.0, 0.0], (5, 1))
+    far[3, 0] = 2.5
+    with (
+        pytest.warns(UserWarning, match="faster than"),
+        pytest.raises(ValueError, match=r"beyond the arm's reach \(first at pose 3") as err,
+    ):
+        arm_models.feasibility(far)
+    assert "\n" not in str(err.value)
+    online = OnlineFeasibility(arm_models)
+    with pytest.raises(ValueError, match="beyond the arm's reach"):
+        online.update(far[3])
+
+
+def test_one_frame_and_empty_sequences_are_defined(arm_models: DynamicsModels) -> None:
+    one = arm_models.feasibility(np.array([[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]]))
+    assert one.f_t.shape == (1,) and one.f_td.shape == (1, 6)
+    assert one.f_t[0] > 0.7  # the arm holding a reachable pose
+    empty = arm_models.feasibility(np.zeros((0, 6)))
+    assert empty.f_t.shape == (0,)
+
+
+# ----------------------------------------------------------------------------- the robot
+def _with_robot(folder: Path, **changes: object) -> None:
+    config = json.loads((folder / "config.json").read_text())
+    config["robot"] = {**config["robot"], **changes}
+    (folder / "config.json").write_text(json.dumps(config))
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"mjcf_sha256": "0" * 64}, "robot model hash 000000000000"),
+        ({"env": "fabco/PegInsertion-v0"}, "robot env 'fabco/PegInsertion-v0'"),
+        ({"arm_limits": {"max_joint_velocity": [1.0] * 7}}, "robot arm_limits"),
+    ],
+)
+def test_models_of_another_robot_are_refused_from_a_folder(
+    arm_models: DynamicsModels, tmp_path: Path, changes: dict, message: str
+) -> None:
+    arm_models.save_pretrained(tmp_path)
+    assert DynamicsModels.from_pretrained(tmp_path).robot == arm_models.robot
+    _with_robot(tmp_path, **changes)
+    with pytest.raises(ValueError, match="trained for another robot: " + message):
+        load_model(DynamicsModels, tmp_path)
+    with pytest.raises(ValueError, match="trained for another robot"):
+        DynamicsModels.from_pretrained(tmp_path)
+
+
+def test_models_of_another_robot_are_refused_from_the_hub_before_their_weights(
+    arm_models: DynamicsModels, tmp_path: Path, hub_server: HubServer
+) -> None:
+    folder = tmp_path / "models"
+    arm_models.save_pretrained(folder)
+    _with_robot(folder, mjcf_sha256="f" * 64)
+    api = HfApi(endpoint=hub_server.url)
+    api.create_repo("fabco/arm-dynamics", exist_ok=True)
+    api.upload_folder(repo_id="fabco/arm-dynamics", folder_path=folder)
+    with pytest.raises(ValueError, match="trained for another robot: robot model hash ffff"):
+        load_model(
+            DynamicsModels,
+            "fabco/arm-dynamics",
+            endpoint=hub_server.url,
+            cache_dir=tmp_path / "hf_home" / "hub",
+        )
+    fetched = {p.split("/resolve/", 1)[1] for _, p in hub_server.requests if "/resolve/" in p}
+    assert not any("safetensors" in path for path in fetched)
