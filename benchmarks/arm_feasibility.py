@@ -8,12 +8,14 @@ scored with three estimators sharing the same networks: ``paper`` (the paper's f
 sigma_f), ``fabco`` (box and norm priors, the v0 default) and ``kinematic`` (the arm's
 model, the v1 default). Prints, per N and estimator, each set's median f_t, weight-0 and
 vibration shares and AUROC against the feasible set, and the FDM's held-out next-pose error.
-``--active`` adds the active robot-data option (:mod:`fabco_policies.active_robot_data`)
-on the same sizes for the first task. ``--output`` writes everything as JSON, ``--figure``
-draws AUROC and FDM error against N.
+``--active-sizes`` adds the active robot-data option
+(:mod:`fabco_policies.active_robot_data`) at those sizes for the first task, after the
+passive runs. ``--output`` writes everything as JSON, ``--figure`` draws AUROC and FDM error
+against N.
 
     uv run python benchmarks/arm_feasibility.py --sizes 10 20 50 100 200 --epochs 40 \\
-        --output results/arm_feasibility.json --figure docs/figures/arm_data_efficiency.png
+        --active-sizes 10 20 50 100 --output results/arm_feasibility.json \\
+        --figure docs/figures/arm_data_efficiency.png
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ def score(
 
 def print_table(task: str, size: int, result: dict[str, Any], label: str = "") -> None:
     mae = "/".join(f"{v:.2f}" for v in result["fdm_next_pose_mae_mm"])
-    print(f"\n{task} {label}N={size} references; FDM next-pose MAE x/y/z {mae} mm")
+    print(f"\n{task} {label}N={size} references; FDM next-pose MAE x/y/z {mae} mm", flush=True)
     print(f"{'set':25s} " + " ".join(f"{e:>29s}" for e in ESTIMATORS))
     print(f"{'':25s} " + " ".join(f"{'med f / w0 / vib / AUROC':>29s}" for _ in ESTIMATORS))
     for name in ARM_SETS:
@@ -102,13 +104,21 @@ def figure(results: dict[str, Any], path: Path) -> None:
     fig.savefig(path, dpi=120)
 
 
+def _write(path: Path | None, results: dict[str, Any]) -> None:
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(results, indent=1))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     parser.add_argument("--sizes", nargs="+", type=int, default=[10, 20, 50, 100, 200])
     parser.add_argument("--epochs", type=int, default=40, help="training epochs per model")
     parser.add_argument("--test-episodes", type=int, default=20)
-    parser.add_argument("--active", action="store_true", help="also the active option")
+    parser.add_argument(
+        "--active-sizes", nargs="*", type=int, default=[], help="sizes of the active option"
+    )
     parser.add_argument("--active-pool", type=int, default=400)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path)
@@ -116,13 +126,15 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     results: dict[str, Any] = {}
-    for position, name in enumerate(args.tasks):
+    held_out = {}
+    for name in args.tasks:
         task = TASKS[name]
         start = time.perf_counter()
         test = list(robot_data_episodes(task, args.test_episodes, seed=1000))
         sets = arm_evaluation_sets(task, test, seed=args.seed)
+        held_out[name] = (test, sets)
         episodes = list(robot_data_episodes(task, max(args.sizes), seed=args.seed))
-        print(f"{task}: data and sets in {time.perf_counter() - start:.0f} s")
+        print(f"{task}: data and sets in {time.perf_counter() - start:.0f} s", flush=True)
         results[name] = {"passive": {}}
         for size in args.sizes:
             start = time.perf_counter()
@@ -134,19 +146,20 @@ def main() -> None:
             result["seconds"] = time.perf_counter() - start
             results[name]["passive"][str(size)] = result
             print_table(task, size, result)
-        if args.active and position == 0:
-            results[name]["active"] = {}
-            rounds = active_robot_data(
-                task, args.sizes, pool=args.active_pool, epochs=args.epochs, seed=args.seed
-            )
-            for size, round_ in zip(args.sizes, rounds, strict=True):
-                result = score(round_.models, round_.episodes, sets, test, args.seed)
-                result["references"] = round_.indices
-                results[name]["active"][str(size)] = result
-                print_table(task, size, result, label="active ")
-        if args.output:
-            args.output.parent.mkdir(parents=True, exist_ok=True)
-            args.output.write_text(json.dumps(results, indent=1))
+            _write(args.output, results)
+    if args.active_sizes:
+        name = args.tasks[0]
+        task, (test, sets) = TASKS[name], held_out[name]
+        results[name]["active"] = {}
+        rounds = active_robot_data(
+            task, args.active_sizes, pool=args.active_pool, epochs=args.epochs, seed=args.seed
+        )
+        for size, round_ in zip(args.active_sizes, rounds, strict=True):
+            result = score(round_.models, round_.episodes, sets, test, args.seed)
+            result["references"] = round_.indices
+            results[name]["active"][str(size)] = result
+            print_table(task, size, result, label="active ")
+            _write(args.output, results)
     if args.figure:
         figure(results, args.figure)
 

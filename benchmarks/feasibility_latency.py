@@ -7,9 +7,13 @@
   using both cores). Target: >= 100k frames/s.
 
 Uses trained models if given (``--models DIR``, e.g. ``outputs/dynamics/peg``); the network
-sizes, not the weights, set the speed, so untrained default-size models are used otherwise.
+sizes, not the weights, set the speed, so untrained default-size models of ``--task`` (with
+its estimator: ``kinematic`` for the v1 arm, whose targets are p99 <= 1 ms and >= 50k
+frames/s) are used otherwise. For the kinematic estimator the first pose of a demonstration
+(the arm placed by IK from its home posture) is timed on its own.
 
     uv run python benchmarks/feasibility_latency.py [--models DIR] [--poses 5000]
+    uv run python benchmarks/feasibility_latency.py --task fabco/PegInsertion-v1 --frames 20000
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ import time
 import numpy as np
 import torch
 
+import fabco_envs  # noqa: F401  (registers the env ids)
+from fabco_envs.tasks import task_spec
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.online import OnlineFeasibility
 
@@ -29,7 +35,20 @@ def _poses(n: int, seed: int = 0) -> np.ndarray:
     steps = rng.normal(0.0, [0.004] * 3 + [0.01] * 3, (n, 6))
     poses = np.cumsum(steps, axis=0)
     poses[:, :3] = 0.1 * np.tanh(poses[:, :3]) + [0.0, 0.0, 0.1]
+    poses[:, 3:] = 0.3 * np.tanh(poses[:, 3:])  # orientations the arm reaches, too
     return poses
+
+
+def first_pose_latency(models: DynamicsModels, n: int = 50) -> float:
+    """Median ms of the first ``update`` of a demonstration (after ``reset``)."""
+    estimator = OnlineFeasibility(models)
+    times = np.empty(n)
+    for i, pose in enumerate(_poses(n, seed=1)):
+        estimator.reset()
+        start = time.perf_counter()
+        estimator.update(pose)
+        times[i] = time.perf_counter() - start
+    return float(np.median(times) * 1e3)
 
 
 def online_latency(models: DynamicsModels, n: int) -> tuple[float, float]:
@@ -63,19 +82,25 @@ def batch_throughput(models: DynamicsModels, frames: int, repeats: int = 3) -> f
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--models", help="a folder of trained dynamics models")
+    parser.add_argument("--task", default="fabco/PegInsertion-v0", help="without --models")
     parser.add_argument("--poses", type=int, default=5000, help="online poses to time")
     parser.add_argument("--frames", type=int, default=200_000, help="batch sequence length")
     args = parser.parse_args()
     if args.models:
         models = DynamicsModels.from_pretrained(args.models)
     else:
-        models = DynamicsModels("fabco/PegInsertion-v0").eval()
+        models = DynamicsModels(args.task, estimator=task_spec(args.task).estimator).eval()
+    arm = models.kinematics is not None
     p50, p99 = online_latency(models, args.poses)
     rate = batch_throughput(models, args.frames)
+    print(f"{models.task}, estimator {models.estimator}")
     print(f"{'benchmark':32s} {'figure':>16s} {'target':>12s}")
     print(f"{'online update p50':32s} {p50:13.3f} ms {'':>12s}")
-    print(f"{'online update p99':32s} {p99:13.3f} ms {'<= 0.5 ms':>12s}")
-    print(f"{'batch labelling':32s} {rate:10,.0f} fr/s {'>= 100k':>12s}")
+    print(f"{'online update p99':32s} {p99:13.3f} ms {'<= 1 ms' if arm else '<= 0.5 ms':>12s}")
+    if arm:
+        first = first_pose_latency(models)
+        print(f"{'online first pose (placing) p50':32s} {first:13.3f} ms {'':>12s}")
+    print(f"{'batch labelling':32s} {rate:10,.0f} fr/s {'>= 50k' if arm else '>= 100k':>12s}")
 
 
 if __name__ == "__main__":

@@ -60,6 +60,17 @@ def _dynamics(args: argparse.Namespace) -> None:
                 f"  vibration {f['vibration_share']:6.1%}  ({f['steps']} steps)"
             )
         print(f"    AUROC {figures['auroc']:.3f}")
+    for estimator, figures in report.get("arm_sets", {}).items():
+        print(f"  {estimator} estimator on the arm's held-out sets:")
+        for name, f in figures.items():
+            if not isinstance(f, dict) or not f.get("steps"):
+                continue
+            auroc = f"  AUROC {f['auroc']:.3f}" if "auroc" in f else ""
+            print(
+                f"    {name:24s} median f_t {f['median_f']:.3f}"
+                f"  weight 0 {1 - f['weight_one_share']:6.1%}"
+                f"  vibration {f['vibration_share']:6.1%}{auroc}  ({f['steps']} steps)"
+            )
     timing = report["timing_s"]
     print(f"  time: robot data {timing['robot_data']:.0f} s, training {timing['training']:.0f} s")
     print(f"  report: {run.output_dir / 'report.json'}")

@@ -171,9 +171,11 @@ def dynamics_report(
     seed: int = 0,
 ) -> dict[str, Any]:
     """The ``report.json`` content: held-out model errors and the feasibility figures of the
-    default estimator and of the paper's formula (mean over components, one sigma_f)."""
+    default estimator and of the paper's formula (mean over components, one sigma_f); for the
+    v1 arm (kinematic estimator) also ``arm_sets``: the figures of ``paper``, ``fabco`` and
+    ``kinematic`` on the arm's held-out sets (:mod:`fabco_policies.arm_evaluation`)."""
     paper = models.with_estimator("paper", paper_sigma)
-    return {
+    report = {
         "task": models.task,
         "fps": models.fps,
         "test_episodes": len(test_episodes),
@@ -196,3 +198,15 @@ def dynamics_report(
             "figures": evaluate_feasibility(paper, test_episodes, seed),
         },
     }
+    if models.kinematics is not None:
+        # The arm's held-out sets (fabco_policies.arm_evaluation), for the three estimators.
+        from fabco_policies.arm_evaluation import arm_evaluation_sets, evaluate_arm_feasibility
+
+        sets = arm_evaluation_sets(models.task, test_episodes, seed)
+        variants = {
+            "paper": paper,
+            "fabco": models.with_estimator("fabco", models.sigma_f),
+            models.estimator: models,
+        }
+        report["arm_sets"] = {n: evaluate_arm_feasibility(m, sets) for n, m in variants.items()}
+    return report

@@ -94,6 +94,8 @@ RATE_DAMPING = 1e-4
 singularity grow as the controller's (damping 1e-6) do."""
 IK_DAMPING = 1e-3
 """Damping of the iterative IK's steps (keeps them bounded at a singularity)."""
+IK_CONVERGED = (1e-5, 1e-4)
+"""IK residuals (m, rad) at which the iterations stop: a hundredth of :data:`REACH_TOLERANCE`."""
 IK_MAX_STEP = 0.2
 """Largest joint change (rad) of one IK iteration."""
 FOLLOW_ITERATIONS = 4
@@ -404,10 +406,12 @@ class ArmKinematics:
         (as the arm's controller scales a command whose motion would pass a joint limit): the
         tool stops short along the step and the shortfall stays in the residual.
         """
+        moved = True
         for _ in range(iterations):
             self._forward(q)
             error = self._error(position, rotation)
-            if abs(error[:3]).max() < 1e-6 and abs(error[3:]).max() < 1e-5:
+            if abs(error[:3]).max() < IK_CONVERGED[0] and abs(error[3:]).max() < IK_CONVERGED[1]:
+                moved = False
                 break
             jac = self._jac[:, self.dof_adr]
             free = np.ones(7)
@@ -425,7 +429,8 @@ class ArmKinematics:
                     break
                 free[blocked] = 0.0
             q = np.clip(q + step, self._low, self._high)
-        self._forward(q)
+        if moved:
+            self._forward(q)
         return q
 
     def solve(
@@ -465,7 +470,7 @@ class ArmKinematics:
         would take a joint past its range is scaled down, the tool stops short."""
         poses = np.asarray(poses, dtype=float)
         n = len(poses)
-        q_all, residual, jacobian = np.empty((n, 7)), np.empty((n, 6)), np.empty((n, 6, 7))
+        q_all, reached, jacobian = np.empty((n, 7)), np.empty((n, 6)), np.empty((n, 6, 7))
         rotations = euler_matrices(poses[:, 3:])
         q = self.home if start is None else np.asarray(start, dtype=float)
         for t in range(n):
@@ -473,9 +478,9 @@ class ArmKinematics:
             iterations = START_ITERATIONS if placing else FOLLOW_ITERATIONS
             q = self._iterate(poses[t, :3], rotations[t], q, iterations, redistribute=placing)
             q_all[t] = q
-            residual[t] = pose_difference(poses[t], self.tool_pose())
+            reached[t] = self.tool_pose()
             jacobian[t] = self._jac[:, self.dof_adr]
-        return KinematicTrace(q_all, residual, jacobian)
+        return KinematicTrace(q_all, pose_difference(poses, reached), jacobian)
 
     def penalty(
         self,
@@ -499,7 +504,6 @@ class ArmKinematics:
             sigma_limit,
             sigma_reach,
         )
-
 
 
 class ArmFollower:

@@ -69,9 +69,7 @@ class OnlineFeasibility:
         older = ([self._older[0]] * k + self._older)[-k:] if self._older else [prev] * k
         history = np.array(older[-k:]).reshape(1, k, 6) if k else None
         arm = None if self._follower is None else self._follower.step_penalty(last)[None]
-        result = self.models.transition_feasibility(
-            prev[None], cur[None], nxt[None], history, arm
-        )
+        result = self.models.transition_feasibility(prev[None], cur[None], nxt[None], history, arm)
         f_t = float(result.f_t[0])
         step = StepFeasibility(
             self._step, f_t, result.f_td[0], result.actions[0], float(haptic_pwm(f_t, self.tau))

@@ -18,6 +18,7 @@ from scipy.spatial.transform import Rotation
 from fabco_envs.robot_data import make_robot_env, robot_data_episodes
 from fabco_envs.tasks import task_spec
 from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy
+from fabco_policies.active_robot_data import active_robot_data, disagreement, reference_poses
 from fabco_policies.arm_evaluation import (
     arm_evaluation_sets,
     evaluate_arm_feasibility,
@@ -306,3 +307,21 @@ def test_models_of_another_robot_are_refused_from_the_hub_before_their_weights(
         )
     fetched = {p.split("/resolve/", 1)[1] for _, p in hub_server.requests if "/resolve/" in p}
     assert not any("safetensors" in path for path in fetched)
+
+
+# ----------------------------------------------------------------------------- active data
+def test_active_robot_data_picks_where_the_ensemble_disagrees(arm_models: DynamicsModels) -> None:
+    poses = reference_poses(PEG_V1, 0, 5)
+    assert disagreement([arm_models, arm_models], poses) == 0.0
+    rounds = active_robot_data(PEG_V1, [3, 5], pool=8, ensemble=2, epochs=2)
+    assert [len(r.episodes) for r in rounds] == [3, 5]
+    assert rounds[0].indices == [0, 1, 2]
+    picked = rounds[1].indices[3:]
+    assert len(set(picked)) == 2 and all(3 <= i < 8 for i in picked)
+    # The recorded episode is the scored reference: the robot starts where it begins (or at
+    # the task's start pose when the arm cannot reach that).
+    for index, episode in zip(rounds[1].indices, rounds[1].episodes, strict=True):
+        start = reference_poses(PEG_V1, 0, index)[0]
+        assert np.allclose(episode.poses[0][3:], start[3:], atol=0.05) or np.allclose(
+            episode.poses[0], task_spec(PEG_V1).env_class.initial_pose, atol=0.01
+        )

@@ -86,8 +86,13 @@ def test_unknown_config_keys_are_refused(kind: str, tmp_path: Path) -> None:
     [
         (lambda c: c.update(slack=-5), "slack must be"),
         (lambda c: c.update(fps=1000), "runs at 20 Hz"),
-        # peg models whose task was edited to the circle: their robot data lie past its reach
-        (lambda c: c.update(task=CIRCLE_TRACING_ID), "operating_box reaches .* past"),
+        # peg models whose task was edited to the circle: their robot (the saved description
+        # names the peg env) is not the circle's, and their robot data lie past its reach
+        (lambda c: c.update(task=CIRCLE_TRACING_ID), "trained for another robot: robot env"),
+        (
+            lambda c: c.update(task=CIRCLE_TRACING_ID, robot=None),
+            "operating_box reaches .* past",
+        ),
     ],
 )
 def test_edited_dynamics_configs_do_not_load(
