@@ -85,23 +85,74 @@ def figure(results: dict[str, Any], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
     for task, runs in results.items():
         for mode, by_size in runs.items():
             sizes = sorted(int(n) for n in by_size)
             style = "-" if mode == "passive" else "--"
             for estimator in ESTIMATORS:
-                auroc = [by_size[str(n)]["estimators"][estimator]["auroc_all"] for n in sizes]
-                axes[0].plot(sizes, auroc, style, marker="o", label=f"{task} {estimator} {mode}")
+                figures = [by_size[str(n)]["estimators"][estimator] for n in sizes]
+                worst = [min(f[s]["auroc"] for s in SHORT if "auroc" in f[s]) for f in figures]
+                flagged = [
+                    min(1 - f[s]["weight_one_share"] for s in SHORT if f[s].get("steps"))
+                    for f in figures
+                ]
+                label = f"{task} {estimator} {mode}"
+                axes[0].plot(sizes, worst, style, marker="o", label=label)
+                axes[1].plot(sizes, flagged, style, marker="o", label=label)
             mae = [np.mean(by_size[str(n)]["fdm_next_pose_mae_mm"]) for n in sizes]
-            axes[1].plot(sizes, mae, style, marker="o", label=f"{task} {mode}")
-    axes[0].set(xscale="log", xlabel="robot references", ylabel="AUROC, all infeasible sets")
-    axes[1].set(xscale="log", xlabel="robot references", ylabel="FDM next-pose MAE (mm, xyz)")
+            axes[2].plot(sizes, mae, style, marker="o", label=f"{task} {mode}")
+    axes[0].set(xscale="log", xlabel="robot references", ylabel="AUROC, worst infeasible set")
+    axes[1].set(
+        xscale="log", xlabel="robot references", ylabel="weight-0 share, worst infeasible set"
+    )
+    axes[2].set(xscale="log", xlabel="robot references", ylabel="FDM next-pose MAE (mm, xyz)")
     axes[0].legend(fontsize=6)
-    axes[1].legend(fontsize=7)
+    axes[2].legend(fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
+
+
+SHORT = {
+    "overspeed_2x": "2x speed",
+    "past_reach_50mm": "50 mm past reach",
+    "unreachable_orientation": "unreachable orientation",
+    "singular_fast": "fast near singularity",
+    "joint_limit": "joint past limit",
+}
+
+
+def markdown(results: dict[str, Any]) -> str:
+    """The README tables: per task, mode and N, the AUROC of each infeasible set and the
+    feasible set's figures per estimator, and the FDM error."""
+    lines = [
+        "| task | data | N | estimator | feasible: median f_t / weight 0 / vibration | "
+        + " | ".join(f"{v}: AUROC (median f_t)" for v in SHORT.values())
+        + " | FDM MAE x/y/z (mm) |",
+        "|" + "---|" * (6 + len(SHORT)),
+    ]
+    for task, runs in results.items():
+        for mode, by_size in runs.items():
+            for size in sorted(by_size, key=int):
+                result = by_size[size]
+                mae = "/".join(f"{v:.2f}" for v in result["fdm_next_pose_mae_mm"])
+                for estimator in ESTIMATORS:
+                    figures = result["estimators"][estimator]
+                    f = figures["feasible"]
+                    cells = [
+                        f"{figures[n]['auroc']:.3f} ({figures[n]['median_f']:.2f})"
+                        if figures[n].get("steps")
+                        else "-"
+                        for n in SHORT
+                    ]
+                    lines.append(
+                        f"| {task} | {mode} | {size} | {estimator} | {f['median_f']:.3f} / "
+                        f"{1 - f['weight_one_share']:.1%} / {f['vibration_share']:.1%} | "
+                        + " | ".join(cells)
+                        + f" | {mae} |"
+                    )
+    return "\n".join(lines)
 
 
 def _write(path: Path | None, results: dict[str, Any]) -> None:
@@ -123,7 +174,16 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path)
     parser.add_argument("--figure", type=Path)
+    parser.add_argument(
+        "--from-json", type=Path, help="print the tables (and figure) of a saved --output"
+    )
     args = parser.parse_args()
+    if args.from_json:
+        results = json.loads(args.from_json.read_text())
+        print(markdown(results))
+        if args.figure:
+            figure(results, args.figure)
+        return
     torch.set_num_threads(1)
     results: dict[str, Any] = {}
     held_out = {}
@@ -160,6 +220,7 @@ def main() -> None:
             results[name]["active"][str(size)] = result
             print_table(task, size, result, label="active ")
             _write(args.output, results)
+    print(markdown(results))
     if args.figure:
         figure(results, args.figure)
 

@@ -51,19 +51,21 @@ def first_pose_latency(models: DynamicsModels, n: int = 50) -> float:
     return float(np.median(times) * 1e3)
 
 
-def online_latency(models: DynamicsModels, n: int) -> tuple[float, float]:
-    """(p50, p99) in ms of one ``update`` call."""
+def online_latency(models: DynamicsModels, n: int) -> tuple[float, float, float, float]:
+    """(p50, p99) in ms of one ``update`` call in wall-clock time, then in the process's CPU
+    time (which leaves out the time a loaded machine's scheduler gives other processes)."""
     torch.set_num_threads(1)
     estimator = OnlineFeasibility(models)
     poses = _poses(n + 200)
     for pose in poses[:200]:
         estimator.update(pose)
-    times = np.empty(n)
+    times, cpu = np.empty(n), np.empty(n)
     for i, pose in enumerate(poses[200:]):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         estimator.update(pose)
         times[i] = time.perf_counter() - start
-    return float(np.percentile(times, 50) * 1e3), float(np.percentile(times, 99) * 1e3)
+        cpu[i] = time.process_time() - start_cpu
+    return tuple(float(np.percentile(x, q) * 1e3) for x in (times, cpu) for q in (50, 99))
 
 
 def batch_throughput(models: DynamicsModels, frames: int, repeats: int = 3) -> float:
@@ -91,12 +93,13 @@ def main() -> None:
     else:
         models = DynamicsModels(args.task, estimator=task_spec(args.task).estimator).eval()
     arm = models.kinematics is not None
-    p50, p99 = online_latency(models, args.poses)
+    p50, p99, cpu50, cpu99 = online_latency(models, args.poses)
     rate = batch_throughput(models, args.frames)
     print(f"{models.task}, estimator {models.estimator}")
     print(f"{'benchmark':32s} {'figure':>16s} {'target':>12s}")
     print(f"{'online update p50':32s} {p50:13.3f} ms {'':>12s}")
     print(f"{'online update p99':32s} {p99:13.3f} ms {'<= 1 ms' if arm else '<= 0.5 ms':>12s}")
+    print(f"{'online update p50 / p99, CPU time':32s} {cpu50:6.3f} / {cpu99:.3f} ms")
     if arm:
         first = first_pose_latency(models)
         print(f"{'online first pose (placing) p50':32s} {first:13.3f} ms {'':>12s}")
