@@ -235,6 +235,16 @@ def test_online_equals_offline_on_the_arm(arm_models: DynamicsModels, arm_sets: 
     np.testing.assert_allclose([s.action for s in steps], offline.actions, atol=1e-4)
 
 
+def test_lone_transitions_are_followed_from_the_home_posture(arm_models: DynamicsModels) -> None:
+    held = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
+    away = held + [0.0, -0.6, 0.0, 0.0, 0.0, 0.0]  # 0.6 m further from the base: out of reach
+    result = arm_models.transition_feasibility(
+        np.stack([held, held]), np.stack([held, held]), np.stack([held, away])
+    )
+    assert result.f_t[0] > 0.7
+    assert result.f_t[1] < 0.01
+
+
 # ----------------------------------------------------------------------------- bad input
 def test_bad_input_is_named_in_one_line(arm_models: DynamicsModels) -> None:
     poses = np.tile([0.0, 0.0, 0.1, 0.0, 0.0, 0.0], (5, 1))
