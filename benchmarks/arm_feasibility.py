@@ -35,7 +35,12 @@ from fabco_policies.active_robot_data import active_robot_data
 from fabco_policies.arm_evaluation import ARM_SETS, arm_evaluation_sets, evaluate_arm_feasibility
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_evaluation import model_errors
-from fabco_policies.dynamics_training import paper_sigma_f, split_episodes, train_dynamics
+from fabco_policies.dynamics_training import (
+    DynamicsTrainingConfig,
+    paper_sigma_f,
+    split_episodes,
+    train_dynamics,
+)
 
 ESTIMATORS = ("paper", "fabco", "kinematic")
 TASKS = {"peg": "fabco/PegInsertion-v1", "circle": "fabco/CircleTracing-v1"}
@@ -47,7 +52,9 @@ def score(
     """Figures of the three estimators on ``sets`` and the FDM error on ``test``."""
     calibration = [episodes[i] for i in split_episodes(len(episodes), seed).calibration]
     variants = {
-        "paper": models.with_estimator("paper", paper_sigma_f(models, calibration)),
+        "paper": models.with_estimator(
+            "paper", paper_sigma_f(models, calibration, DynamicsTrainingConfig.pose_noise, seed)
+        ),
         "fabco": models.with_estimator("fabco", models.sigma_f),
         "kinematic": models.with_estimator("kinematic", models.sigma_f),
     }
