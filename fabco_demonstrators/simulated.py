@@ -40,8 +40,41 @@ time constant).
   the table while speeding up, trace five laps plus a little at the demo's speed on a
   slightly offset, elliptic circle, then slow down while lifting off.
 
-Response to feedback
---------------------
+Two subject models (``model=``, :data:`SUBJECT_MODELS`)
+-------------------------------------------------------
+``feedback`` (the default) acts only on what the feedback shows; ``oracle`` is the earlier
+model, kept so that the two can be compared. Both share the motion model above; the
+feedback model adds two mechanisms to it:
+
+- speed varies within a demonstration: the phase rate is multiplied by ``1 + n(t)``, ``n``
+  smooth noise of sd ``speed_fluctuation`` and time constant :data:`FLUCTUATION_TIME`;
+- signal-dependent motor noise: smooth path noise (time constant :data:`MOTOR_NOISE_TIME`)
+  whose sd is ``motor_noise`` times the hand's current planned speed (m per m/s), faded
+  like the drift.
+
+Its response to feedback:
+
+- Haptic: the vibration ``u`` (felt after ``reaction_delay``) carries no direction. When it
+  starts the subject tries the first correction of its :attr:`~SimulatedDemonstrator.
+  search_order` (:data:`CORRECTIONS`: slow down, lower the arc toward the wall's top
+  ``MIN_APEX``, pull the swing in; circle: slow down, or trace more steadily, which changes
+  no speed), made at the oracle's rates times a noisy gain ``1 + adaptation_noise N(0, 1)``,
+  for ``probe_time``. It keeps the correction if the vibration stopped or fell by
+  :data:`VIBRATION_JND` of its intensity at the start (that correction is then tried first
+  from now on); otherwise it undoes it (at most :data:`MAX_CORRECTION_SPEED`; the pace
+  recovers with ``recovery_time``) and tries the next one. Between demonstrations it keeps
+  ``haptic_memory`` of the kept corrections, as the oracle does.
+- Visual (``review``): it sees where the path is red (``f_t <`` :data:`FEASIBLE`) and which
+  position component's ``f_{t,d}`` is weakest on the red steps, never the speeds, the limit
+  or the workspace. Peg: red where the path is highest (top :data:`EXTREME_SHARE` of its
+  own height range) with z weakest reads "too high" (lower the arc), red where it swings
+  widest with y weakest reads "too wide" (pull in), anything else "too fast"; circle: red
+  reads "too fast". With probability ``wrong_choice`` it picks another correction instead.
+  One correction of ``correction_step`` (times ``1 + adaptation_noise N(0, 1)``) per review:
+  speed x (1 - step), the arc's rise over ``MIN_APEX`` x (1 - step), the swing x (1 - step).
+
+The oracle model's response to feedback:
+
 - Haptic (online, ``next_pose(haptic)``): the subject feels the PWM duty ``u`` after
   ``reaction_delay``. The rate obeys ``d rate/dt = -haptic_slowing * u * rate +
   (1 - rate) / recovery_time`` (at least :data:`RATE_MIN`). In the peg task vibration also
@@ -70,7 +103,9 @@ demonstrations slightly faster, away from feasibility. :meth:`SimulatedDemonstra
 closes the previous demonstration (haptic memory, pace return) before planning the next.
 
 Randomness: subject parameters from ``SeedSequence([subject, seed_code])`` (the task
-spec's ``seed_code``); everything per demonstration (variability, tremor phases, drift,
+spec's ``seed_code``; other populations: :meth:`SubjectParams.draw`); the feedback model's
+first search order from ``SeedSequence([subject, seed_code, SEARCH_TAG, population])``;
+everything per demonstration (variability, tremor phases, drift,
 wobble, adaptation noise) from ``SeedSequence([subject, seed_code, MOTION_TAG, seed,
 demo_index])``, so the same ``(task, subject, seed)`` and the same calls give the same poses
 bit for bit, and a demo's draws do not depend on how long earlier demos ran.
@@ -149,6 +184,27 @@ OVERSHOOT = (0.1, 0.4)
 TREMOR_FREQUENCY_SD = 0.3
 """Demo-to-demo sd (Hz) of the tremor frequency."""
 
+# The feedback model (docs/study.md, "What the simulated subjects know").
+SUBJECT_MODELS = ("feedback", "oracle")
+"""``feedback``: acts only on what the feedback shows; ``oracle``: the earlier model, whose
+review reads the robot's speed limit and workspace and whose vibration triggers every right
+correction at once (kept to compare)."""
+DEFAULT_MODEL = "feedback"
+CORRECTIONS = {PEG: ("slow", "lower", "in"), CIRCLE: ("slow", "steady")}
+"""What a subject can change, per task: slow down, lower the arc over the wall, pull the
+lateral swing in; "steady" (circle) is tracing more carefully, which changes no speed."""
+SEARCH_TAG = 0x736561
+"""Third seed word of a subject's first order of trying corrections under vibration."""
+FLUCTUATION_TIME = 1.0
+"""Time constant (s) of the speed fluctuation within a demonstration."""
+MOTOR_NOISE_TIME = 0.2
+"""Time constant (s) of the signal-dependent path noise."""
+VIBRATION_JND = 0.2
+"""Relative drop of the vibration intensity a subject notices (a Weber fraction)."""
+EXTREME_SHARE = 0.25
+"""A review reads red steps in this top share of the path's range (height, or lateral
+distance from the start) as "the path is red where it is highest / widest"."""
+
 
 def task_name(task: str) -> str:
     """The task's short name (``"peg"`` or ``"circle"``) for a short name or env id.
@@ -219,12 +275,17 @@ _COMMON_PRIORS: dict[str, Prior] = {
     "haptic_memory": _uniform(
         0.3, 0.7, "fraction", "share of a demo's haptic corrections kept for the next demos"
     ),
-    "learning_rate": _uniform(0.3, 0.8, "fraction", "share of the visual correction adopted"),
+    "learning_rate": _uniform(
+        0.3, 0.8, "fraction", "oracle model: share of the visual correction adopted"
+    ),
     "adaptation_noise": _uniform(
         0.05, 0.25, "relative sd", "noise on each adaptation step (x (1 + sd N(0, 1)))"
     ),
     "speed_margin": _uniform(
-        0.05, 0.15, "fraction", "how far under the speed limit the subject aims after review"
+        0.05,
+        0.15,
+        "fraction",
+        "oracle model: how far under the speed limit the subject aims after review",
     ),
     "pace_return": _uniform(
         0.02, 0.1, "fraction", "return toward the natural speed after a demo without feedback"
@@ -249,7 +310,7 @@ _COMMON_PRIORS: dict[str, Prior] = {
         0.002, 0.006, "m", "peg: sd of where the transport ends relative to the goal vial"
     ),
     "safe_clearance": _uniform(
-        0.18, 0.21, "m", "peg: apex height the subject lowers toward under vibration"
+        0.18, 0.21, "m", "peg, oracle model: apex height the subject lowers toward under vibration"
     ),
     "haptic_correction": _uniform(
         1.0, 3.0, "1/s per unit PWM", "peg: rate of lowering / pulling in under vibration"
@@ -264,6 +325,23 @@ _COMMON_PRIORS: dict[str, Prior] = {
     "centre_error": _uniform(0.001, 0.003, "m", "circle: demo-to-demo sd of the centre, per axis"),
     "trace_height": _uniform(0.0003, 0.0015, "m", "circle: tip height above the table"),
     "direction": Prior("sign", -1.0, 1.0, "", "circle: +1 counter-clockwise, -1 clockwise"),
+    # The "feedback" model's own parameters (docs/study.md gives their grounding); drawn after
+    # the others, so the earlier fields of every population keep their values.
+    "speed_fluctuation": _uniform(
+        0.03, 0.08, "relative sd", "feedback model: speed fluctuation within a demonstration"
+    ),
+    "motor_noise": _uniform(
+        0.005, 0.02, "m per m/s", "feedback model: path noise sd per unit of hand speed"
+    ),
+    "probe_time": _uniform(
+        0.4, 1.0, "s", "feedback model: how long one correction is tried under vibration"
+    ),
+    "wrong_choice": _uniform(
+        0.1, 0.3, "probability", "feedback model: a review picks a wrong correction"
+    ),
+    "correction_step": _uniform(
+        0.05, 0.2, "fraction", "feedback model: size of one correction after a review"
+    ),
 }
 
 SUBJECT_PRIORS: dict[str, dict[str, Prior]] = {
@@ -336,6 +414,11 @@ ellipse                U(0.01, 0.04)                            fraction
 centre_error           U(1, 3) mm                               m
 trace_height           U(0.3, 1.5) mm                           m
 direction              -1 or +1, equal odds                     -
+speed_fluctuation      U(0.03, 0.08)                            relative sd
+motor_noise            U(0.005, 0.02)                           m per m/s
+probe_time             U(0.4, 1.0)                              s
+wrong_choice           U(0.1, 0.3)                              probability
+correction_step        U(0.05, 0.2)                             fraction
 ====================== ======================================== =====================
 """
 
@@ -376,6 +459,11 @@ class SubjectParams:
     centre_error: float
     trace_height: float
     direction: float
+    speed_fluctuation: float
+    motor_noise: float
+    probe_time: float
+    wrong_choice: float
+    correction_step: float
 
     @classmethod
     def draw(cls, task: str, subject: int, population: int = 0) -> SubjectParams:
@@ -401,6 +489,29 @@ class SubjectParams:
 def _check_index(value: int, name: str) -> None:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
         raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+
+
+@dataclass
+class _Trial:
+    """One correction a subject tries under vibration: which, the felt intensity when it
+    began, its noisy gain, and the corrected value before it (to undo it)."""
+
+    correction: str
+    before: float
+    gain: float
+    start_value: float
+    elapsed: float = 0.0
+
+
+def _toward(value: float, target: float, step: float) -> float:
+    """``value`` moved toward ``target`` by at most ``step``."""
+    return value + max(min(target - value, step), -step)
+
+
+def _extreme(values: np.ndarray) -> np.ndarray:
+    """Steps (bool (T,)) in the top :data:`EXTREME_SHARE` of ``values``' range."""
+    low, high = float(values.min()), float(values.max())
+    return values >= high - EXTREME_SHARE * (high - low)
 
 
 def _min_jerk_integral(u: float) -> float:
@@ -585,6 +696,9 @@ class SimulatedDemonstrator:
         seed: seed (>= 0) of the per-demonstration randomness; None means 0.
         fps: pose rate (Hz); ``next_pose`` is called once per ``1 / fps``.
         population: the population the subject is drawn from (:meth:`SubjectParams.draw`).
+        model: ``"feedback"`` (acts only on what the feedback shows) or ``"oracle"`` (the
+            earlier model, which reads the robot's limit and workspace); see
+            :data:`SUBJECT_MODELS`.
     """
 
     def __init__(
@@ -595,6 +709,7 @@ class SimulatedDemonstrator:
         seed: int | None = None,
         fps: float = 20.0,
         population: int = 0,
+        model: str = DEFAULT_MODEL,
     ) -> None:
         self.task = task_name(task)
         _check_index(subject, "subject")
@@ -602,10 +717,13 @@ class SimulatedDemonstrator:
         _check_index(seed, "seed")
         if not math.isfinite(fps) or fps <= 0:
             raise ValueError(f"fps must be a positive number, got {fps!r}")
+        if model not in SUBJECT_MODELS:
+            raise ValueError(f"subject model must be one of {SUBJECT_MODELS}, got {model!r}")
         self.subject = int(subject)
         self.seed = int(seed)
         self.fps = float(fps)
         self.dt = 1.0 / self.fps
+        self.model = model
         self.params = (
             params if params is not None else SubjectParams.draw(self.task, subject, population)
         )
@@ -615,6 +733,17 @@ class SimulatedDemonstrator:
         self._lateral = self.params.lateral_offset
         self._plan: _PegPlan | _CirclePlan | None = None
         self._consolidated = True
+        order = np.random.default_rng(
+            np.random.SeedSequence(
+                [self.subject, task_spec(self.task).seed_code, SEARCH_TAG, int(population)]
+            )
+        ).permutation(len(CORRECTIONS[self.task]))
+        self._order = [CORRECTIONS[self.task][i] for i in order]
+        self.trials: list[tuple[str, bool]] = []
+        """The feedback model's correction trials in the current demonstration under
+        vibration, in order: (correction, kept)."""
+        self.choices: list[str] = []
+        """The feedback model's corrections picked in the visual reviews so far."""
 
     # ------------------------------------------------------------------ preferences
     @property
@@ -622,6 +751,12 @@ class SimulatedDemonstrator:
         """The current (adapted) preferences: ``speed`` (m/s; peg: peak transport speed,
         circle: tracing speed), ``clearance`` and ``lateral_offset`` (m, peg)."""
         return {"speed": self._speed, "clearance": self._clearance, "lateral_offset": self._lateral}
+
+    @property
+    def search_order(self) -> list[str]:
+        """The feedback model's corrections in the order it tries them under vibration (what
+        stopped the vibration before comes first)."""
+        return list(self._order)
 
     # ------------------------------------------------------------------ a demonstration
     def begin(self, demo_index: int) -> np.ndarray:
@@ -648,6 +783,9 @@ class SimulatedDemonstrator:
         self._tremor_phase = rng.uniform(0.0, 2.0 * math.pi, 3)
         self._drift = _SmoothNoise(p.drift_std, p.drift_time, self.dt, 3, rng)
         self._wobble = _SmoothNoise(p.wobble_std, WOBBLE_TIME, self.dt, 3, rng)
+        if self.model == "feedback":
+            self._fluctuation = _SmoothNoise(p.speed_fluctuation, FLUCTUATION_TIME, self.dt, 1, rng)
+            self._motor = _SmoothNoise(1.0, MOTOR_NOISE_TIME, self.dt, 3, rng)
         self._felt: deque[float] = deque([0.0] * round(p.reaction_delay * self.fps))
         self._tau = 0.0
         self._time = 0.0
@@ -655,10 +793,15 @@ class SimulatedDemonstrator:
         self._min_rate = 1.0
         self._lowering = 0.0
         self._lateral_scale = 1.0
+        self._trial: _Trial | None = None
+        self._revert: dict[str, float] = {}
+        self.trials = []
         self._vibrated = False
         self._red = False
         self._finished = False
         self._consolidated = False
+        self._hand_speed = 0.0
+        self._planned = self._plan.position(0.0, 0.0, 1.0)[0]
         return self._pose()
 
     def next_pose(self, haptic: float = 0.0) -> np.ndarray | None:
@@ -678,26 +821,34 @@ class SimulatedDemonstrator:
         p, dt = self.params, self.dt
         self._felt.append(haptic)
         u = self._felt.popleft()
-        self._rate += dt * (
-            -p.haptic_slowing * u * self._rate + (1.0 - self._rate) / p.recovery_time
-        )
-        self._rate = max(self._rate, RATE_MIN)
-        self._min_rate = min(self._min_rate, self._rate)
-        if u > 0.0:
-            self._vibrated = True
-            if isinstance(self._plan, _PegPlan):
-                self._correct_peg(u)
-        self._tau += self._rate * dt
+        if self.model == "oracle":
+            self._rate += dt * (
+                -p.haptic_slowing * u * self._rate + (1.0 - self._rate) / p.recovery_time
+            )
+            self._rate = max(self._rate, RATE_MIN)
+            self._min_rate = min(self._min_rate, self._rate)
+            if u > 0.0:
+                self._vibrated = True
+                if isinstance(self._plan, _PegPlan):
+                    self._correct_peg(u)
+            self._tau += self._rate * dt
+        else:
+            self._search(u)
+            self._fluctuation.step(self._rng)
+            self._tau += self._rate * max(1.0 + float(self._fluctuation.value[0]), 0.0) * dt
         self._time += dt
         self._drift.step(self._rng)
         self._wobble.step(self._rng)
+        if self.model == "feedback":
+            self._motor.step(self._rng)
         if self._tau > self._plan.end + HOLD_FRAMES * dt:
             self._finished = True
             return None
         return self._pose()
 
     def _correct_peg(self, u: float) -> None:
-        """Lower the apex and pull the lateral swing in while vibration ``u`` is felt."""
+        """Oracle model: lower the apex and pull the lateral swing in while vibration ``u``
+        is felt."""
         plan, p, dt = self._plan, self.params, self.dt
         assert isinstance(plan, _PegPlan)
         gap = max(plan.clearance - p.safe_clearance - self._lowering, 0.0)
@@ -707,12 +858,98 @@ class SimulatedDemonstrator:
             shrink = min(shrink, MAX_CORRECTION_SPEED / abs(plan.lateral))
         self._lateral_scale = max(self._lateral_scale - dt * shrink, 0.0)
 
+    # ------------------------------------------------------------------ the feedback model
+    def _search(self, u: float) -> None:
+        """Feedback model, one frame with felt vibration ``u``: judge the running trial (keep
+        its correction if the vibration dropped by :data:`VIBRATION_JND` or stopped, undo it
+        otherwise), start the next one while it vibrates, and apply the corrections."""
+        p, dt = self.params, self.dt
+        trial = self._trial
+        if trial is not None:
+            trial.elapsed += dt
+            if u == 0.0 or trial.elapsed >= p.probe_time:
+                kept = u <= (1.0 - VIBRATION_JND) * trial.before
+                self.trials.append((trial.correction, kept))
+                self._order.remove(trial.correction)
+                if kept:
+                    self._order.insert(0, trial.correction)
+                    if trial.correction == "slow":
+                        self._min_rate = min(self._min_rate, self._rate)
+                else:
+                    self._order.append(trial.correction)
+                    self._revert[trial.correction] = trial.start_value
+                self._trial = trial = None
+        if u > 0.0:
+            self._vibrated = True
+            if trial is None:
+                correction = self._order[0]
+                self._revert.pop(correction, None)
+                gain = max(1.0 + p.adaptation_noise * self._rng.normal(), 0.0)
+                start = {"slow": 1.0, "lower": self._lowering, "in": self._lateral_scale}
+                self._trial = trial = _Trial(correction, u, gain, start.get(correction, 0.0))
+        slowing = 0.0
+        if trial is not None and trial.correction == "slow":
+            slowing = p.haptic_slowing * u * trial.gain
+        self._rate += dt * (-slowing * self._rate + (1.0 - self._rate) / p.recovery_time)
+        self._rate = max(self._rate, RATE_MIN)
+        plan = self._plan
+        if not isinstance(plan, _PegPlan):
+            return
+        lateral_speed = MAX_CORRECTION_SPEED / max(abs(plan.lateral), 1e-9)
+        if trial is not None and trial.correction == "lower":
+            gap = max(plan.clearance - MIN_APEX - self._lowering, 0.0)
+            rate = p.haptic_correction * u * trial.gain * gap
+            self._lowering += dt * min(rate, MAX_CORRECTION_SPEED)
+        elif "lower" in self._revert:
+            self._lowering = _toward(
+                self._lowering, self._revert["lower"], MAX_CORRECTION_SPEED * dt
+            )
+        if trial is not None and trial.correction == "in":
+            shrink = min(p.haptic_correction * u * trial.gain * self._lateral_scale, lateral_speed)
+            self._lateral_scale = max(self._lateral_scale - dt * shrink, 0.0)
+        elif "in" in self._revert:
+            self._lateral_scale = _toward(
+                self._lateral_scale, self._revert["in"], lateral_speed * dt
+            )
+
+    def _review_figure(self, poses: np.ndarray, red: np.ndarray, f_td: np.ndarray) -> None:
+        """Feedback model's visual review: read the figure (where the path is red, which
+        component's f_{t,d} is weakest there), pick one correction (a wrong one with
+        ``wrong_choice``) and make it by ``correction_step`` (noisy)."""
+        p, rng = self.params, self._review_rng
+        weakest = int(np.bincount(np.argmin(f_td[red, :3], axis=1), minlength=3).argmax())
+        candidates = CORRECTIONS[self.task]
+        choice = "slow"
+        if isinstance(self._plan, _PegPlan):
+            if weakest == 2 and (red & _extreme(poses[:, 2])).any():
+                choice = "lower"
+            elif weakest == 1 and (red & _extreme(np.abs(poses[:, 1] - poses[0, 1]))).any():
+                choice = "in"
+        if rng.random() < p.wrong_choice:
+            others = [c for c in candidates if c != choice]
+            choice = others[int(rng.integers(len(others)))]
+        self.choices.append(choice)
+        step = min(p.correction_step * max(1.0 + p.adaptation_noise * rng.normal(), 0.0), 1.0)
+        if choice == "slow":
+            self._slow_to(self._speed * (1.0 - step))
+        elif choice == "lower":
+            self._clearance = max(self._clearance - step * (self._clearance - MIN_APEX), MIN_APEX)
+        elif choice == "in":
+            self._lateral *= 1.0 - step
+
     def _pose(self) -> np.ndarray:
         assert self._plan is not None
         position, weight = self._plan.position(self._tau, self._lowering, self._lateral_scale)
         phase = 2.0 * math.pi * self._tremor_frequency * self._time + self._tremor_phase
         tremor = self.params.tremor_amplitude * np.sin(phase)
+        planned = position
         position = position + weight * self._drift.value + tremor
+        if self.model == "feedback":
+            # Signal-dependent noise: its sd grows with the hand's speed.
+            self._hand_speed = float(np.linalg.norm(planned - self._planned)) / self.dt
+            self._planned = planned
+            noise = self.params.motor_noise * self._hand_speed * self._motor.value
+            position = position + weight * noise
         if self._plan.on_table:
             position[2] = max(position[2], 0.0)  # the table stops the tip
         return np.concatenate([position, self._wobble.value])
@@ -763,6 +1000,9 @@ class SimulatedDemonstrator:
         if not red.any():
             return
         self._red = True
+        if self.model == "feedback":
+            self._review_figure(poses, red, f_td)
+            return
         low, high = self._workspace
         speed = np.zeros(steps)
         speed[1:] = np.linalg.norm(np.diff(poses[:, :3], axis=0), axis=1) * self.fps

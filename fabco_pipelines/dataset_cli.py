@@ -342,7 +342,8 @@ def build_parser(record_options: bool = True) -> argparse.ArgumentParser:
     p.add_argument(
         "--demonstrator",
         required=True,
-        help="sim (simulated subject), scripted (feasible hand-made paths),"
+        help="sim (simulated subject; sim:oracle the earlier model that reads the robot's"
+        " limits), scripted (feasible hand-made paths),"
         " replay:FILE_OR_DIR (CSV/NPZ) or lsl:STREAM",
     )
     p.add_argument("--subject", type=int, required=True, help="subject id")

@@ -16,7 +16,8 @@ demonstration mode under one feedback condition (:data:`CONDITIONS`):
 
 ``haptic.pwm`` holds s_PWM of every step under every condition (it is a label, like
 ``feasibility``); whether the handle actually vibrated is the condition. Demonstrators:
-``sim`` (a :class:`fabco_demonstrators.simulated.SimulatedDemonstrator` for ``--subject``),
+``sim`` (a :class:`fabco_demonstrators.simulated.SimulatedDemonstrator` for ``--subject``;
+``sim:oracle`` / ``sim:feedback`` pick its subject model, ``sim`` is the default model),
 ``replay:FILE_OR_DIR`` (CSV/NPZ files, one per demonstration), ``lsl:STREAM`` (a live
 motion-capture stream; a demonstration ends when the task is completed or after the
 env's time limit) and ``scripted`` (the task's hand-made feasible path with seeded variation,
@@ -49,7 +50,7 @@ from fabco_datasets.writer import FabcoDatasetWriter
 from fabco_demonstrators.haptics import HapticDevice, open_haptics
 from fabco_demonstrators.pose_sources import LSLSource, ReplaySource
 from fabco_demonstrators.scripted import scripted_demonstration
-from fabco_demonstrators.simulated import SimulatedDemonstrator
+from fabco_demonstrators.simulated import DEFAULT_MODEL, SimulatedDemonstrator
 from fabco_envs.tasks import task_spec
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.feasibility import (
@@ -141,7 +142,12 @@ class _Performer:
         self.task, self.seed, self.fps = task, seed, fps
         if kind == "sim":
             self.sim = SimulatedDemonstrator(
-                task, subject, seed=seed, fps=fps, population=population
+                task,
+                subject,
+                seed=seed,
+                fps=fps,
+                population=population,
+                model=argument or DEFAULT_MODEL,
             )
         elif kind == "replay":
             if not argument:
@@ -156,7 +162,8 @@ class _Performer:
             self.stream = LSLSource(argument, fps=fps)
         elif kind != "scripted":
             raise ValueError(
-                f"unknown demonstrator {spec!r}: use sim, scripted, replay:PATH or lsl:STREAM"
+                f"unknown demonstrator {spec!r}: use sim[:MODEL], scripted, replay:PATH or "
+                "lsl:STREAM"
             )
 
     def check_replay(self, env: gym.Env, episodes: int) -> None:
@@ -273,7 +280,8 @@ def record_session(
     Args:
         env_id: the task env (its demonstration mode is used).
         condition: one of :data:`CONDITIONS`.
-        demonstrator: ``sim``, ``replay:FILE_OR_DIR`` or ``lsl:STREAM``.
+        demonstrator: ``sim`` (``sim:feedback`` / ``sim:oracle``: a subject model),
+            ``scripted``, ``replay:FILE_OR_DIR`` or ``lsl:STREAM``.
         subject: subject id (draws a simulated subject; recorded in the sidecar).
         episodes: demonstrations in the session.
         dynamics: the folder (or Hub repo id) of trained dynamics models.

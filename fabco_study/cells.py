@@ -211,7 +211,7 @@ def _session(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
     record_session(
         TASKS[cell.task],
         cell.condition,
-        "sim",
+        f"sim:{config.subject_model}",
         subject=cell.subject,
         episodes=config.demonstrations[cell.task],
         dynamics=estimator_folder(config, root, cell.task),

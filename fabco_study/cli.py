@@ -47,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=int, default=1, help="cells run in parallel")
     parser.add_argument("--quick", action="store_true", help="small budgets (a smoke test)")
     parser.add_argument("--executor", choices=EXECUTORS, default="process")
-    add_config_arguments(parser, StudyConfig, only=("seed", "paper_faithful"))
+    add_config_arguments(parser, StudyConfig, only=("seed", "paper_faithful", "subject_model"))
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -57,7 +57,9 @@ def _run(args: argparse.Namespace) -> None:
     preset = StudyConfig.quick if args.quick else StudyConfig.full
     kwargs = {} if args.subjects is None else {"subjects": args.subjects}
     config = dataclasses.replace(
-        preset(tasks=args.tasks, seed=args.seed, **kwargs), paper_faithful=args.paper_faithful
+        preset(tasks=args.tasks, seed=args.seed, **kwargs),
+        paper_faithful=args.paper_faithful,
+        subject_model=args.subject_model,
     )
     run_stages(
         config,

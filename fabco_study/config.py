@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import fabco_envs
+from fabco_demonstrators.simulated import DEFAULT_MODEL, SUBJECT_MODELS
 from fabco_envs.robot_data import RobotDataConfig
 from fabco_policies.dynamics_training import DynamicsTrainingConfig
 
@@ -45,6 +46,9 @@ class StudyConfig:
         paper_faithful: the paper's own choices where the toolkit's defaults differ: no
             corrective augmentation in policy training, and the paper's estimator (mean over
             components, one sigma_f) for the feedback and the labels.
+        subject_model: the simulated subjects' model
+            (:data:`fabco_demonstrators.simulated.SUBJECT_MODELS`): ``feedback`` acts only on
+            what the feedback shows; ``oracle`` is the earlier model, kept to compare.
     """
 
     tasks: tuple[str, ...] = ("peg", "circle")
@@ -65,6 +69,14 @@ class StudyConfig:
         default=False,
         metadata={"help": "the paper's choices: no corrective augmentation, the paper's estimator"},
     )
+    subject_model: str = field(
+        default=DEFAULT_MODEL,
+        metadata={
+            "help": "simulated subjects: feedback (act only on what the feedback shows) or "
+            "oracle (the earlier model, which reads the robot's limit and workspace)",
+            "choices": SUBJECT_MODELS,
+        },
+    )
 
     def __post_init__(self) -> None:
         if unknown := [t for t in self.tasks if t not in TASKS]:
@@ -83,6 +95,8 @@ class StudyConfig:
             raise ValueError("a session needs >= 2 demonstrations (the first-half ablation)")
         if self.dynamics_episodes < 1 or self.dynamics_epochs < 1 or self.seed < 0:
             raise ValueError("dynamics_episodes and dynamics_epochs must be >= 1, seed >= 0")
+        if self.subject_model not in SUBJECT_MODELS:
+            raise ValueError(f"subject_model must be one of {SUBJECT_MODELS}")
         if self.policy_epochs is not None and self.policy_epochs < 1:
             raise ValueError(f"policy_epochs must be >= 1, got {self.policy_epochs}")
 

@@ -621,6 +621,18 @@ def write_report(config: StudyConfig, root: str | Path) -> Path:
             "paper's choices instead."
         ),
         "",
+        "Simulated subjects: "
+        + (
+            "the **feedback** model: they act only on what the feedback shows (where the "
+            "figure is red, which component is weak; a vibration without direction, which "
+            "they search by trial and error), with noisy, sometimes wrong corrections, speed "
+            "that varies within a demonstration and motor noise that grows with speed."
+            if config.subject_model == "feedback"
+            else "the **oracle** model (its visual review reads the robot's speed limit and "
+            "workspace; any vibration triggers every right correction at once)."
+        )
+        + " `--subject-model` picks the other (docs/study.md).",
+        "",
     ]
     if config.budget() != StudyConfig().budget() or config.subjects != 15:
         lines += [

@@ -9,13 +9,15 @@ their own.
 from __future__ import annotations
 
 import functools
-from dataclasses import fields
+import math
+from dataclasses import fields, replace
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 from fabco_demonstrators.simulated import (
+    CORRECTIONS,
     SUBJECT_PRIORS,
     SimulatedDemonstrator,
     SubjectParams,
@@ -125,14 +127,17 @@ def tracing_speed(poses: np.ndarray) -> float:
 
 
 @functools.cache
-def session(task: str, feedback: str, seed: int = 0) -> dict[str, np.ndarray]:
-    """SUBJECTS x DEMOS demonstrations under one feedback condition: per-demo arrays
-    (subjects, demos) of mean stand-in f, workspace violation and mean speed."""
+def session(
+    task: str, feedback: str, seed: int = 0, model: str = "feedback"
+) -> dict[str, np.ndarray]:
+    """SUBJECTS x DEMOS demonstrations under one feedback condition by the subject ``model``:
+    per-demo arrays (subjects, demos) of mean stand-in f, workspace violation and mean
+    speed."""
     haptic, visual = FEEDBACK[feedback]
     env = gym.make(ENV_IDS[task], mode="demonstration")
     out = {key: np.zeros((len(SUBJECTS), DEMOS)) for key in ("f", "violation", "speed", "ended")}
     for i, subject in enumerate(SUBJECTS):
-        demonstrator = SimulatedDemonstrator(task, subject, seed=seed)
+        demonstrator = SimulatedDemonstrator(task, subject, seed=seed, model=model)
         for k in range(DEMOS):
             poses, f_t, info, terminated, _ = demonstrate(env, demonstrator, k, haptic, visual)
             out["f"][i, k] = f_t.mean()
@@ -242,16 +247,16 @@ def test_feedback_raises_feasibility_over_demonstrations(task: str, feedback: st
 
 
 @pytest.mark.parametrize("task", TASKS)
-def test_vibration_slows_after_the_reaction_delay(task: str) -> None:
+def test_the_oracle_model_slows_and_corrects_at_once_after_the_reaction_delay(task: str) -> None:
     env = gym.make(ENV_IDS[task], mode="demonstration")
     subject = 0
-    demonstrator = SimulatedDemonstrator(task, subject)
+    demonstrator = SimulatedDemonstrator(task, subject, model="oracle")
     params = demonstrator.params
     free = demonstrate(env, demonstrator, 0, False, False)[0]
     # Vibration from the rise over the wall (peg) or from steady tracing (circle) onward.
     onset = int(np.argmax(free[:, 2] > 0.12)) if task == "peg" else 60
     schedule = {call: 0.8 for call in range(onset, 10 * len(free))}
-    demonstrator = SimulatedDemonstrator(task, subject)
+    demonstrator = SimulatedDemonstrator(task, subject, model="oracle")
     buzzed = demonstrate(env, demonstrator, 0, False, False, schedule)[0]
     delay = round(params.reaction_delay * FPS)
     react = onset + delay  # the first pose that can differ
@@ -267,13 +272,18 @@ def test_vibration_slows_after_the_reaction_delay(task: str) -> None:
     env.close()
 
 
-def test_circle_tracing_speed_falls_under_feedback() -> None:
+@pytest.mark.parametrize("model", ["feedback", "oracle"])
+def test_circle_tracing_speed_falls_under_feedback(model: str) -> None:
+    # The oracle aims under the robot's limit; the feedback model knows no limit and slows
+    # until the figure stops showing red: the stand-in's f_t = 0.7 speed.
     limit = LIMITS.max_linear_speed
-    control = session("circle", "none")["speed"].mean(axis=0)  # per demo
+    if model == "feedback":
+        limit += STANDIN_SPEED_SCALE * np.log(1.0 / 0.7)
+    control = session("circle", "none", model=model)["speed"].mean(axis=0)  # per demo
     assert control[-3:].mean() >= control[0] - 0.01  # no slowing without feedback
     natural = control[0]  # the feedback sessions' first plans are the same
     for feedback in ("visual", "haptic", "visuo-haptic"):
-        speed = session("circle", feedback)["speed"].mean(axis=0)
+        speed = session("circle", feedback, model=model)["speed"].mean(axis=0)
         assert speed[-3:].mean() < min(natural - 0.05, limit), feedback
         assert speed[-3:].mean() < control[-3:].mean() - 0.05, feedback
         if feedback == "visual":  # between demonstrations only
@@ -302,3 +312,156 @@ def test_the_arm_tasks_are_demonstrated_by_the_same_people():
         floating = SimulatedDemonstrator(v0, 4, seed=2)
         np.testing.assert_array_equal(arm.begin(0), floating.begin(0))
         np.testing.assert_array_equal(arm.next_pose(0.0), floating.next_pose(0.0))
+
+
+# ---------------------------------------------------------------------- the feedback model
+def closed_loop(
+    task: str,
+    model: str,
+    demos: int,
+    replay: list[tuple[list[float], np.ndarray, np.ndarray]] | None = None,
+) -> tuple[list[np.ndarray], list[tuple[list[float], np.ndarray, np.ndarray]]]:
+    """Visuo-haptic demonstrations by subject 1: the stand-in's online PWM and its review
+    feedback, or (``replay``) exactly the feedback of an earlier run, per demonstration
+    (the PWM of every ``next_pose`` call, f_t, f_td). Returns the poses and the feedback."""
+    env = gym.make(ENV_IDS[task], mode="demonstration")
+    reach = env.unwrapped.reach
+    demonstrator = SimulatedDemonstrator(task, 1, seed=3, model=model)
+    all_poses, feedback = [], []
+    for k in range(demos):
+        poses, pwms = [demonstrator.begin(k)], []
+        pwm = 0.0
+        while True:
+            if replay is not None:
+                calls = replay[k][0]
+                pwm = calls[len(pwms)] if len(pwms) < len(calls) else 0.0
+            pwms.append(pwm)
+            pose = demonstrator.next_pose(pwm)
+            if pose is None:
+                break
+            poses.append(pose)
+            pwm = haptic_pwm(float(standin_feasibility(np.array(poses[-2:]), reach)[0][-1]))
+        poses = np.array(poses)
+        f_t, f_td = standin_feasibility(poses, reach) if replay is None else replay[k][1:]
+        all_poses.append(poses)
+        if len(f_t) != len(poses):  # behaviour already differs from the replayed run
+            break
+        demonstrator.review(poses, f_t, f_td)
+        feedback.append((pwms, f_t, f_td))
+    env.close()
+    return all_poses, feedback
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_the_feedback_model_never_reads_the_robots_limit_or_workspace(
+    task: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from fabco_demonstrators import simulated
+
+    reference, feedback = {}, {}
+    for model in ("feedback", "oracle"):
+        reference[model], feedback[model] = closed_loop(task, model, 4)
+    env_class = task_spec(task).env_class
+    monkeypatch.setattr(simulated, "SPEED_LIMIT", 0.5)
+    monkeypatch.setattr(env_class, "workspace_low", env_class.workspace_low - 0.1)
+    monkeypatch.setattr(env_class, "workspace_high", env_class.workspace_high + 0.1)
+    for model in ("feedback", "oracle"):
+        again, _ = closed_loop(task, model, 4, replay=feedback[model])
+        same = len(again) == len(reference[model]) and all(
+            np.array_equal(a, b) for a, b in zip(again, reference[model], strict=True)
+        )
+        # The same feedback gives the same behaviour; the oracle, which reads the limit and
+        # the workspace, shows that the changed robot is noticed where it is read.
+        assert same == (model == "feedback"), model
+
+
+def vibrate(task: str, pwm_of_call: dict[int, float], subject: int = 0) -> SimulatedDemonstrator:
+    """One demonstration by the feedback model with the PWM ``pwm_of_call[call]`` (0 for
+    calls it does not name, call 1 being the first ``next_pose``)."""
+    demonstrator = SimulatedDemonstrator(task, subject)
+    demonstrator.begin(0)
+    call = 1
+    while demonstrator.next_pose(pwm_of_call.get(call, 0.0)) is not None:
+        call += 1
+    return demonstrator
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_vibration_search_keeps_a_correction_only_if_the_vibration_drops(task: str) -> None:
+    params = SubjectParams.draw(task, 0)
+    probe = math.ceil(params.probe_time * FPS)
+    onset = 20
+    first = SimulatedDemonstrator(task, 0).search_order[0]
+    # Vibration that never weakens: every correction tried is undone, none is kept.
+    steady = vibrate(task, {c: 0.9 for c in range(onset, 100_000)})
+    assert len(steady.trials) >= 3 and not any(kept for _, kept in steady.trials)
+    order = SimulatedDemonstrator(task, 0).search_order
+    assert sorted(order) == sorted(CORRECTIONS[task])
+    assert [c for c, _ in steady.trials[: len(order)]] == order  # each in turn
+    # Weakening by less than the subject notices: not kept either.
+    faint = {c: 0.9 for c in range(onset, onset + probe // 2)}
+    faint |= {c: 0.8 for c in range(onset + probe // 2, onset + 3 * probe)}
+    assert vibrate(task, faint).trials[0] == (first, False)
+    # Vibration that stops while the first correction is tried: it is kept and tried first
+    # next time.
+    stops = vibrate(task, {c: 0.9 for c in range(onset, onset + probe // 2)})
+    assert stops.trials == [(first, True)] and stops.search_order[0] == first
+
+
+def test_vibration_search_finds_what_stops_the_vibration() -> None:
+    # Vibration whenever the tip is above 0.2 m: only lowering the arc stops it.
+    demonstrator = SimulatedDemonstrator("peg", 4)
+    assert demonstrator.params.clearance > 0.21
+    heights = []
+    for k in range(8):
+        pose, top = demonstrator.begin(k), 0.0
+        while pose is not None:
+            top = max(top, pose[2])
+            pose = demonstrator.next_pose(0.9 if pose[2] > 0.2 else 0.0)
+        heights.append(top)
+    assert demonstrator.search_order[0] == "lower"
+    assert np.mean(heights[-3:]) < heights[0] - 0.01
+
+
+def test_the_review_reads_where_the_figure_is_red_and_is_sometimes_wrong() -> None:
+    choices = {"lower": 0, "slow": 0}
+    for subject in range(40):
+        demonstrator = SimulatedDemonstrator("peg", subject)
+        pose, poses = demonstrator.begin(0), []
+        while pose is not None:
+            poses.append(pose)
+            pose = demonstrator.next_pose(0.0)
+        poses = np.array(poses)
+        top = poses[:, 2] > poses[:, 2].max() - 0.01
+        for weak, reading in ((2, "lower"), (0, "slow")):
+            f_td = np.ones((len(poses), 6))
+            f_td[top, weak] = 0.3
+            demonstrator.review(poses, np.where(top, 0.5, 1.0), f_td)
+            choices[reading] += demonstrator.choices[-1] == reading
+    # Red at the top of the arc with a weak z reads "too high", a weak x "too fast"; a
+    # subject misreads with probability 0.1-0.3.
+    assert 0.6 * 40 < choices["lower"] < 40 and 0.6 * 40 < choices["slow"] < 40
+
+
+def test_speed_varies_within_a_demonstration_and_motor_noise_grows_with_speed() -> None:
+    base = replace(SubjectParams.draw("circle", 2), tremor_amplitude=0.0, drift_std=1e-9)
+
+    def tracing(model: str, speed: float) -> tuple[float, float]:
+        """(cv of the tip speed, sd of the radius) over the tracing of one demo."""
+        demonstrator = SimulatedDemonstrator("circle", 2, replace(base, speed=speed), model=model)
+        pose, poses = demonstrator.begin(0), []
+        while pose is not None:
+            poses.append(pose)
+            pose = demonstrator.next_pose(0.0)
+        poses = np.array(poses)[40:-40]
+        step = np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)
+        return float(step.std() / step.mean()), float(np.linalg.norm(poses[:, :2], axis=1).std())
+
+    (cv_slow, sd_slow), (_, sd_fast) = tracing("feedback", 0.2), tracing("feedback", 0.4)
+    (cv_oracle, sd_oracle_slow), (_, sd_oracle_fast) = (
+        tracing("oracle", 0.2),
+        tracing("oracle", 0.4),
+    )
+    assert cv_slow > 2 * cv_oracle and cv_slow > 0.02
+    assert sd_fast > 1.3 * sd_slow
+    assert sd_oracle_fast == pytest.approx(sd_oracle_slow, rel=0.1)

@@ -137,16 +137,21 @@ def test_unknown_condition_and_demonstrator(tmp_path, peg_dynamics_dir):
         _session(tmp_path / "x", peg_dynamics_dir, "smell", 1)
     with pytest.raises(ValueError, match="demonstrator"):
         _session(tmp_path / "x", peg_dynamics_dir, "none", 1, demonstrator="robot")
+    with pytest.raises(ValueError, match="subject model"):
+        _session(tmp_path / "x", peg_dynamics_dir, "none", 1, demonstrator="sim:psychic")
 
 
-def test_circle_demonstrations_improve_with_visual_feedback(tmp_path, circle_dynamics_dir):
-    kwargs = {"env_id": CIRCLE, "subject": 0}
+@pytest.mark.parametrize("model", ["feedback", "oracle"])
+def test_circle_demonstrations_improve_with_visual_feedback(tmp_path, circle_dynamics_dir, model):
+    kwargs = {"env_id": CIRCLE, "subject": 0, "demonstrator": f"sim:{model}"}
     none = _session(tmp_path / "none", circle_dynamics_dir, "none", 4, **kwargs)
     visual = _session(tmp_path / "visual", circle_dynamics_dir, "visual", 4, **kwargs)
     # Without feedback the natural pace is too fast for the robot; with the figure after
     # each demonstration the subject slows down and the later demonstrations score higher.
+    # The oracle computes the pace the limit allows at once; the feedback model, which knows
+    # no limit, slows by its own steps (this subject's are small: about 6 % per review).
     assert np.mean([s.mean_f for s in none]) < 0.6
-    assert visual[-1].mean_f > visual[0].mean_f + 0.2
+    assert visual[-1].mean_f > visual[0].mean_f + (0.2 if model == "oracle" else 0.0)
 
 
 @pytest.mark.slow
