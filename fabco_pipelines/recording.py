@@ -135,12 +135,22 @@ class _Performer:
     """Turns a demonstrator spec into demonstrations performed one pose at a time."""
 
     def __init__(
-        self, spec: str, task: str, subject: int, seed: int, fps: float, population: int = 0
+        self,
+        spec: str,
+        task: str,
+        subject: int,
+        seed: int,
+        fps: float,
+        population: int = 0,
+        simulated: SimulatedDemonstrator | None = None,
     ) -> None:
         kind, _, argument = spec.partition(":")
         self.kind = kind
         self.task, self.seed, self.fps = task, seed, fps
-        if kind == "sim":
+        if kind == "sim" and simulated is not None:
+            simulated.seed = seed
+            self.sim = simulated
+        elif kind == "sim":
             self.sim = SimulatedDemonstrator(
                 task,
                 subject,
@@ -272,6 +282,7 @@ def record_session(
     population: int = 0,
     progress: bool = True,
     on_demo: Callable[[DemoSummary], None] | None = None,
+    simulated: SimulatedDemonstrator | None = None,
 ) -> list[DemoSummary]:
     """Record ``episodes`` demonstrations (in total for this subject, condition and
     demonstrator at ``root``) and return a summary of each one recorded now (defaults:
@@ -296,6 +307,9 @@ def record_session(
             (:meth:`fabco_demonstrators.simulated.SubjectParams.draw`).
         progress: a tqdm bar over demonstrations.
         on_demo: called with each demonstration's summary as soon as it is saved.
+        simulated: with ``demonstrator`` ``sim``, this simulated subject continues (keeping
+            what it learnt in earlier sessions) instead of a fresh one; its per-demonstration
+            seed becomes ``seed``.
     """
     if condition not in CONDITIONS:
         raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
@@ -304,7 +318,7 @@ def record_session(
     env = gym.make(env_id, mode="demonstration", max_episode_steps=DEMONSTRATION_STEPS)
     fps = round(env.metadata["render_fps"])
     models.check_compatible(env_id, fps, env.unwrapped.robot_limits)
-    performer = _Performer(demonstrator, env_id, subject, seed, fps, population)
+    performer = _Performer(demonstrator, env_id, subject, seed, fps, population, simulated)
     if performer.available() is not None and performer.available() < episodes:
         raise ValueError(
             f"{demonstrator} holds {performer.available()} demonstrations, {episodes} requested"

@@ -348,11 +348,13 @@ def evaluate_policy_dir(
     reference_dataset: str | Path | None = None,
     seed: int = EvaluationConfig.seed,
     progress: bool = True,
+    start_noise: float | None = None,
 ) -> dict[str, Any]:
     """Load a policy (folder or Hub repo id, via :func:`load_model`; refused if it is for
     another task), roll it out (:func:`fabco_policies.evaluation.evaluate_policy`) with the
-    demonstrations of ``reference_dataset`` as reference paths, and write the results to
-    ``output_dir``. Returns the eval info. A folder written by ``lerobot-train
+    demonstrations of ``reference_dataset`` as reference paths and the start-pose noise
+    ``start_noise`` (m, rad; None: the env's), and write the results to ``output_dir``.
+    Returns the eval info. A folder written by ``lerobot-train
     --policy.type=fabco_chunking`` (``.../pretrained_model``) loads as the same policy."""
     check_output_dir(output_dir, "--output-dir")
     config = Path(policy) / "config.json"
@@ -371,4 +373,5 @@ def evaluate_policy_dir(
         reference_paths=references,
         output_dir=output_dir,
         progress=progress,
+        start_noise=start_noise,
     )

@@ -82,6 +82,7 @@ def evaluate_policy(
     reference_paths: list[np.ndarray] | None = None,
     output_dir: str | Path | None = None,
     progress: bool = False,
+    start_noise: float | None = None,
 ) -> dict[str, Any]:
     """Roll ``policy`` out for ``episodes`` episodes of ``env_id`` on the simulated robot.
 
@@ -96,6 +97,8 @@ def evaluate_policy(
         output_dir: where ``eval_info.json``, ``paths.png`` and ``episodes/*.png`` go
             (nothing is written when None).
         progress: a tqdm bar over the episodes.
+        start_noise: half-width (m, rad) of the uniform noise on each component of the start
+            pose (the env's ``reset_noise_scale``; None: the env's default, 2 mm / 2 mrad).
 
     Returns:
         the ``eval_info`` dict (see the module docstring), with the executed tip paths
@@ -113,6 +116,8 @@ def evaluate_policy(
         if not references:
             raise ValueError("reference_paths is empty; pass None for no demonstrations")
     make_kwargs: dict[str, Any] = {"mode": "robot"}
+    if start_noise is not None:
+        make_kwargs["reset_noise_scale"] = start_noise
     if policy.robot_limits is not None:
         make_kwargs["robot_limits"] = RobotLimits.from_dict(policy.robot_limits)
     if (kwarg := task_spec(env_id).reference_paths_kwarg) is not None:

@@ -35,6 +35,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
+from fabco_demonstrators.simulated import SimulatedDemonstrator
 from fabco_envs.metrics import dtw_distance
 from fabco_envs.robot import RobotLimits
 from fabco_pipelines.recording import record_session
@@ -60,6 +61,8 @@ POLICY_VARIANTS: dict[str, tuple[bool, str]] = {
 }
 """Variant -> (feasibility-aware policy learning, episodes). ``bco`` learns from the ``none``
 session, the others from the assigned feedback session."""
+LATER_VARIANTS = ("fabco",)
+"""The within design's policies on the feedback sessions after the assigned one."""
 DTW_POINTS = 200
 """Points each demonstration is resampled to (uniform in time) for the DTW variability."""
 STUDY_FILE = "study.json"
@@ -75,6 +78,8 @@ class Cell:
     subject: int | None = None
     condition: str | None = None
     variant: str | None = None
+    period: int = 0
+    """Within design: the position of ``condition`` in the subject's order (0: assigned)."""
 
     @property
     def name(self) -> str:
@@ -83,6 +88,8 @@ class Cell:
             return "dynamics"
         if self.stage == "sessions":
             return f"subject{self.subject:02d}-{self.condition}"
+        if self.period:
+            return f"subject{self.subject:02d}-{self.condition}-{self.variant}"
         return f"subject{self.subject:02d}-{self.variant}"
 
     def result_path(self, root: Path) -> Path:
@@ -98,8 +105,9 @@ class Cell:
 
 def session_of(cell: Cell) -> Cell:
     """The session cell whose demonstrations a policy or evaluation cell uses."""
-    condition = "none" if cell.variant == "bco" else cell.condition
-    return Cell("sessions", cell.task, cell.subject, condition)
+    if cell.variant == "bco":
+        return Cell("sessions", cell.task, cell.subject, "none")
+    return Cell("sessions", cell.task, cell.subject, cell.condition, period=cell.period)
 
 
 def study_cells(config: StudyConfig) -> dict[str, list[Cell]]:
@@ -113,6 +121,11 @@ def study_cells(config: StudyConfig) -> dict[str, list[Cell]]:
             for variant in POLICY_VARIANTS:
                 for stage in ("policies", "evaluations"):
                     cells[stage].append(Cell(stage, task, subject, condition, variant))
+            for period, later in enumerate(config.subject_orders()[subject][1:], start=1):
+                cells["sessions"].append(Cell("sessions", task, subject, later, period=period))
+                for variant in LATER_VARIANTS:
+                    for stage in ("policies", "evaluations"):
+                        cells[stage].append(Cell(stage, task, subject, later, variant, period))
     return cells
 
 
@@ -206,22 +219,36 @@ def demonstration_facts(root: Path) -> list[dict[str, Any]]:
 
 
 def _session(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
+    """A session; in the within design a later one is done by the simulated subject that did
+    the earlier ones (it re-performs them from their datasets, which restores what it learnt,
+    then demonstrates this one)."""
     folder = cell.folder(root)
     assert cell.subject is not None and cell.condition is not None
-    record_session(
-        TASKS[cell.task],
-        cell.condition,
-        f"sim:{config.subject_model}",
-        subject=cell.subject,
-        episodes=config.demonstrations[cell.task],
-        dynamics=estimator_folder(config, root, cell.task),
-        root=folder,
-        figures_dir=folder.parent / "figures",
-        seed=config.seed + CONDITION_SEEDS[cell.condition],
-        population=config.seed,
-        progress=False,
-    )
-    return {"dataset": str(folder), "demonstrations": demonstration_facts(folder)}
+    order = config.subject_orders()[cell.subject]
+    sessions = [Cell("sessions", cell.task, cell.subject, c, period=j) for j, c in enumerate(order)]
+    simulated = None
+    if cell.period:
+        simulated = SimulatedDemonstrator(
+            TASKS[cell.task], cell.subject, population=config.seed, model=config.subject_model
+        )
+    for session in sessions[: cell.period] + [cell]:
+        assert session.condition is not None
+        record_session(
+            TASKS[cell.task],
+            session.condition,
+            f"sim:{config.subject_model}",
+            subject=cell.subject,
+            episodes=config.demonstrations[cell.task],
+            dynamics=estimator_folder(config, root, cell.task),
+            root=session.folder(root),
+            figures_dir=folder.parent / "figures",
+            seed=config.seed + CONDITION_SEEDS[session.condition],
+            population=config.seed,
+            progress=False,
+            simulated=simulated,
+        )
+    result = {"dataset": str(folder), "demonstrations": demonstration_facts(folder)}
+    return result | {"period": cell.period, "order": list(order)}
 
 
 def _policy(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
@@ -245,7 +272,9 @@ def _policy(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
 
 
 def _evaluation(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
-    policy_cell = Cell("policies", cell.task, cell.subject, cell.condition, cell.variant)
+    policy_cell = Cell(
+        "policies", cell.task, cell.subject, cell.condition, cell.variant, cell.period
+    )
     policy = read_result(policy_cell, root)
     rollouts = config.rollouts[cell.task]
     if not policy["trained"]:
@@ -263,6 +292,7 @@ def _evaluation(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
         reference_dataset=session_of(cell).folder(root),
         seed=config.seed,
         progress=False,
+        start_noise=config.rollout_start_noise,
     )
     paths = info.pop("paths")
     np.savez_compressed(folder / "paths.npz", *paths)
@@ -291,6 +321,7 @@ def run_cell(cell: Cell, config: StudyConfig, root: str | Path) -> dict[str, Any
             "subject": cell.subject,
             "condition": cell.condition,
             "variant": cell.variant,
+            "period": cell.period,
         },
         **result,
         "elapsed_s": time.perf_counter() - start,
@@ -412,8 +443,9 @@ def run_stages(
             for stage in stages:
                 todo = [c for c in cells[stage] if not c.result_path(root).is_file()]
                 bar.set_description(stage)
-                if todo:
-                    runner.run(todo, config, root)
+                # A within design's later session needs the subject's earlier ones.
+                for period in sorted({c.period for c in todo}):
+                    runner.run([c for c in todo if c.period == period], config, root)
                 ran[stage] = len(todo)
         finally:
             runner.close()

@@ -47,7 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=int, default=1, help="cells run in parallel")
     parser.add_argument("--quick", action="store_true", help="small budgets (a smoke test)")
     parser.add_argument("--executor", choices=EXECUTORS, default="process")
-    add_config_arguments(parser, StudyConfig, only=("seed", "paper_faithful", "subject_model"))
+    add_config_arguments(
+        parser, StudyConfig, only=("seed", "paper_faithful", "design", "subject_model")
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -59,6 +61,7 @@ def _run(args: argparse.Namespace) -> None:
     config = dataclasses.replace(
         preset(tasks=args.tasks, seed=args.seed, **kwargs),
         paper_faithful=args.paper_faithful,
+        design=args.design,
         subject_model=args.subject_model,
     )
     run_stages(

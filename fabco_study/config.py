@@ -23,9 +23,28 @@ FEEDBACK_CONDITIONS = ("visual", "haptic", "visuo-haptic")
 """The assigned conditions; subject k gets ``FEEDBACK_CONDITIONS[k % 3]``."""
 
 
+ROLLOUT_START_NOISE = 0.004
+"""Half-width (m, rad) of the uniform noise on each component of a rollout's start pose:
+the peg's 3 mm tip anywhere within ±4 mm of the centre of its 12 mm bore (4.5 mm is free),
+as a peg put back by hand would be; the same around the circle's start point. Twice the
+envs' default (2 mm / 2 mrad), under which every policy's rollouts had the same outcome."""
+DESIGNS = ("between", "within")
+"""``between``: each subject does one assigned feedback condition (the paper's design);
+``within``: each subject does all three, in a counterbalanced order (:func:`condition_order`)."""
+
+
 def assigned_condition(subject: int) -> str:
     """The feedback condition of subject ``subject`` (>= 0)."""
     return FEEDBACK_CONDITIONS[subject % len(FEEDBACK_CONDITIONS)]
+
+
+def condition_order(subject: int) -> tuple[str, ...]:
+    """The within-subject design's order of the feedback conditions for ``subject``: a
+    cyclic Latin square (the rotation of :data:`FEEDBACK_CONDITIONS` that starts with
+    :func:`assigned_condition`), so over every 3 subjects each condition comes once at each
+    position."""
+    k = subject % len(FEEDBACK_CONDITIONS)
+    return FEEDBACK_CONDITIONS[k:] + FEEDBACK_CONDITIONS[:k]
 
 
 @dataclass(frozen=True)
@@ -46,6 +65,10 @@ class StudyConfig:
         paper_faithful: the paper's own choices where the toolkit's defaults differ: no
             corrective augmentation in policy training, and the paper's estimator (mean over
             components, one sigma_f) for the feedback and the labels.
+        rollout_start_noise: :data:`ROLLOUT_START_NOISE`.
+        design: :data:`DESIGNS`; the within design adds, per subject, the two other
+            feedback conditions after the assigned one (:func:`condition_order`), done by the
+            same simulated subject (what it learnt carries over), each with a FABCO policy.
         subject_model: the simulated subjects' model
             (:data:`fabco_demonstrators.simulated.SUBJECT_MODELS`): ``feedback`` acts only on
             what the feedback shows; ``oracle`` is the earlier model, kept to compare.
@@ -68,6 +91,18 @@ class StudyConfig:
     paper_faithful: bool = field(
         default=False,
         metadata={"help": "the paper's choices: no corrective augmentation, the paper's estimator"},
+    )
+    rollout_start_noise: float = field(
+        default=ROLLOUT_START_NOISE,
+        metadata={"help": "half-width (m, rad) of the uniform noise on each start-pose component"},
+    )
+    design: str = field(
+        default="between",
+        metadata={
+            "help": "between: one assigned feedback condition per subject (the paper's); "
+            "within: every subject does all three, in counterbalanced order",
+            "choices": DESIGNS,
+        },
     )
     subject_model: str = field(
         default=DEFAULT_MODEL,
@@ -95,6 +130,10 @@ class StudyConfig:
             raise ValueError("a session needs >= 2 demonstrations (the first-half ablation)")
         if self.dynamics_episodes < 1 or self.dynamics_epochs < 1 or self.seed < 0:
             raise ValueError("dynamics_episodes and dynamics_epochs must be >= 1, seed >= 0")
+        if not 0.0 <= self.rollout_start_noise < 0.0045:
+            raise ValueError("rollout_start_noise must be in [0, 0.0045) m: the peg's bore")
+        if self.design not in DESIGNS:
+            raise ValueError(f"design must be one of {DESIGNS}, got {self.design!r}")
         if self.subject_model not in SUBJECT_MODELS:
             raise ValueError(f"subject_model must be one of {SUBJECT_MODELS}")
         if self.policy_epochs is not None and self.policy_epochs < 1:
@@ -125,8 +164,14 @@ class StudyConfig:
         )
 
     def subject_conditions(self) -> dict[int, str]:
-        """Subject -> assigned feedback condition."""
+        """Subject -> assigned feedback condition (within design: the first one done)."""
         return {k: assigned_condition(k) for k in range(self.subjects)}
+
+    def subject_orders(self) -> dict[int, tuple[str, ...]]:
+        """Subject -> the feedback conditions it does, in order (between design: one)."""
+        if self.design == "within":
+            return {k: condition_order(k) for k in range(self.subjects)}
+        return {k: (assigned_condition(k),) for k in range(self.subjects)}
 
     def budget(self) -> dict[str, Any]:
         """The settings a finished cell depends on (everything but which tasks and subjects)."""

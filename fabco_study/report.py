@@ -243,7 +243,8 @@ def collect_results(config: StudyConfig, root: str | Path) -> dict[str, Any]:
             "success": success,
             "pairwise": pairwise,
             "paired_vs_bco": paired_vs_bco,
-            "within_policy": _within_policy(outcomes, methods),
+            "within_policy": _within_policy(outcomes, methods)
+            | {"start_noise": config.rollout_start_noise},
             "fpl": fpl,
             "feasibility_per_demo": {c: _per_index(s, "mean_f") for c, s in sessions.items()},
             "speed_per_demo": {c: _per_index(s, "mean_speed") for c, s in sessions.items()},
@@ -267,9 +268,57 @@ def collect_results(config: StudyConfig, root: str | Path) -> dict[str, Any]:
             },
             "per_subject": _per_subject_table(config, outcomes, last_f, dtw),
         }
+        if config.design == "within":
+            tasks[task]["within"] = _within_results(config, root, task)
     results = {"config": config.to_dict(), "tasks": tasks}
     results["verdicts"] = verdicts(results, ALPHA)
     return results
+
+
+def _within_results(config: StudyConfig, root: Path, task: str) -> dict[str, Any]:
+    """The within design: every subject's FABCO policy under each feedback condition and
+    its BCO policy, compared on the same subjects (sign-flip tests, paired bootstrap
+    intervals); success by position in the order (a learning or fatigue effect); the DTW
+    variability of each condition's demonstrations, paired."""
+    seed = config.seed
+    fabco: dict[str, dict[int, dict[str, Any]]] = {c: {} for c in FEEDBACK_CONDITIONS}
+    dtw: dict[str, dict[int, float]] = {c: {} for c in FEEDBACK_CONDITIONS}
+    by_period: dict[int, list[float]] = {}
+    for subject, order in config.subject_orders().items():
+        for period, condition in enumerate(order):
+            cell = Cell("evaluations", task, subject, condition, "fabco", period)
+            runs = [e | {"subject": subject} for e in read_result(cell, root)["per_episode"]]
+            outcome = subject_outcomes(runs)[subject]
+            fabco[condition][subject] = outcome
+            by_period.setdefault(period, []).append(outcome["success"])
+            demos = read_result(Cell("sessions", task, subject, condition), root)["demonstrations"]
+            dtw[condition][subject] = float(np.mean([d["dtw"] for d in demos]))
+    bco = subject_outcomes(_evaluations(config, root, task, "bco", FEEDBACK_CONDITIONS))
+    methods = {f"fabco-{c}": fabco[c] for c in FEEDBACK_CONDITIONS} | {"bco": bco}
+    names = list(methods)
+    contrasts = {
+        f"{a} vs {b}": {
+            key: paired(_by_subject(methods[a], key), _by_subject(methods[b], key), seed=seed)
+            for key in ("success", "hausdorff")
+        }
+        for i, a in enumerate(names)
+        for b in names[i + 1 :]
+    }
+    return {
+        "orders": {str(k): list(v) for k, v in config.subject_orders().items()},
+        "success": {m: _group(o, seed) for m, o in methods.items()},
+        "paired": contrasts,
+        "success_by_position": {
+            str(j): mean_interval(v, seed=seed) for j, v in sorted(by_period.items())
+        },
+        "dtw": {c: mean_interval(list(v.values()), seed=seed) for c, v in dtw.items()},
+        "dtw_paired": {
+            f"{a} vs {b}": paired(dtw[a], dtw[b], seed=seed)
+            for i, a in enumerate(FEEDBACK_CONDITIONS)
+            for b in FEEDBACK_CONDITIONS[i + 1 :]
+        },
+        "smallest_paired_p": 2.0 / 2.0**config.subjects,
+    }
 
 
 def _per_subject_table(
@@ -483,7 +532,9 @@ def _task_section(task: str, r: dict[str, Any], figures: dict[str, str]) -> list
         f"- Order in the paper: {_order(paper)}.",
         f"- Within one policy: {_pc(mixed)} % of the {wp['policies']} policies had both "
         "successes and failures among their rollouts; the largest Hausdorff spread within a "
-        f"policy was {'–' if spread is None else f'{1000 * spread:.1f} mm'}.",
+        f"policy was {'–' if spread is None else f'{1000 * spread:.1f} mm'} (rollouts start "
+        f"from the task's start pose with uniform noise of ±{1000 * wp['start_noise']:g} mm "
+        "/ mrad on each component).",
         "",
         "Failure reasons of the rollouts:",
         "",
@@ -571,6 +622,53 @@ def _task_section(task: str, r: dict[str, Any], figures: dict[str, str]) -> list
     return lines
 
 
+def _within_section(task: str, w: dict[str, Any], subjects: int) -> list[str]:
+    lines = [
+        f"### {TASKS[task]}: within-subject design",
+        "",
+        f"Every one of the {subjects} subjects did all three feedback conditions after No FB, "
+        "in a counterbalanced order (a cyclic Latin square: each condition once at each "
+        "position over every 3 subjects), as one simulated subject that keeps what it learnt. "
+        "The between-subject tables above use each subject's first condition only. One "
+        "outcome per subject and policy; the mean over subjects with its 95 % bootstrap "
+        "interval.",
+        "",
+        "| method | subjects | success % [95 % CI] | Hausdorff mm [95 % CI] |",
+        "|---|---|---|---|",
+    ]
+    for m, g in w["success"].items():
+        lines.append(
+            f"| {LABELS[m]} | {g['success']['n']} | {_ci(g['success'])} "
+            f"| {_ci(g['hausdorff'], 1000.0, 1)} |"
+        )
+    lines += [
+        "",
+        "Paired on the same subjects (first minus second): mean difference with its 95 % "
+        "bootstrap interval and the two-sided sign-flip p (with "
+        f"{subjects} subjects no p below {w['smallest_paired_p']:.2g} is possible).",
+        "",
+        "| contrast | success, points | Hausdorff, mm |",
+        "|---|---|---|",
+    ]
+    for name, test in w["paired"].items():
+        a, b = name.split(" vs ")
+        lines.append(
+            f"| {LABELS[a]} vs {LABELS[b]} | {_diff(test['success'])} "
+            f"| {_diff(test['hausdorff'], 1000.0, 1)} |"
+        )
+    positions = ", ".join(f"{int(j) + 1}: {_ci(v)} %" for j, v in w["success_by_position"].items())
+    dtw = ", ".join(f"{c} {_ci(v, 1.0, 2)} m" for c, v in w["dtw"].items())
+    dtw_tests = "; ".join(f"{k}: {_diff(v, 1.0, 2)}" for k, v in w["dtw_paired"].items())
+    lines += [
+        "",
+        f"FABCO success by position in the order (all conditions): {positions}.",
+        "",
+        f"DTW variability of the demonstrations per condition: {dtw}; paired: {dtw_tests}.",
+        "",
+    ]
+    return lines
+
+
 def verdict_table(rows: list[dict[str, str]]) -> list[str]:
     """The Markdown table of every claim's verdict."""
     lines = [
@@ -633,8 +731,22 @@ def write_report(config: StudyConfig, root: str | Path) -> Path:
         )
         + " `--subject-model` picks the other (docs/study.md).",
         "",
+        "Design: "
+        + (
+            "**within-subject** (every subject does all three feedback conditions in a "
+            "counterbalanced order; the between-subject tables use each subject's first "
+            "condition, the within-subject tables follow each task's)."
+            if config.design == "within"
+            else "between-subject, the paper's (each subject one assigned feedback condition); "
+            "`--design within` adds the within-subject design."
+        ),
+        "",
     ]
-    if config.budget() != StudyConfig().budget() or config.subjects != 15:
+    sizes = ("demonstrations", "rollouts", "dynamics_episodes", "dynamics_epochs", "policy_epochs")
+    paper_sizes = {k: v for k, v in StudyConfig().budget().items() if k in sizes}
+    if {k: v for k, v in config.budget().items() if k in sizes} != paper_sizes or (
+        config.subjects != 15
+    ):
         lines += [
             "**This is not the paper's protocol (15 subjects, 30/8 demonstrations, 10/5 "
             "rollouts, full training budgets): sample sizes are small and the numbers below "
@@ -669,6 +781,8 @@ def write_report(config: StudyConfig, root: str | Path) -> Path:
         }
         r["figures"] = figures
         lines += _task_section(task, r, figures)
+        if "within" in r:
+            lines += _within_section(task, r["within"], config.subjects)
     lines += ["## Verdicts on the paper's claims", "", *verdict_table(results["verdicts"]), ""]
     lines += [
         "## Methods of the tables",

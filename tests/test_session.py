@@ -17,6 +17,7 @@ from lerobot.datasets import LeRobotDataset
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.robot_data import record_robot_data
 from fabco_datasets.validation import validate_dataset
+from fabco_demonstrators.simulated import SimulatedDemonstrator
 from fabco_envs import peg_insertion
 from fabco_pipelines.recording import record_session
 
@@ -152,6 +153,19 @@ def test_circle_demonstrations_improve_with_visual_feedback(tmp_path, circle_dyn
     # no limit, slows by its own steps (this subject's are small: about 6 % per review).
     assert np.mean([s.mean_f for s in none]) < 0.6
     assert visual[-1].mean_f > visual[0].mean_f + (0.2 if model == "oracle" else 0.0)
+
+
+def test_a_continued_simulated_subject_keeps_what_it_learnt(tmp_path, circle_dynamics_dir):
+    demonstrator = SimulatedDemonstrator(CIRCLE, 0)
+    kwargs = {"env_id": CIRCLE, "subject": 0}
+    _session(tmp_path / "first", circle_dynamics_dir, "visual", 3, simulated=demonstrator, **kwargs)
+    assert demonstrator.preferences["speed"] < demonstrator.params.speed  # slowed down
+    continued = _session(
+        tmp_path / "next", circle_dynamics_dir, "none", 1, simulated=demonstrator, seed=5, **kwargs
+    )
+    fresh = _session(tmp_path / "fresh", circle_dynamics_dir, "none", 1, seed=5, **kwargs)
+    assert demonstrator.seed == 5
+    assert continued[0].length > fresh[0].length  # the same draws, at the slower pace
 
 
 @pytest.mark.slow

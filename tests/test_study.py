@@ -7,11 +7,20 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from fabco_envs.tasks import task_spec
 from fabco_study.cells import check_study_folder, run_stages, study_cells
 from fabco_study.cli import main
-from fabco_study.config import StudyConfig, assigned_condition
+from fabco_study.config import (
+    FEEDBACK_CONDITIONS,
+    ROLLOUT_START_NOISE,
+    TASKS,
+    StudyConfig,
+    assigned_condition,
+    condition_order,
+)
 from fabco_study.report import collect_results, headline_decidable, write_report
 
 TINY = StudyConfig(
@@ -152,3 +161,54 @@ def test_a_paper_faithful_study_uses_the_papers_estimator_and_no_augmentation(tm
     assert policy["training"]["corrective_noise"] is None
     text = write_report(config, tmp_path).read_text()
     assert "**paper-faithful**" in text
+
+
+def test_the_within_design_counterbalances_the_order_of_the_conditions():
+    orders = [condition_order(k) for k in range(6)]
+    assert all(sorted(o) == sorted(FEEDBACK_CONDITIONS) for o in orders)
+    for position in range(3):  # each condition once at each position per 3 subjects
+        assert sorted(o[position] for o in orders[:3]) == sorted(FEEDBACK_CONDITIONS)
+    assert [o[0] for o in orders] == [assigned_condition(k) for k in range(6)]
+    within = study_cells(dataclasses.replace(StudyConfig.full(), design="within"))
+    between = study_cells(StudyConfig.full())
+    assert len(within["sessions"]) == 2 * 15 * 4
+    assert len(within["policies"]) == len(within["evaluations"]) == 2 * 15 * (5 + 2)
+    # The between design's cells are the within design's first period, unchanged.
+    assert {c.name for c in between["policies"]} <= {c.name for c in within["policies"]}
+    with pytest.raises(ValueError, match="design"):
+        StudyConfig(design="crossover")
+
+
+@pytest.mark.slow
+def test_a_tiny_within_study_compares_the_conditions_on_the_same_subjects(tmp_path):
+    config = dataclasses.replace(TINY, design="within")
+    ran = run_stages(config, tmp_path, progress=False)
+    assert ran == {"dynamics": 1, "sessions": 12, "policies": 21, "evaluations": 21}
+    later = json.loads(
+        (tmp_path / "cells" / "sessions" / "peg" / "subject00-visuo-haptic.json").read_text()
+    )
+    assert later["period"] == 2 and later["order"] == ["visual", "haptic", "visuo-haptic"]
+    text = write_report(config, tmp_path).read_text()
+    assert "within-subject design" in text and "sign-flip" in text
+    within = json.loads((tmp_path / "report" / "results.json").read_text())["tasks"]["peg"]
+    within = within["within"]
+    assert {g["success"]["n"] for g in within["success"].values()} == {3}
+    assert within["paired"]["fabco-visuo-haptic vs bco"]["success"]["n"] == 3
+    assert set(within["success_by_position"]) == {"0", "1", "2"}
+    assert within["smallest_paired_p"] == 0.25
+
+
+def test_rollouts_start_from_the_documented_wider_distribution():
+    from fabco_policies.evaluation import evaluate_policy
+    from fabco_policies.policy import ChunkingPolicy
+
+    noise = StudyConfig().rollout_start_noise
+    assert noise == ROLLOUT_START_NOISE == 0.004
+    env_id = TASKS["peg"]
+    start = task_spec(env_id).env_class.initial_pose[:3]
+    info = evaluate_policy(ChunkingPolicy(task=env_id), env_id, 6, start_noise=noise)
+    offsets = np.array([path[0] - start for path in info["paths"]])
+    assert np.all(np.abs(offsets) <= noise + 1e-9)
+    assert np.abs(offsets).max() > 0.002  # wider than the envs' default of 2 mm
+    with pytest.raises(ValueError, match="rollout_start_noise"):
+        StudyConfig(rollout_start_noise=0.01)
