@@ -48,7 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--quick", action="store_true", help="small budgets (a smoke test)")
     parser.add_argument("--executor", choices=EXECUTORS, default="process")
     add_config_arguments(
-        parser, StudyConfig, only=("seed", "paper_faithful", "design", "subject_model")
+        parser,
+        StudyConfig,
+        only=("seed", "paper_faithful", "design", "subject_model", "rollout_start_noise"),
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
@@ -62,6 +64,7 @@ def _run(args: argparse.Namespace) -> None:
         preset(tasks=args.tasks, seed=args.seed, **kwargs),
         paper_faithful=args.paper_faithful,
         design=args.design,
+        rollout_start_noise=args.rollout_start_noise,
         subject_model=args.subject_model,
     )
     run_stages(
