@@ -87,6 +87,12 @@ def test_fabco_study_exit_codes(tmp_path, capsys, monkeypatch) -> None:
     assert code == 1
     _one_line_failure(err, "fabco-study")
     assert _run(study_cli.main, ["--tasks", "nope", "--output-dir", str(tmp_path)], capsys)[0] == 2
+    bad_model = ["--subject-model", "psychic", "--output-dir", str(tmp_path)]
+    assert _run(study_cli.main, bad_model, capsys)[0] == 2
+    wide = ["--quick", "--rollout-start-noise", "0.01", "--output-dir", str(tmp_path / "w")]
+    code, err = _run(study_cli.main, wide, capsys)
+    assert code == 1 and "rollout_start_noise" in err
+    _one_line_failure(err, "fabco-study")
 
 
 def test_fabco_preview_exit_codes(tmp_path, capsys) -> None:
