@@ -7,9 +7,11 @@ Stages, each depending only on the one before:
 2. ``sessions`` — per (task, subject, condition): a simulated subject's demonstrations
    (``record_session``), the ``none`` session and the assigned feedback one; the cell keeps
    per-demonstration facts (mean f_t, vibration share, task checks, mean speed, DTW to the
-   session's mean motion).
+   session's mean motion). Within design: the two later feedback sessions of a subject
+   (``period`` 1, 2) run after its first, each by the subject that did the earlier ones.
 3. ``policies`` — per session: BCO on ``none`` (FPL off, all data); on the assigned
-   condition FABCO (FPL on, all data), FABCO w/o FPL, and both on the first half.
+   condition FABCO (FPL on, all data), FABCO w/o FPL, and both on the first half; within
+   design: FABCO on each later session too.
 4. ``evaluations`` — per policy: rollouts on the simulated robot (``evaluate_policy_dir``)
    with that session's demonstrations as the Hausdorff reference.
 
