@@ -44,12 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"default {StudyConfig.full().subjects} (--quick: {StudyConfig.quick().subjects})",
     )
     parser.add_argument("--output-dir", required=True, help="the study folder S")
-    parser.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        help="cells run in parallel (default: 2 where the machine has 2 cores or more, else 1)",
-    )
+    parser.add_argument("--workers", type=int, default=1, help="cells run in parallel")
     parser.add_argument("--quick", action="store_true", help="small budgets (a smoke test)")
     parser.add_argument("--executor", choices=EXECUTORS, default="process")
     add_config_arguments(
@@ -75,7 +70,7 @@ def _run(args: argparse.Namespace) -> None:
     run_stages(
         config,
         args.output_dir,
-        workers=args.workers if args.workers is not None else min(2, os.cpu_count() or 1),
+        workers=args.workers,
         executor=args.executor,
         progress=not args.no_progress,
     )
