@@ -16,7 +16,8 @@ demonstration mode under one feedback condition (:data:`CONDITIONS`):
 
 ``haptic.pwm`` holds s_PWM of every step under every condition (it is a label, like
 ``feasibility``); whether the handle actually vibrated is the condition. Demonstrators:
-``sim`` (a :class:`fabco_demonstrators.simulated.SimulatedDemonstrator` for ``--subject``),
+``sim`` (a :class:`fabco_demonstrators.simulated.SimulatedDemonstrator` for ``--subject``;
+``sim:oracle`` / ``sim:feedback`` pick its subject model, ``sim`` is the default model),
 ``replay:FILE_OR_DIR`` (CSV/NPZ files, one per demonstration), ``lsl:STREAM`` (a live
 motion-capture stream; a demonstration ends when the task is completed or after the
 env's time limit) and ``scripted`` (the task's hand-made feasible path with seeded variation,
@@ -49,7 +50,7 @@ from fabco_datasets.writer import FabcoDatasetWriter
 from fabco_demonstrators.haptics import HapticDevice, open_haptics
 from fabco_demonstrators.pose_sources import LSLSource, ReplaySource
 from fabco_demonstrators.scripted import scripted_demonstration
-from fabco_demonstrators.simulated import SimulatedDemonstrator
+from fabco_demonstrators.simulated import DEFAULT_MODEL, SimulatedDemonstrator
 from fabco_envs.tasks import task_spec
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.feasibility import (
@@ -134,14 +135,29 @@ class _Performer:
     """Turns a demonstrator spec into demonstrations performed one pose at a time."""
 
     def __init__(
-        self, spec: str, task: str, subject: int, seed: int, fps: float, population: int = 0
+        self,
+        spec: str,
+        task: str,
+        subject: int,
+        seed: int,
+        fps: float,
+        population: int = 0,
+        simulated: SimulatedDemonstrator | None = None,
     ) -> None:
         kind, _, argument = spec.partition(":")
         self.kind = kind
         self.task, self.seed, self.fps = task, seed, fps
-        if kind == "sim":
+        if kind == "sim" and simulated is not None:
+            simulated.seed = seed
+            self.sim = simulated
+        elif kind == "sim":
             self.sim = SimulatedDemonstrator(
-                task, subject, seed=seed, fps=fps, population=population
+                task,
+                subject,
+                seed=seed,
+                fps=fps,
+                population=population,
+                model=argument or DEFAULT_MODEL,
             )
         elif kind == "replay":
             if not argument:
@@ -156,7 +172,8 @@ class _Performer:
             self.stream = LSLSource(argument, fps=fps)
         elif kind != "scripted":
             raise ValueError(
-                f"unknown demonstrator {spec!r}: use sim, scripted, replay:PATH or lsl:STREAM"
+                f"unknown demonstrator {spec!r}: use sim[:MODEL], scripted, replay:PATH or "
+                "lsl:STREAM"
             )
 
     def check_replay(self, env: gym.Env, episodes: int) -> None:
@@ -265,6 +282,7 @@ def record_session(
     population: int = 0,
     progress: bool = True,
     on_demo: Callable[[DemoSummary], None] | None = None,
+    simulated: SimulatedDemonstrator | None = None,
 ) -> list[DemoSummary]:
     """Record ``episodes`` demonstrations (in total for this subject, condition and
     demonstrator at ``root``) and return a summary of each one recorded now (defaults:
@@ -273,7 +291,8 @@ def record_session(
     Args:
         env_id: the task env (its demonstration mode is used).
         condition: one of :data:`CONDITIONS`.
-        demonstrator: ``sim``, ``replay:FILE_OR_DIR`` or ``lsl:STREAM``.
+        demonstrator: ``sim`` (``sim:feedback`` / ``sim:oracle``: a subject model),
+            ``scripted``, ``replay:FILE_OR_DIR`` or ``lsl:STREAM``.
         subject: subject id (draws a simulated subject; recorded in the sidecar).
         episodes: demonstrations in the session.
         dynamics: the folder (or Hub repo id) of trained dynamics models.
@@ -288,6 +307,9 @@ def record_session(
             (:meth:`fabco_demonstrators.simulated.SubjectParams.draw`).
         progress: a tqdm bar over demonstrations.
         on_demo: called with each demonstration's summary as soon as it is saved.
+        simulated: with ``demonstrator`` ``sim``, this simulated subject continues (keeping
+            what it learnt in earlier sessions) instead of a fresh one; its per-demonstration
+            seed becomes ``seed``.
     """
     if condition not in CONDITIONS:
         raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
@@ -296,7 +318,7 @@ def record_session(
     env = gym.make(env_id, mode="demonstration", max_episode_steps=DEMONSTRATION_STEPS)
     fps = round(env.metadata["render_fps"])
     models.check_compatible(env_id, fps, env.unwrapped.robot_limits)
-    performer = _Performer(demonstrator, env_id, subject, seed, fps, population)
+    performer = _Performer(demonstrator, env_id, subject, seed, fps, population, simulated)
     if performer.available() is not None and performer.available() < episodes:
         raise ValueError(
             f"{demonstrator} holds {performer.available()} demonstrations, {episodes} requested"
