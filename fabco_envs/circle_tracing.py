@@ -17,6 +17,9 @@ LAPS_REQUIRED = 5
 HAUSDORFF_LIMIT = 0.03
 TRACING_BAND = 0.03
 """Laps count only while the tip is this close (m) to the circle and this low above the table."""
+START_REGION = ((-0.10, -0.10, 0.005), (0.10, 0.10, 0.05))
+"""Where a person may start a demonstration (m): over the circle and its inside, up to 50 mm
+above the table."""
 SCRIPTED_SPEED = (0.12, 0.18)
 """Range of a scripted demonstration's tracing speed (m/s)."""
 
@@ -168,5 +171,6 @@ SPEC = register_task(
         reference_paths_kwarg="reference_paths",
         scene_curve=drawn_circle,
         figure_views=((0, 1), (0, 2)),
+        start_region=START_REGION,
     )
 )

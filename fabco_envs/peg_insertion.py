@@ -19,6 +19,9 @@ RIGHT_VIAL = np.array([0.15, 0.0])
 LEFT_VIAL = np.array([-0.15, 0.0])
 OBSTACLE_HEIGHT = 0.15
 
+START_REGION = ((0.08, -0.10, 0.07), (0.22, 0.10, 0.14))
+"""Where a person may start a demonstration (m): right of the wall, above the vials' rims
+(60 mm) and below the wall's top (150 mm)."""
 SCRIPTED_SPEED = (0.10, 0.16)
 """Range of a scripted demonstration's mean speed (m/s); its PCHIP peaks at ~1.45x that,
 0.23 m/s at most (a mean of 0.18 m/s would peak at 0.26 m/s, past the 0.25 m/s limit)."""
@@ -176,5 +179,6 @@ SPEC = register_task(
         robot_data_kwargs={"with_obstacles": False},
         scene_objects=("obstacle", "left_vial", "right_vial"),
         figure_views=((0, 2), (0, 1)),
+        start_region=START_REGION,
     )
 )

@@ -25,6 +25,10 @@ if TYPE_CHECKING:
     from fabco_envs.tracking import ReferenceTrajectory
 
 
+DEFAULT_START_HALF_WIDTH = 0.05
+"""Half-width (m) of a task's default start region around its initial tip position."""
+
+
 @dataclass(frozen=True, eq=False)
 class TaskSpec:
     """What the toolkit knows about one task.
@@ -53,6 +57,10 @@ class TaskSpec:
         subjects_of: the short name of the task whose simulated subjects demonstrate this
             one (the same people, drawn with that task's seed code), or None for its own;
             e.g. the arm's peg insertion is demonstrated by the peg insertion's subjects.
+        start_region: ``((x, y, z) low, (x, y, z) high)`` (m): the box that suggested start
+            poses and wide evaluations draw tip positions from (a person can start there);
+            None: :data:`DEFAULT_START_HALF_WIDTH` around the initial pose, inside the
+            workspace (:attr:`start_box`).
     """
 
     name: str
@@ -69,6 +77,7 @@ class TaskSpec:
     scene_curve: Callable[[], np.ndarray] | None = None
     figure_views: tuple[tuple[int, int], ...] = ((0, 2), (0, 1))
     subjects_of: str | None = None
+    start_region: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
     @cached_property
     def env_class(self) -> type[FabcoTaskEnv]:
@@ -80,6 +89,19 @@ class TaskSpec:
     def workspace(self) -> tuple[np.ndarray, np.ndarray]:
         """The task workspace's corners ``(low, high)``, each (3,) in m."""
         return self.env_class.workspace_low, self.env_class.workspace_high
+
+    @property
+    def start_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The start region's corners ``(low, high)``, each (3,) in m (see ``start_region``)."""
+        if self.start_region is not None:
+            low, high = (np.asarray(c, dtype=float) for c in self.start_region)
+            return low, high
+        start = np.asarray(self.env_class.initial_pose, dtype=float)[:3]
+        low, high = self.workspace
+        return (
+            np.maximum(start - DEFAULT_START_HALF_WIDTH, low),
+            np.minimum(start + DEFAULT_START_HALF_WIDTH, high),
+        )
 
     @property
     def fps(self) -> float:

@@ -17,7 +17,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from fabco_policies.feasibility import check_positive_int
 
-__all__ = ["DEFAULT_CHUNK_LENGTH", "TemporalEnsembler", "ensemble_weights"]
+__all__ = [
+    "DEFAULT_CHUNK_LENGTH",
+    "BatchTemporalEnsembler",
+    "TemporalEnsembler",
+    "ensemble_weights",
+]
 
 DEFAULT_CHUNK_LENGTH = 8
 """Chunk length k (paper, Learning)."""
@@ -91,3 +96,54 @@ class TemporalEnsembler:
         self._weight_sums[head] = 0.0
         self._head = (head + 1) % self.k
         return action
+
+
+class BatchTemporalEnsembler:
+    """:class:`TemporalEnsembler` for ``batch`` episodes run in lockstep (model rollouts).
+
+    Every episode starts at the same step, so one ring of running sums of shape
+    (k, batch, action_dim) serves them all; :meth:`update` takes the chunks (batch, k,
+    action_dim) predicted now and returns the actions (batch, action_dim) to execute, row b
+    equal to what a :class:`TemporalEnsembler` fed row b's chunks alone returns.
+    """
+
+    def __init__(
+        self,
+        batch: int,
+        k: int = DEFAULT_CHUNK_LENGTH,
+        action_dim: int = 6,
+        newest_first: bool = True,
+    ) -> None:
+        self.batch = check_positive_int(batch, "batch")
+        self.k = check_positive_int(k, "k")
+        self.action_dim = check_positive_int(action_dim, "action_dim")
+        self.weights = ensemble_weights(self.k, newest_first)
+        self._slots = (np.arange(self.k)[:, None] + np.arange(self.k)[None, :]) % self.k
+        self._sums = np.zeros((self.k, self.batch, self.action_dim))
+        self._weight_sums = np.zeros(self.k)
+        self._head = 0
+
+    def reset(self) -> None:
+        """Forget all pending predictions."""
+        self._sums.fill(0.0)
+        self._weight_sums.fill(0.0)
+        self._head = 0
+
+    def update(self, chunks: ArrayLike) -> NDArray[np.float64]:
+        """Add the chunks (batch, k, action_dim) predicted now; return the actions to execute,
+        (batch, action_dim), float64."""
+        chunks = np.asarray(chunks, dtype=np.float64)
+        if chunks.shape != (self.batch, self.k, self.action_dim):
+            raise ValueError(
+                f"chunks: expected shape ({self.batch}, {self.k}, {self.action_dim}), "
+                f"got {chunks.shape}"
+            )
+        head = self._head
+        slots = self._slots[head]
+        self._sums[slots] += self.weights[:, None, None] * chunks.transpose(1, 0, 2)
+        self._weight_sums[slots] += self.weights
+        actions = self._sums[head] / self._weight_sums[head]
+        self._sums[head] = 0.0
+        self._weight_sums[head] = 0.0
+        self._head = (head + 1) % self.k
+        return actions

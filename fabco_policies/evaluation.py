@@ -82,6 +82,7 @@ def evaluate_policy(
     reference_paths: list[np.ndarray] | None = None,
     output_dir: str | Path | None = None,
     progress: bool = False,
+    start_poses: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """Roll ``policy`` out for ``episodes`` episodes of ``env_id`` on the simulated robot.
 
@@ -96,6 +97,8 @@ def evaluate_policy(
         output_dir: where ``eval_info.json``, ``paths.png`` and ``episodes/*.png`` go
             (nothing is written when None).
         progress: a tqdm bar over the episodes.
+        start_poses: (episodes, 6) poses (m, rad) to start episode i at (the env's
+            ``initial_pose`` reset option, no start noise); None: the env's own start.
 
     Returns:
         the ``eval_info`` dict (see the module docstring), with the executed tip paths
@@ -107,6 +110,12 @@ def evaluate_policy(
     check_policy_fits(policy, env_id)
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if start_poses is not None:
+        start_poses = np.asarray(start_poses, dtype=float)
+        if start_poses.shape != (episodes, 6):
+            raise ValueError(
+                f"start_poses must have shape ({episodes}, 6), got {start_poses.shape}"
+            )
     references = None
     if reference_paths is not None:
         references = [np.asarray(p, dtype=float)[:, :3] for p in reference_paths]
@@ -125,7 +134,8 @@ def evaluate_policy(
     start = time.perf_counter()
     try:
         for ix in tqdm(range(episodes), desc="eval", unit="episode", disable=not progress):
-            obs, info = env.reset(seed=seed + ix)
+            options = None if start_poses is None else {"initial_pose": start_poses[ix]}
+            obs, info = env.reset(seed=seed + ix, options=options)
             policy.reset()
             path = [env.unwrapped.pose[:3]]
             reward_sum, terminated, truncated = 0.0, False, False
