@@ -148,6 +148,8 @@ OVERSHOOT = (0.1, 0.4)
 """Angle (rad) past five laps at which the slow-down and lift-off begin, circle."""
 TREMOR_FREQUENCY_SD = 0.3
 """Demo-to-demo sd (Hz) of the tremor frequency."""
+APPROACH_SPEED = 0.08
+"""Peak speed (m/s) of the calm move from a requested start pose to the usual motion."""
 
 
 def task_name(task: str) -> str:
@@ -482,6 +484,22 @@ class _PegPlan:
             t += float(duration)
         self.end = t
 
+    def start_from(self, position: np.ndarray) -> None:
+        """Start at ``position`` (3,) (m) instead of in the right vial: a straight move to
+        the via point above it replaces the rest and the lift (the rest of the plan stays)."""
+        self.start = np.asarray(position, dtype=float).copy()
+        approach = _segment_time(
+            float(np.linalg.norm(self.above_start - self.start)), APPROACH_SPEED
+        )
+        kept = [(d, kind, a, b) for _, d, kind, a, b in self.segments[2:]]
+        segments = [(approach, "line", self.start, self.above_start), *kept]
+        self.segments = []
+        t = 0.0
+        for duration, kind, a, b in segments:
+            self.segments.append((t, float(duration), kind, a, b))
+            t += float(duration)
+        self.end = t
+
     def _arc(self, s: float, lowering: float, lateral_scale: float) -> np.ndarray:
         """Transport arc at path parameter s in [0, 1] (m): straight in x, lateral swing
         ``lateral sin(pi s)``, height profile ``1 - (2s - 1)^4`` up to the (lowered) apex."""
@@ -542,6 +560,16 @@ class _CirclePlan:
         slow_down_angle = 2.0 * math.pi * LAPS_REQUIRED + rng.uniform(*OVERSHOOT)
         self.cruise = max(slow_down_angle / self.omega - self.ramp / 2.0, 0.0)
         self.end = self.dwell + 2.0 * self.ramp + self.cruise
+        self.approach_from: np.ndarray | None = None
+
+    def start_from(self, position: np.ndarray) -> None:
+        """Start at ``position`` (3,) (m): a straight move to the usual start point replaces
+        the rest before the tracing."""
+        self.approach_from = np.asarray(position, dtype=float).copy()
+        first, _ = self.position(self.dwell, 0.0, 1.0)
+        approach = _segment_time(float(np.linalg.norm(first - self.approach_from)), APPROACH_SPEED)
+        self.end += approach - self.dwell
+        self.dwell = approach
 
     def _angle_and_height(self, tau: float) -> tuple[float, float]:
         t = tau - self.dwell
@@ -562,6 +590,10 @@ class _CirclePlan:
         """Planned tip position (3,) at phase time ``tau`` (s) and the drift weights (3,) in
         [0, 1]: none vertically, the tip slides on the table (``lowering`` and
         ``lateral_scale`` are peg corrections, unused here)."""
+        if self.approach_from is not None and tau < self.dwell:
+            start, _ = self.position(self.dwell, lowering, lateral_scale)
+            u = minimum_jerk(tau / self.dwell)
+            return self.approach_from + (start - self.approach_from) * u, np.zeros(3)
         angle, z = self._angle_and_height(tau)
         theta = self.direction * angle
         r = self.radius * (1.0 + self.ellipse * math.cos(2.0 * (theta - self.ellipse_angle)))
@@ -624,9 +656,15 @@ class SimulatedDemonstrator:
         return {"speed": self._speed, "clearance": self._clearance, "lateral_offset": self._lateral}
 
     # ------------------------------------------------------------------ a demonstration
-    def begin(self, demo_index: int) -> np.ndarray:
+    def begin(self, demo_index: int, start: np.ndarray | None = None) -> np.ndarray:
         """Plan demonstration ``demo_index`` (>= 0) from the current preferences plus
-        demo-to-demo variability; return its first pose (6,) (m, rad)."""
+        demo-to-demo variability; return its first pose (6,) (m, rad).
+
+        ``start``: a pose (6,) (m, rad) to start at (a suggested start); the subject moves
+        calmly (:data:`APPROACH_SPEED`) from its position into the usual motion (peg: to the
+        via point above the right vial; circle: to the usual start point). None: the usual
+        start. The same draws are made either way.
+        """
         _check_index(demo_index, "demo_index")
         p = self.params
         if self._plan is not None:
@@ -644,6 +682,11 @@ class SimulatedDemonstrator:
         speed = self._speed * practice * math.exp(p.speed_variability * rng.normal())
         planned = replace(p, clearance=self._clearance, lateral_offset=self._lateral)
         self._plan = PLANS[self.task](planned, speed, rng)
+        if start is not None:
+            start = np.asarray(start, dtype=float)
+            if start.shape != (6,) or not np.all(np.isfinite(start)):
+                raise ValueError(f"start must be 6 finite numbers (m, rad), got {start!r}")
+            self._plan.start_from(start[:3])
         self._tremor_frequency = p.tremor_frequency + TREMOR_FREQUENCY_SD * rng.normal()
         self._tremor_phase = rng.uniform(0.0, 2.0 * math.pi, 3)
         self._drift = _SmoothNoise(p.drift_std, p.drift_time, self.dt, 3, rng)

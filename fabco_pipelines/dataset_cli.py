@@ -3,7 +3,10 @@
 Subcommands (``fabco-dataset SUBCOMMAND --help`` for each one's options)::
 
     fabco-dataset record   --env ENV --condition C --demonstrator SPEC --subject N --episodes M
-                           --dynamics DIR_OR_REPO --root OUT [--repo-id NAME] ...
+                           --dynamics DIR_OR_REPO --root OUT [--repo-id NAME]
+                           [--start-poses FILE] ...
+    fabco-dataset suggest-starts --env ENV --policy DIR --dynamics DIR --demonstrations ROOT
+                           --output FILE.json|FILE.csv [--count N] [--candidates M] ...
     fabco-dataset validate ROOT|REPO [--endpoint URL] [--revision R]
     fabco-dataset inspect  ROOT
     fabco-dataset plot     ROOT --episode N [--output PNG]
@@ -25,6 +28,7 @@ import argparse
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -188,8 +192,6 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _record(args: argparse.Namespace) -> int:
-    from dataclasses import asdict
-
     from fabco_pipelines.recording import DemoSummary, SessionConfig, record_session
 
     if args.repo_id is not None:
@@ -211,6 +213,18 @@ def _record(args: argparse.Namespace) -> int:
         )
         print(line + (f", figure {s.figure}" if s.figure is not None else ""), flush=True)
 
+    start_poses = None
+    if args.start_poses is not None:
+        if args.demonstrator.partition(":")[0] not in ("sim", "lsl"):
+            raise UsageError(
+                f"--start-poses applies to the sim and lsl demonstrators, not {args.demonstrator}"
+            )
+        from fabco_envs.start_poses import read_start_poses
+
+        if not Path(args.start_poses).is_file():
+            raise UsageError(f"--start-poses {args.start_poses}: no such file")
+        start_poses = read_start_poses(args.start_poses, args.env)
+
     summaries = record_session(
         args.env,
         args.condition,
@@ -224,8 +238,58 @@ def _record(args: argparse.Namespace) -> int:
         **asdict(config_from_args(SessionConfig, args)),
         progress=False,
         on_demo=on_demo,
+        start_poses=start_poses,
     )
     print(f"recorded {len(summaries)} demonstration(s) into {args.root}")
+    if summaries:
+        from fabco_pipelines.recording import session_trend
+
+        history = [*summaries[-1].previous_mean_f, summaries[-1].mean_f]
+        print(session_trend(history).sentence())
+    return EXIT_OK
+
+
+def _suggest_starts(args: argparse.Namespace) -> int:
+    from fabco_envs.start_poses import FORMATS, write_start_poses
+    from fabco_pipelines.workflows import reference_paths
+    from fabco_policies.dynamics import DynamicsModels
+    from fabco_policies.hub_models import load_model
+    from fabco_policies.model_rollouts import check_models_fit
+    from fabco_policies.policy import ChunkingPolicy
+    from fabco_policies.start_suggestions import SuggestionConfig, suggest_starts
+
+    output = Path(args.output)
+    if output.suffix not in FORMATS:
+        raise UsageError(f"--output {output}: write .json or .csv")
+    if output.exists() and output.is_dir():
+        raise UsageError(f"--output {output} is a folder")
+    demonstrations = _existing_dir(args.demonstrations)
+    config = config_from_args(SuggestionConfig, args)
+    if config.count > config.candidates:
+        raise UsageError(f"--count {config.count} exceeds --candidates {config.candidates}")
+    policy = load_model(ChunkingPolicy, args.policy, expected_task=args.env)
+    models = load_model(DynamicsModels, args.dynamics, expected_task=args.env)
+    check_models_fit(policy, models)
+    references = reference_paths(demonstrations, args.env)
+    found = suggest_starts(policy, models, references, **asdict(config))
+    failures = int(found.rollouts.predicted_failure.sum())
+    write_start_poses(
+        output,
+        args.env,
+        found.poses,
+        {
+            "risk": [round(float(r), 4) for r in found.risk],
+            "predicted_failure": [bool(r) for r in found.reasons],
+            "reasons": [" ".join(r) for r in found.reasons],
+        },
+    )
+    print(
+        f"{failures} of {config.candidates} candidate starts predicted to fail; "
+        f"wrote {len(found.poses)} start poses to {output}"
+    )
+    for pose, reasons in zip(found.poses, found.reasons, strict=True):
+        where = ", ".join(f"{v:.3f}" for v in pose[:3])
+        print(f"  ({where}) m: {', '.join(reasons) or 'predicted to succeed'}")
     return EXIT_OK
 
 
@@ -286,12 +350,16 @@ def _table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
 
 
 # ---------------------------------------------------------------------------- parser
-def build_parser(record_options: bool = True) -> argparse.ArgumentParser:
+def build_parser(
+    record_options: bool = True, suggest_options: bool = True
+) -> argparse.ArgumentParser:
     """The ``fabco-dataset`` argument parser (each subparser sets ``handler``).
 
     ``record``'s tuning options come from :class:`fabco_pipelines.recording.SessionConfig`,
-    whose module imports lerobot (seconds); ``record_options=False`` leaves them out, for
-    parsing the other subcommands fast.
+    whose module imports lerobot (seconds), ``suggest-starts``' from
+    :class:`fabco_policies.start_suggestions.SuggestionConfig` (torch);
+    ``record_options=False`` / ``suggest_options=False`` leave them out, for parsing the
+    other subcommands fast.
     """
     parser = argparse.ArgumentParser(
         prog="fabco-dataset",
@@ -353,10 +421,31 @@ def build_parser(record_options: bool = True) -> argparse.ArgumentParser:
     p.add_argument("--root", required=True, help="dataset folder (created or resumed)")
     p.add_argument("--repo-id", help="dataset name (default: the folder name)")
     p.add_argument("--figures", help="folder of the feedback PNGs (default: ROOT/../figures)")
+    p.add_argument(
+        "--start-poses",
+        help="JSON/CSV of start poses, one per demonstration (fabco-dataset suggest-starts)",
+    )
     if record_options:
         from fabco_pipelines.recording import SessionConfig
 
         add_config_arguments(p, SessionConfig)
+    p = add(
+        "suggest-starts",
+        _suggest_starts,
+        "Suggest where the next demonstrations should start: the start poses from which the "
+        "policy is predicted to fail (rolled out through the dynamics models).",
+    )
+    p.add_argument("--env", required=True, help="env id, e.g. fabco/PegInsertion-v0")
+    p.add_argument("--policy", required=True, help="the trained policy: folder or Hub repo id")
+    p.add_argument("--dynamics", required=True, help="dynamics models: folder or Hub repo id")
+    p.add_argument(
+        "--demonstrations", required=True, help="the demonstration dataset so far (folder)"
+    )
+    p.add_argument("--output", required=True, help="the start-pose file (.json or .csv)")
+    if suggest_options:
+        from fabco_policies.start_suggestions import SuggestionConfig
+
+        add_config_arguments(p, SuggestionConfig)
     return parser
 
 
@@ -364,7 +453,9 @@ def main(argv: list[str] | None = None) -> int:
     """Run ``fabco-dataset`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), None)
-    parser = build_parser(record_options=command == "record")
+    parser = build_parser(
+        record_options=command == "record", suggest_options=command == "suggest-starts"
+    )
     return run_cli(parser, lambda args: args.handler(args), argv)
 
 

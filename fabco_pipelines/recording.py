@@ -50,6 +50,7 @@ from fabco_demonstrators.haptics import HapticDevice, open_haptics
 from fabco_demonstrators.pose_sources import LSLSource, ReplaySource
 from fabco_demonstrators.scripted import scripted_demonstration
 from fabco_demonstrators.simulated import SimulatedDemonstrator
+from fabco_envs.start_poses import check_start_poses
 from fabco_envs.tasks import task_spec
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.feasibility import (
@@ -99,6 +100,64 @@ class DemoSummary:
     obstacle_contact: bool
     success: bool
     figure: Path | None
+    start_pose: tuple[float, ...] | None = None
+    """The requested start pose (m, rad), or None for the usual start."""
+    previous_mean_f: tuple[float, ...] = ()
+    """Mean f_t of the subject's earlier demonstrations in this session, oldest first."""
+
+
+IMPROVING_SLOPE = 0.01
+"""Least-squares slope of mean f_t per demonstration beyond which a session counts as
+improving (or, below its negative, as getting worse); fixed before any session was run."""
+MIN_TREND_DEMOS = 3
+"""Demonstrations a session needs before :func:`session_trend` calls a trend."""
+
+
+@dataclass(frozen=True)
+class SessionTrend:
+    """Whether a subject improves over a session: ``verdict`` is ``"improving"``,
+    ``"steady"``, ``"getting worse"`` or ``"too few demonstrations"``; ``slope`` the
+    least-squares change of mean f_t per demonstration, ``first`` and ``last`` the mean f_t
+    of the first and the last demonstration."""
+
+    verdict: str
+    slope: float
+    first: float
+    last: float
+    demonstrations: int
+
+    def sentence(self) -> str:
+        """One line for the session summary."""
+        if self.verdict == "too few demonstrations":
+            return (
+                f"improvement: {self.demonstrations} demonstration(s), too few to tell "
+                f"(needs {MIN_TREND_DEMOS})"
+            )
+        return (
+            f"improvement: {self.verdict} — mean f_t {self.first:.3f} (first) → {self.last:.3f} "
+            f"(last), {self.slope:+.3f} per demonstration over {self.demonstrations}"
+        )
+
+
+def session_trend(mean_f: list[float] | tuple[float, ...] | np.ndarray) -> SessionTrend:
+    """The trend of a session's per-demonstration mean f_t, oldest first
+    (:data:`IMPROVING_SLOPE`, :data:`MIN_TREND_DEMOS`)."""
+    values = np.asarray(mean_f, dtype=float)
+    if values.ndim != 1 or not np.all(np.isfinite(values)):
+        raise ValueError("mean_f must be a 1-D sequence of finite values")
+    n = len(values)
+    if n < MIN_TREND_DEMOS:
+        first = float(values[0]) if n else float("nan")
+        last = float(values[-1]) if n else float("nan")
+        return SessionTrend("too few demonstrations", float("nan"), first, last, n)
+    slope = float(np.polyfit(np.arange(n), values, 1)[0])
+    if slope >= IMPROVING_SLOPE:
+        verdict = "improving"
+    elif slope <= -IMPROVING_SLOPE:
+        verdict = "getting worse"
+    else:
+        verdict = "steady"
+    return SessionTrend(verdict, slope, float(values[0]), float(values[-1]), n)
 
 
 @dataclass(frozen=True)
@@ -190,10 +249,14 @@ class _Performer:
         """How many demonstrations a replay holds (None: unlimited)."""
         return len(self.recorded) if self.kind == "replay" else None
 
-    def perform(self, index: int, feedback: Callable[[], float]) -> Iterator[np.ndarray]:
-        """Poses of demonstration ``index``; ``feedback()`` is the current haptic duty."""
+    def perform(
+        self, index: int, feedback: Callable[[], float], start: np.ndarray | None = None
+    ) -> Iterator[np.ndarray]:
+        """Poses of demonstration ``index``; ``feedback()`` is the current haptic duty;
+        ``start`` the requested start pose (a simulated subject starts there; a person
+        streaming over LSL is shown it)."""
         if self.kind == "sim":
-            pose = self.sim.begin(index)
+            pose = self.sim.begin(index, start)
             while pose is not None:
                 yield pose
                 pose = self.sim.next_pose(feedback())
@@ -215,9 +278,11 @@ def _perform_demonstration(
     index: int,
     estimator: OnlineFeasibility,
     haptics: HapticDevice | None,
+    start: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Perform one demonstration through the env's demonstration mode; return its poses and
-    the env's final info. ``haptics`` None: no vibration reaches the demonstrator."""
+    the env's final info. ``haptics`` None: no vibration reaches the demonstrator; ``start``
+    the requested start pose."""
     estimator.reset()
     duty = 0.0
 
@@ -227,7 +292,7 @@ def _perform_demonstration(
     poses: list[np.ndarray] = []
     info: dict[str, Any] = {}
     done = False
-    for pose in performer.perform(index, feedback):
+    for pose in performer.perform(index, feedback, start):
         pose = np.asarray(pose, dtype=float)
         if poses:
             _, _, terminated, truncated, info = env.step(pose)
@@ -265,6 +330,7 @@ def record_session(
     population: int = 0,
     progress: bool = True,
     on_demo: Callable[[DemoSummary], None] | None = None,
+    start_poses: np.ndarray | None = None,
 ) -> list[DemoSummary]:
     """Record ``episodes`` demonstrations (in total for this subject, condition and
     demonstrator at ``root``) and return a summary of each one recorded now (defaults:
@@ -288,6 +354,15 @@ def record_session(
             (:meth:`fabco_demonstrators.simulated.SubjectParams.draw`).
         progress: a tqdm bar over demonstrations.
         on_demo: called with each demonstration's summary as soon as it is saved.
+        start_poses: (M, 6) start poses (m, rad, checked against the reach of a person and
+            the robot, :func:`fabco_envs.start_poses.check_start_poses`), one per
+            demonstration recorded now, in order (``fabco-dataset suggest-starts``); the
+            simulated demonstrator starts there, a person streaming over LSL is shown the next
+            one in the feedback figure (visual conditions) and in the summary. Stored in the
+            sidecar as ``start_pose``. Scripted and replayed demonstrations cannot take them.
+
+    Under the visual conditions the feedback figure also shows the subject's earlier
+    demonstrations of this session (their mean f_t and the change).
     """
     if condition not in CONDITIONS:
         raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
@@ -302,6 +377,13 @@ def record_session(
             f"{demonstrator} holds {performer.available()} demonstrations, {episodes} requested"
         )
     performer.check_replay(env, episodes)
+    if start_poses is not None:
+        if performer.kind not in ("sim", "lsl"):
+            raise ValueError(
+                f"start poses apply to the sim and lsl demonstrators, not {demonstrator!r} "
+                "(its poses are fixed)"
+            )
+        start_poses = check_start_poses(env_id, start_poses)
     root = Path(root)
     if root.exists() and not root.is_dir():
         raise ValueError(f"--root {root} is a file, not a dataset folder")
@@ -337,6 +419,12 @@ def record_session(
             done = _replay_earlier(
                 root, meta_base, performer, env, estimator, models, (kappa, gamma, tau)
             )
+            history = _session_mean_f(root, meta_base)
+            if start_poses is not None and len(start_poses) < episodes - done:
+                raise ValueError(
+                    f"{len(start_poses)} start pose(s) for the {episodes - done} demonstration(s) "
+                    "to record"
+                )
             bar = tqdm(
                 range(done, episodes),
                 initial=done,
@@ -346,7 +434,17 @@ def record_session(
                 unit="demo",
             )
             for index in bar:
-                poses, info = _perform_demonstration(env, performer, index, estimator, device)
+                start = None if start_poses is None else start_poses[index - done]
+                following = index + 1 - done
+                next_start = (
+                    start_poses[following]
+                    if start_poses is not None
+                    and following < min(len(start_poses), episodes - done)
+                    else None
+                )
+                poses, info = _perform_demonstration(
+                    env, performer, index, estimator, device, start
+                )
                 labels = label_demonstration(models, poses, kappa, gamma, tau)
                 figure = None
                 if condition in VISUAL_CONDITIONS:
@@ -358,6 +456,8 @@ def record_session(
                         workspace=workspace,
                         title=f"{env_id} subject {subject}, {condition}, demonstration {index}",
                         fps=fps,
+                        previous_mean_f=history,
+                        next_start=next_start,
                     )
                     performer.review(poses, labels)
                 checks = {
@@ -365,10 +465,11 @@ def record_session(
                     "obstacle_contact": bool(info.get("obstacle_contact", False)),
                     "success": bool(info.get("is_success", False)),
                 }
+                extra = {} if start is None else {"start_pose": [float(v) for v in start]}
                 writer.write_episode(
                     _frames(poses, labels, env_id),
                     spec.text,
-                    {**meta_base, "demonstration_index": index, **checks},
+                    {**meta_base, "demonstration_index": index, **checks, **extra},
                 )
                 summary = DemoSummary(
                     index,
@@ -377,7 +478,10 @@ def record_session(
                     float(np.mean(labels.pwm > 0)),
                     figure=figure,
                     **checks,
+                    start_pose=None if start is None else tuple(float(v) for v in start),
+                    previous_mean_f=tuple(history),
                 )
+                history.append(summary.mean_f)
                 summaries.append(summary)
                 if on_demo is not None:
                     on_demo(summary)
@@ -418,6 +522,28 @@ def _frames(poses: np.ndarray, labels: Labels, env_id: str) -> dict[str, np.ndar
     }
 
 
+def _session_mean_f(root: Path, meta: dict[str, Any]) -> list[float]:
+    """Mean f_t of this session's demonstrations already at ``root``, by demonstration index."""
+    if not (root / "meta" / "info.json").is_file():
+        return []
+    sidecar = read_sidecar(root)
+    keys = ("condition", "subject", "demonstrator")
+    mine = {
+        int(k): e["demonstration_index"]
+        for k, e in sidecar["episodes"].items()
+        if all(e.get(key) == meta[key] for key in keys)
+    }
+    if not mine:
+        return []
+    episodes = load_episodes(root, required=("feasibility",))
+    by_demo = {
+        mine[e["episode_index"]]: float(np.mean(e["feasibility"]))
+        for e in episodes
+        if e["episode_index"] in mine
+    }
+    return [by_demo[d] for d in sorted(by_demo)]
+
+
 def _replay_earlier(
     root: Path,
     meta: dict[str, Any],
@@ -446,7 +572,8 @@ def _replay_earlier(
         saved = {e["episode_index"]: e for e in load_episodes(root)}
         haptics = None if meta["condition"] not in HAPTIC_CONDITIONS else open_haptics("record")
         for episode_index, demo_index in mine:
-            poses, _ = _perform_demonstration(env, performer, demo_index, estimator, haptics)
+            start = sidecar["episodes"][str(episode_index)].get("start_pose")
+            poses, _ = _perform_demonstration(env, performer, demo_index, estimator, haptics, start)
             recorded = saved[episode_index]["observation.state"]
             if poses.shape != recorded.shape or not np.allclose(poses, recorded, atol=1e-6):
                 raise ValueError(
