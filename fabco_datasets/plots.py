@@ -137,7 +137,7 @@ def _trend_panels(
     ax.legend(loc="lower right", fontsize="small")
     text_ax = figure.add_subplot(grid[1:, 6:8])
     text_ax.set_axis_off()
-    lines = [f"this demonstration: mean $f_t$ = {current:.3f}"]
+    lines = [f"this one: mean $f_t$ = {current:.3f}"]
     if previous:
         change = current - previous[-1]
         lines.append(f"{change:+.3f} against the previous one")
@@ -146,7 +146,7 @@ def _trend_panels(
         lines.append("better" if change > 0 else "worse" if change < 0 else "the same")
     else:
         lines.append("the first of the session")
-    text_ax.text(0.0, 0.9, "\n".join(lines), va="top", ha="left", fontsize="large")
+    text_ax.text(0.0, 0.9, "\n".join(lines), va="top", ha="left", fontsize="medium")
 
 
 def plot_feedback(

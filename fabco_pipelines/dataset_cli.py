@@ -177,6 +177,7 @@ def _plot(args: argparse.Namespace) -> int:
             f" (subject {entry.get('subject')}, {entry.get('condition')}, "
             f"demonstration {entry.get('demonstration_index')})"
         )
+    previous, next_start = _session_context(sidecar, episodes, args.episode)
     path = plot_feedback(
         ep["observation.state"],
         ep["feasibility"],
@@ -186,6 +187,8 @@ def _plot(args: argparse.Namespace) -> int:
         title=title,
         fps=int(sidecar.get("fps", 20)),
         kappa=float(entry.get("kappa", DEFAULT_KAPPA)),
+        previous_mean_f=previous,
+        next_start=next_start,
     )
     print(f"wrote {path}")
     return EXIT_OK
@@ -294,6 +297,31 @@ def _suggest_starts(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------- helpers
+def _session_context(
+    sidecar: dict, episodes: dict[int, dict[str, np.ndarray]], episode: int
+) -> tuple[list[float] | None, np.ndarray | None]:
+    """The mean f_t of the earlier demonstrations of ``episode``'s session (same condition,
+    subject and demonstrator; None without a sidecar entry) and the next one's requested
+    start pose (None if it has none)."""
+    entries = sidecar["episodes"]
+    entry = entries.get(str(episode))
+    if not entry or "demonstration_index" not in entry:
+        return None, None
+    keys = ("condition", "subject", "demonstrator")
+    session = {
+        e["demonstration_index"]: int(k)
+        for k, e in entries.items()
+        if all(e.get(key) == entry.get(key) for key in keys) and int(k) in episodes
+    }
+    index = entry["demonstration_index"]
+    previous = [
+        float(np.mean(episodes[session[d]]["feasibility"])) for d in sorted(session) if d < index
+    ]
+    following = entries.get(str(session.get(index + 1, -1)), {})
+    start = following.get("start_pose")
+    return previous, None if start is None else np.asarray(start, dtype=float)
+
+
 def _check_repo_id(repo_id: str, revision: str | None = None, hint: str = "") -> None:
     from huggingface_hub.utils import HFValidationError, validate_repo_id
 

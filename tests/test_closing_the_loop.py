@@ -16,7 +16,7 @@ from fabco_datasets.plots import feedback_figure
 from fabco_demonstrators.simulated import SimulatedDemonstrator
 from fabco_envs.start_poses import read_start_poses, sample_start_poses, write_start_poses
 from fabco_envs.tasks import task_spec
-from fabco_pipelines.dataset_cli import main
+from fabco_pipelines.dataset_cli import _session_context, main
 from fabco_pipelines.recording import session_trend
 
 PEG = "fabco/PegInsertion-v0"
@@ -156,6 +156,14 @@ def test_record_from_start_poses_starts_there(tmp_path: Path, models_dir: Path, 
         # The simulated subject's first pose is the start, up to its tremor (< 2 mm).
         assert np.linalg.norm(ep["observation.state"][0, :3] - starts[i, :3]) < 0.002
     assert sorted(p.name for p in figures.iterdir()) == ["demos_demo000.png", "demos_demo001.png"]
+    # ``fabco-dataset plot`` redraws a demonstration with its session's trend and next start.
+    by_index = {ep["episode_index"]: ep for ep in episodes}
+    previous, next_start = _session_context(sidecar, by_index, 0)
+    assert previous == [] and np.allclose(next_start, starts[1])
+    previous, next_start = _session_context(sidecar, by_index, 1)
+    assert previous == pytest.approx([float(np.mean(by_index[0]["feasibility"]))])
+    assert next_start is None
+    assert main(["plot", str(root), "--episode", "1", "--output", str(tmp_path / "p.png")]) == 0
 
 
 def test_simulated_subject_from_a_start_pose_still_inserts() -> None:
