@@ -20,6 +20,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from fabco_datasets.schema import POSE_NAMES
 from fabco_envs.scene import workspace_patch
@@ -131,6 +132,9 @@ def _trend_panels(
     ax.axhline(kappa, color="tab:red", linestyle="--", linewidth=1)
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlim(0.5, len(values) + 0.5)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.yaxis.tick_right()  # keeps its label clear of the colour bar on its left
+    ax.yaxis.set_label_position("right")
     ax.set_xlabel("demonstration in this session")
     ax.set_ylabel("mean $f_t$")
     ax.set_title("your demonstrations so far")
