@@ -18,7 +18,9 @@ trainer's defaults) after each round. Every policy is rolled out on the robot fr
 suggestions' seeds); its success rate is the subject's outcome. Printed and written
 (``curve.json``, ``curve.png``): success against the number of added demonstrations, per
 subject and arm, and the agreement of the model verdicts with the env over every evaluated
-policy.
+policy. Every stage is kept on disk: a rerun of the same command reuses the recorded
+demonstrations and trained policies it finds (a policy folder counts once its
+``training.json`` is written) and redoes only the rollouts.
 
     python benchmarks/closing_the_loop.py curve --dynamics outputs/dynamics/peg \\
         --subjects 0 1 2 --base 30 --step 4 --rounds 2 --output-dir outputs/closing_the_loop
@@ -40,6 +42,7 @@ import torch
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from fabco_datasets.episodes import read_info, read_sidecar
 from fabco_envs.start_poses import sample_start_poses
 from fabco_pipelines.recording import record_session
 from fabco_pipelines.workflows import reference_paths, train_policy_from_dataset
@@ -135,6 +138,20 @@ def _record(env_id, root, dynamics, condition, subject, episodes, starts=None) -
     )
 
 
+def _episodes(root: Path) -> int:
+    """Episodes saved at ``root`` (0 when there is no dataset yet)."""
+    return read_info(root)["total_episodes"] if (root / "meta" / "info.json").is_file() else 0
+
+
+def _policy(root: Path, out: Path, total: int) -> ChunkingPolicy:
+    """The policy trained on the first ``total`` episodes at ``root``: loaded from ``out``
+    when it was trained there on as many, else trained (FPL, the trainer's defaults)."""
+    report = out / "training.json"
+    if report.is_file() and len(json.loads(report.read_text())["episode_indices"]) == total:
+        return load_model(ChunkingPolicy, str(out))
+    return train_policy_from_dataset(root, out, episodes=list(range(total)), progress=False).policy
+
+
 def _curve(args: argparse.Namespace) -> None:
     torch.set_num_threads(1)
     dynamics = Path(args.dynamics)
@@ -160,37 +177,36 @@ def _curve(args: argparse.Namespace) -> None:
         if not base.exists():
             _record(env_id, base, dynamics, args.condition, subject, args.base)
         entry: dict[str, Any] = {}
-        base_policy = train_policy_from_dataset(
-            base, out / f"subject{subject}" / "policy_base", progress=False
-        ).policy
+        base_policy = _policy(base, out / f"subject{subject}" / "policy_base", args.base)
         compared = compare(base_policy, models, eval_starts, reference_paths(base, env_id))
         verdicts += compared["predicted_failure"]
         outcomes += compared["env_success"]
         for arm in ("suggested", "usual"):
             root = out / f"subject{subject}" / arm
-            if root.exists():
-                shutil.rmtree(root)
-            shutil.copytree(base, root)
+            if not root.exists():
+                shutil.copytree(base, root)
             policy = base_policy
             success = [float(np.mean(compared["env_success"]))]
-            suggested: list[list[float]] = []
             for r in range(1, args.rounds + 1):
                 total = args.base + r * args.step
-                starts = None
-                if arm == "suggested":
-                    found = suggest_starts(
-                        policy, models, reference_paths(root, env_id), count=args.step, seed=r
-                    )
-                    starts = found.poses
-                    suggested += starts.tolist()
-                _record(env_id, root, dynamics, args.condition, subject, total, starts)
-                policy = train_policy_from_dataset(
-                    root, out / f"subject{subject}" / f"policy_{arm}_{r}", progress=False
-                ).policy
-                result = compare(policy, models, eval_starts, reference_paths(root, env_id))
+                if _episodes(root) < total:
+                    starts = None
+                    if arm == "suggested":
+                        starts = suggest_starts(
+                            policy,
+                            models,
+                            reference_paths(root, env_id)[: total - args.step],
+                            count=args.step,
+                            seed=r,
+                        ).poses[_episodes(root) - (total - args.step) :]  # a resumed round
+                    _record(env_id, root, dynamics, args.condition, subject, total, starts)
+                policy = _policy(root, out / f"subject{subject}" / f"policy_{arm}_{r}", total)
+                result = compare(policy, models, eval_starts, reference_paths(root, env_id)[:total])
                 verdicts += result["predicted_failure"]
                 outcomes += result["env_success"]
                 success.append(float(np.mean(result["env_success"])))
+            entries = read_sidecar(root)["episodes"].values()
+            suggested = [e["start_pose"] for e in entries if "start_pose" in e]
             entry[arm] = {"success": success, "suggested_starts": suggested}
         entry["seconds"] = time.perf_counter() - t0
         results["subjects"][str(subject)] = entry
