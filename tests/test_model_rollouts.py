@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from fabco_envs.start_poses import check_start_poses, sample_start_poses
 from fabco_envs.tasks import task_spec
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.ensembling import BatchTemporalEnsembler, TemporalEnsembler
@@ -165,3 +166,15 @@ def test_suggested_starts_lie_in_the_start_region_failures_first() -> None:
     assert found.risk[0] == found.rollouts.risk.max()
     with pytest.raises(ValueError, match="must not exceed candidates"):
         suggest_starts(random_policy(PEG), models, None, count=5, candidates=4)
+
+
+@pytest.mark.parametrize("task", ["fabco/PegInsertion-v1", "fabco/CircleTracing-v1"])
+def test_the_arm_tasks_are_rolled_out_and_judged_unchanged(task: str) -> None:
+    """Nothing branches on the task: the arm's reach check and its demonstration mode judge
+    the predicted paths (a still rollout only misses the goal)."""
+    starts = check_start_poses(task, sample_start_poses(task, 2, seed=0))
+    result = model_rollouts(
+        random_policy(task), constant_step_models(task, np.zeros(6)), starts, steps=10
+    )
+    assert result.poses.shape == (2, 11, 6)
+    assert [result.reasons(i) for i in range(2)] == [["no_goal"], ["no_goal"]]
