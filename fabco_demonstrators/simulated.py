@@ -69,6 +69,11 @@ Without feedback nothing moves the preferences; only ``practice_speedup`` makes 
 demonstrations slightly faster, away from feasibility. :meth:`SimulatedDemonstrator.begin`
 closes the previous demonstration (haptic memory, pace return) before planning the next.
 
+The improvement panel of the feedback figure (the session's mean f_t so far and the change)
+is not modelled: the simulated subjects ignore it and react only to the red steps and the
+vibration. ``begin(demo_index, start)`` starts a demonstration at a requested pose (a
+suggested start): the subject moves calmly from there into its usual motion.
+
 Randomness: subject parameters from ``SeedSequence([subject, seed_code])`` (the task
 spec's ``seed_code``); everything per demonstration (variability, tremor phases, drift,
 wobble, adaptation noise) from ``SeedSequence([subject, seed_code, MOTION_TAG, seed,
