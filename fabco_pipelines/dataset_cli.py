@@ -214,6 +214,8 @@ def _record(args: argparse.Namespace) -> int:
             f"demonstration {s.index:3d}: {s.length:4d} steps, mean f_t {s.mean_f:.3f}, "
             f"vibration {s.vibration_share:4.0%}, {', '.join(flags) or 'no success'}"
         )
+        if s.start_pose is not None:
+            line += ", started at (" + ", ".join(f"{v:.3f}" for v in s.start_pose[:3]) + ") m"
         print(line + (f", figure {s.figure}" if s.figure is not None else ""), flush=True)
 
     start_poses = None
@@ -227,6 +229,9 @@ def _record(args: argparse.Namespace) -> int:
         if not Path(args.start_poses).is_file():
             raise UsageError(f"--start-poses {args.start_poses}: no such file")
         start_poses = read_start_poses(args.start_poses, args.env)
+        for i, pose in enumerate(start_poses):
+            where = ", ".join(f"{v:.3f}" for v in pose[:3])
+            print(f"start pose {i}: ({where}) m", flush=True)
 
     summaries = record_session(
         args.env,

@@ -147,6 +147,8 @@ def test_record_from_start_poses_starts_there(tmp_path: Path, models_dir: Path, 
     assert main([*_record_args(root, models_dir, path), "--figures", str(figures)]) == 0
     out = capsys.readouterr().out
     assert "improvement: 2 demonstration(s), too few to tell" in out
+    where = ", ".join(f"{v:.3f}" for v in starts[1, :3])
+    assert f"start pose 1: ({where}) m" in out and f"started at ({where}) m" in out
     sidecar = read_sidecar(root)
     episodes = load_episodes(root)
     for ep in episodes:
