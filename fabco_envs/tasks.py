@@ -25,6 +25,10 @@ if TYPE_CHECKING:
     from fabco_envs.tracking import ReferenceTrajectory
 
 
+DEFAULT_START_HALF_WIDTH = 0.05
+"""Half-width (m) of a task's default start region around its initial tip position."""
+
+
 @dataclass(frozen=True, eq=False)
 class TaskSpec:
     """What the toolkit knows about one task.
@@ -56,6 +60,10 @@ class TaskSpec:
         estimator: the feasibility estimator dynamics models of this task are trained with
             (:class:`fabco_policies.dynamics.DynamicsModels`): ``"fabco"`` (box and norm
             priors, the floating v0 robot) or ``"kinematic"`` (the arm's own model, v1).
+        start_region: ``((x, y, z) low, (x, y, z) high)`` (m): the box that suggested start
+            poses and wide evaluations draw tip positions from (a person can start there);
+            None: :data:`DEFAULT_START_HALF_WIDTH` around the initial pose, inside the
+            workspace (:attr:`start_box`).
     """
 
     name: str
@@ -73,6 +81,7 @@ class TaskSpec:
     figure_views: tuple[tuple[int, int], ...] = ((0, 2), (0, 1))
     subjects_of: str | None = None
     estimator: str = "fabco"
+    start_region: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
     @cached_property
     def env_class(self) -> type[FabcoTaskEnv]:
@@ -84,6 +93,19 @@ class TaskSpec:
     def workspace(self) -> tuple[np.ndarray, np.ndarray]:
         """The task workspace's corners ``(low, high)``, each (3,) in m."""
         return self.env_class.workspace_low, self.env_class.workspace_high
+
+    @property
+    def start_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The start region's corners ``(low, high)``, each (3,) in m (see ``start_region``)."""
+        if self.start_region is not None:
+            low, high = (np.asarray(c, dtype=float) for c in self.start_region)
+            return low, high
+        start = np.asarray(self.env_class.initial_pose, dtype=float)[:3]
+        low, high = self.workspace
+        return (
+            np.maximum(start - DEFAULT_START_HALF_WIDTH, low),
+            np.minimum(start + DEFAULT_START_HALF_WIDTH, high),
+        )
 
     @property
     def fps(self) -> float:
