@@ -11,8 +11,10 @@ demonstrations only (30 peg / 8 circle), the policy must succeed.
 
     python benchmarks/fpl_ablation.py                      # both tasks, seeds 0 1 (~10 min)
     python benchmarks/fpl_ablation.py --sanity --seeds 0
+    python benchmarks/fpl_ablation.py --sanity --seeds 0 --tasks peg_arm circle_arm --rollouts 10
 
-Dynamics models: ``--dynamics-dir`` holds ``peg/`` and ``circle/`` (default
+The v1 (arm) tasks are ``peg_arm`` and ``circle_arm`` (the same demonstration counts).
+Dynamics models: ``--dynamics-dir`` holds ``peg/`` and ``circle/`` (``peg_arm/``, ...; default
 ``outputs/dynamics``, as ``python train.py dynamics`` writes them). Everything else goes to
 ``--output-dir`` (datasets, policies, eval_info.json, figures, ``summary.json``).
 """
@@ -34,10 +36,12 @@ from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.evaluation import evaluate_policy
 
 TASKS = {"peg": {"feasible": 30, "rollouts": 10}, "circle": {"feasible": 8, "rollouts": 5}}
+TASKS |= {"peg_arm": TASKS["peg"], "circle_arm": TASKS["circle"]}
 MIX = {
     "peg": {"subjects": (1, 2), "per_subject": 10},
     "circle": {"subjects": (1, 2), "per_subject": 4},
 }
+MIX |= {"peg_arm": MIX["peg"], "circle_arm": MIX["circle"]}
 """The mixed datasets: the sanity check's feasible scripted demonstrations (``--scripted``,
 default the sanity sizes 30 / 8) contaminated with simulated subjects' demonstrations
 without feedback (subjects 1 and 2: 10 each for the peg, 4 each for the circle)."""
@@ -101,8 +105,14 @@ def main(argv: list[str] | None = None) -> None:
         metavar=("PEG", "CIRCLE"),
         help="feasible scripted demonstrations in the mixed datasets (default: 30 8)",
     )
+    parser.add_argument(
+        "--rollouts", type=int, help="rollouts per policy (default: 10 peg, 5 circle)"
+    )
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch threads (2 contend on a loaded 2-core box)"
+    )
     args = parser.parse_args(argv)
-    torch.set_num_threads(2)
+    torch.set_num_threads(args.threads)
     start = time.perf_counter()
     rows = []
     for name in args.tasks:
@@ -125,7 +135,8 @@ def main(argv: list[str] | None = None) -> None:
             for fpl in conditions:
                 label = "fpl" if fpl else "no_fpl"
                 out = args.output_dir / f"{root.name}_{label}_seed{seed}"
-                row = {"task": name, **_run(root, out, env_id, task["rollouts"], fpl, seed)}
+                rollouts = args.rollouts or task["rollouts"]
+                row = {"task": name, **_run(root, out, env_id, rollouts, fpl, seed)}
                 rows.append(row)
                 print(
                     f"{name:6s} {'FPL   ' if fpl else 'no FPL'} seed {seed}:"

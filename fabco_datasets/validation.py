@@ -446,7 +446,7 @@ def _check_states(state, episode, sidecar, env, fps, where) -> list[str]:
             limits = RobotLimits.from_dict(sidecar.get("robot_limits") or {})
         except (TypeError, ValueError) as err:
             return [f"{SIDECAR_PATH}: robot_limits: {err}"]
-        low, high = limits.reach(env.workspace_low, env.workspace_high)
+        low, high = env.robot_volume(limits)
         low, high, volume = low - REACH_TOLERANCE, high + REACH_TOLERANCE, "reachable box"
     else:
         low = env.workspace_low - OBSERVATION_MARGIN

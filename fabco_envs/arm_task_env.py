@@ -52,6 +52,11 @@ from fabco_envs.tasks import register_task
 
 REACH_TOLERANCE = 1e-3
 """A start pose counts as reachable when the IK puts the tool within this distance (m)."""
+ROBOT_VOLUME_MARGIN = 0.1
+"""How far (m) past the workspace the arm's tool goes in robot data: the random references
+stay in the workspace, and the arm, which has no box-shaped reach, overshoots a reference
+that stops at its edge by its braking distance at the Cartesian acceleration limit (31 mm from
+0.25 m/s at 1 m/s^2) plus its tracking lag (measured up to 44 mm); 0.1 m bounds both."""
 
 
 class ArmTaskMixin:
@@ -124,6 +129,15 @@ class ArmTaskMixin:
             [model.actuator(n + "/velocity").id for n in ARM_JOINTS]
         )
         self._act_adr = model.actuator_actadr[self._position_actuators]
+
+    @classmethod
+    def robot_volume(cls, limits: Any) -> np.ndarray:
+        """The box (2, 3) the arm's tool positions lie in (m): the workspace grown by
+        :data:`ROBOT_VOLUME_MARGIN` on every side. The arm's reach is not a box, so the reach
+        box of ``limits`` (a field of the v0 robot) does not apply."""
+        low = np.asarray(cls.workspace_low, dtype=float) - ROBOT_VOLUME_MARGIN
+        high = np.asarray(cls.workspace_high, dtype=float) + ROBOT_VOLUME_MARGIN
+        return np.array([low, high])
 
     def _nominal_pose(self) -> np.ndarray:
         """The pose the arm's home posture is solved for: the workspace's centre, peg down."""

@@ -144,6 +144,13 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         model.vis.global_.offheight = self.height
         return model, mujoco.MjData(model)
 
+    @classmethod
+    def robot_volume(cls, limits: RobotLimits) -> np.ndarray:
+        """The box (2, 3) ``[low, high]`` (m) the tool's positions can lie in with ``limits``:
+        robot data and models of this task stay inside it. Here the robot's reachable box
+        (its joint ranges); an arm overrides it."""
+        return limits.reach(cls.workspace_low, cls.workspace_high)
+
     def _checked_noise_scale(self, scale: object) -> float:
         """A finite noise scale >= 0 that keeps every noisy initial pose inside the reach box."""
         if (

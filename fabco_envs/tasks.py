@@ -21,6 +21,7 @@ import numpy as np
 from gymnasium.envs.registration import register, registry
 
 if TYPE_CHECKING:
+    from fabco_envs.robot import RobotLimits
     from fabco_envs.task_env import FabcoTaskEnv
     from fabco_envs.tracking import ReferenceTrajectory
 
@@ -80,6 +81,11 @@ class TaskSpec:
     def workspace(self) -> tuple[np.ndarray, np.ndarray]:
         """The task workspace's corners ``(low, high)``, each (3,) in m."""
         return self.env_class.workspace_low, self.env_class.workspace_high
+
+    def robot_volume(self, limits: RobotLimits) -> np.ndarray:
+        """The box (2, 3) ``[low, high]`` (m) the tool's positions can lie in with ``limits``
+        (robot data, the dynamics models' operating box): the env class's ``robot_volume``."""
+        return self.env_class.robot_volume(limits)
 
     @property
     def fps(self) -> float:

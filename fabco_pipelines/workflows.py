@@ -30,6 +30,7 @@ from fabco_policies.dynamics_training import (
     DynamicsTrainingConfig,
     RobotEpisode,
     paper_sigma_f,
+    torch_threads,
     train_dynamics,
 )
 from fabco_policies.evaluation import EvaluationConfig, evaluate_policy
@@ -135,11 +136,14 @@ def train_dynamics_models(
     data = robot_episodes(root, env_id)
     collect_s = time.perf_counter() - start
     idm = PAPER_IDM if paper_idm else {}
-    result = train_dynamics(
-        data, env_id, robot_limits=limits, epochs=epochs, seed=seed, progress=progress, **idm
-    )
-    paper_sigma = paper_sigma_f(result.models, [data[i] for i in result.split.calibration])
-    report = dynamics_report(result.models, paper_sigma, [data[i] for i in result.split.test], seed)
+    # Training and the report's inference on one thread (see torch_threads).
+    with torch_threads(DynamicsTrainingConfig.threads):
+        result = train_dynamics(
+            data, env_id, robot_limits=limits, epochs=epochs, seed=seed, progress=progress, **idm
+        )
+        paper_sigma = paper_sigma_f(result.models, [data[i] for i in result.split.calibration])
+        test = [data[i] for i in result.split.test]
+        report = dynamics_report(result.models, paper_sigma, test, seed)
     report.update(
         {
             "robot_data": str(root),

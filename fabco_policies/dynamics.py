@@ -173,7 +173,7 @@ class DynamicsModels(
         idm_target: str = "commanded",
     ) -> None:
         super().__init__()
-        workspace = task_spec(task).workspace
+        spec = task_spec(task)
         if estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
         if not fps > 0:
@@ -213,7 +213,7 @@ class DynamicsModels(
         self.idm_hidden, self.fdm_hidden = idm_hidden, fdm_hidden
         self.fdm_velocity = bool(fdm_velocity)
         self.sigma_f = sigma_f  # validated by the setter
-        reach = self.robot_limits.reach(*workspace)
+        reach = spec.robot_volume(self.robot_limits)
         if operating_box is None:
             box = reach
         else:

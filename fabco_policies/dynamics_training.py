@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import inspect
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -84,6 +85,29 @@ class DynamicsTrainingConfig:
         metadata={"help": "std (m) of the noise on the IDM's input positions in training"},
     )
     seed: int = field(default=0, metadata={"help": "seeds the split and the training"})
+    threads: int = field(
+        default=1,
+        metadata={"help": "torch intra-op threads while training (restored afterwards)"},
+    )
+
+
+@contextmanager
+def torch_threads(threads: int) -> Iterator[None]:
+    """Run the block with ``threads`` torch intra-op threads, then restore the former number.
+
+    The dynamics networks are small (batches of 512 through 64-128-wide MLPs), so a second
+    thread has little to share, and on a loaded machine torch's OpenMP threads wait for each
+    other: 200 peg references, 2 cores at a load average of 8, measured 28 s per epoch with
+    torch's default of 2 threads against 2 s per epoch with 1.
+    """
+    if int(threads) != threads or threads < 1:
+        raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(threads))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 @dataclass
@@ -175,13 +199,15 @@ def train_dynamics(
     idm_target: str = DynamicsTrainingConfig.idm_target,
     pose_noise: float = DynamicsTrainingConfig.pose_noise,
     seed: int = DynamicsTrainingConfig.seed,
+    threads: int = DynamicsTrainingConfig.threads,
     progress: bool = True,
 ) -> TrainingResult:
     """Train IDM + FDM on robot episodes and calibrate sigma_f on held-out episodes.
 
     ``idm_input``, ``idm_past``, ``idm_target``: the IDM's parametrisation
     (:class:`DynamicsModels`; ``idm_past`` applies to ``"motion"`` only); ``pose_noise``: std
-    (m) of the noise on the IDM's input positions during training (module docstring).
+    (m) of the noise on the IDM's input positions during training (module docstring);
+    ``threads``: torch intra-op threads while training (:func:`torch_threads`).
 
     The operating box is the bounding box of the training positions. Returns the models
     (estimator ``"fabco"``, calibrated sigma_f), the episode split and a
@@ -240,30 +266,33 @@ def train_dynamics(
     start = time.perf_counter()
     models.train()
     bar = tqdm(range(epochs), desc="dynamics", disable=not progress, unit="epoch")
-    for _ in bar:
-        order = torch.randperm(len(action_target), generator=generator)
-        idm_total = fdm_total = 0.0
-        for begin in range(0, len(order), batch_size):
-            idx = order[begin : begin + batch_size]
-            window = tensors["window"][idx]
-            if pose_noise > 0:
-                noise = torch.randn(window.shape[:2] + (3,), generator=generator) * pose_noise
-                window = torch.cat([window[..., :3] + noise, window[..., 3:]], dim=-1)
-            idm_out = models.idm_normalized(window)
-            fdm_out = models.fdm_normalized(
-                tensors["pose"][idx], tensors["delta_prev"][idx], tensors["action"][idx]
+    with torch_threads(threads):
+        for _ in bar:
+            order = torch.randperm(len(action_target), generator=generator)
+            idm_total = fdm_total = 0.0
+            for begin in range(0, len(order), batch_size):
+                idx = order[begin : begin + batch_size]
+                window = tensors["window"][idx]
+                if pose_noise > 0:
+                    noise = torch.randn(window.shape[:2] + (3,), generator=generator) * pose_noise
+                    window = torch.cat([window[..., :3] + noise, window[..., 3:]], dim=-1)
+                idm_out = models.idm_normalized(window)
+                fdm_out = models.fdm_normalized(
+                    tensors["pose"][idx], tensors["delta_prev"][idx], tensors["action"][idx]
+                )
+                idm_loss = (idm_out - action_target[idx]).abs().mean()
+                fdm_loss = (fdm_out - delta_target[idx]).abs().mean()
+                optimizer.zero_grad()
+                (idm_loss + fdm_loss).backward()
+                optimizer.step()
+                scheduler.step()
+                idm_total += idm_loss.item() * len(idx)
+                fdm_total += fdm_loss.item() * len(idx)
+            history["idm_loss"].append(idm_total / len(order))
+            history["fdm_loss"].append(fdm_total / len(order))
+            bar.set_postfix(
+                idm=f"{history['idm_loss'][-1]:.4f}", fdm=f"{history['fdm_loss'][-1]:.4f}"
             )
-            idm_loss = (idm_out - action_target[idx]).abs().mean()
-            fdm_loss = (fdm_out - delta_target[idx]).abs().mean()
-            optimizer.zero_grad()
-            (idm_loss + fdm_loss).backward()
-            optimizer.step()
-            scheduler.step()
-            idm_total += idm_loss.item() * len(idx)
-            fdm_total += fdm_loss.item() * len(idx)
-        history["idm_loss"].append(idm_total / len(order))
-        history["fdm_loss"].append(fdm_total / len(order))
-        bar.set_postfix(idm=f"{history['idm_loss'][-1]:.4f}", fdm=f"{history['fdm_loss'][-1]:.4f}")
     models.eval()
     history["train_time_s"] = time.perf_counter() - start
     history["train_transitions"] = len(action_target)

@@ -22,6 +22,13 @@ FEEDBACK_CONDITIONS = ("visual", "haptic", "visuo-haptic")
 """The assigned conditions; subject k gets ``FEEDBACK_CONDITIONS[k % 3]``."""
 
 
+def paper_task(task: str) -> str:
+    """The paper's task that study task ``task`` runs: the arm's tasks (``peg_arm``,
+    ``circle_arm``) are the paper's ``peg`` and ``circle`` on another robot, demonstrated by the
+    same people (their spec's ``subjects_of``); they share its budgets and paper figures."""
+    return fabco_envs.task_spec(task).subjects_of or task
+
+
 def assigned_condition(subject: int) -> str:
     """The feedback condition of subject ``subject`` (>= 0)."""
     return FEEDBACK_CONDITIONS[subject % len(FEEDBACK_CONDITIONS)]
@@ -34,8 +41,9 @@ class StudyConfig:
     Attributes:
         tasks: short task names (keys of :data:`TASKS`).
         subjects: subjects 0 … subjects-1.
-        demonstrations: demonstrations per session, per task.
-        rollouts: evaluation rollouts per policy, per task.
+        demonstrations: demonstrations per session, per task (a task missing here takes
+            its :func:`paper_task`'s count).
+        rollouts: evaluation rollouts per policy, per task (likewise).
         dynamics_episodes: random robot references recorded per task for the dynamics models.
         dynamics_epochs: dynamics training epochs.
         policy_epochs: policy training epochs (None: the library's default).
@@ -74,7 +82,11 @@ class StudyConfig:
         if self.subjects < 1:
             raise ValueError(f"subjects must be >= 1, got {self.subjects}")
         for name in ("demonstrations", "rollouts"):
-            counts = getattr(self, name)
+            counts = dict(getattr(self, name))
+            for t in self.tasks:
+                if t not in counts and paper_task(t) in counts:
+                    counts[t] = counts[paper_task(t)]
+            object.__setattr__(self, name, counts)
             if missing := [t for t in self.tasks if t not in counts]:
                 raise ValueError(f"{name} lacks tasks {missing}")
             if any(counts[t] < 1 for t in self.tasks):

@@ -24,7 +24,7 @@ from fabco_envs.robot import RobotLimits
 from fabco_envs.scene import draw_scene
 from fabco_envs.tasks import task_spec
 from fabco_study.cells import Cell, read_result
-from fabco_study.config import FEEDBACK_CONDITIONS, TASKS, StudyConfig
+from fabco_study.config import FEEDBACK_CONDITIONS, TASKS, StudyConfig, paper_task
 from fabco_study.statistics import compare, mean_interval, paired, smallest_p, subject_outcomes
 from fabco_study.verdicts import verdicts
 
@@ -185,7 +185,9 @@ def collect_results(config: StudyConfig, root: str | Path) -> dict[str, Any]:
         methods = _method_rollouts(config, root, task)
         outcomes = {m: subject_outcomes(r) for m, r in methods.items()}
         success = {
-            m: _rate(r) | _group(outcomes[m], seed) | {"paper_pc_success": PAPER_SUCCESS[task][m]}
+            m: _rate(r)
+            | _group(outcomes[m], seed)
+            | {"paper_pc_success": PAPER_SUCCESS[paper_task(task)][m]}
             for m, r in methods.items()
         }
         pairwise = {
@@ -226,7 +228,7 @@ def collect_results(config: StudyConfig, root: str | Path) -> dict[str, Any]:
                     "hausdorff_paired": paired(
                         _by_subject(oa, "hausdorff"), _by_subject(ob, "hausdorff"), seed=seed
                     ),
-                    "paper_pc_success": PAPER_FPL[task][data],
+                    "paper_pc_success": PAPER_FPL[paper_task(task)][data],
                 }
             if rows:
                 fpl[group] = rows
@@ -463,8 +465,9 @@ def _task_section(task: str, r: dict[str, Any], figures: dict[str, str]) -> list
             if a == b:
                 row.append("")
                 continue
-            paper_sig = frozenset({a, b}) not in PAPER_NOT_SIGNIFICANT[task]
-            paper_sign = "+" if PAPER_SUCCESS[task][a] > PAPER_SUCCESS[task][b] else "-"
+            paper_sig = frozenset({a, b}) not in PAPER_NOT_SIGNIFICANT[paper_task(task)]
+            paper_success = PAPER_SUCCESS[paper_task(task)]
+            paper_sign = "+" if paper_success[a] > paper_success[b] else "-"
             paper = paper_sign + "*" if paper_sig else "n.s."
             row.append(f"{_diff(r['pairwise']['success'][a][b])} ({paper})")
         lines.append(f"| {LABELS[a]} | " + " | ".join(row) + " |")
@@ -473,7 +476,7 @@ def _task_section(task: str, r: dict[str, Any], figures: dict[str, str]) -> list
         for m, t in r["paired_vs_bco"].items():
             lines.append(f"- {LABELS[m]} − BCO: {_diff(t)} (n {t['n']})")
     ours = {m: s["success"]["mean"] for m, s in success.items()}
-    paper = {m: PAPER_SUCCESS[task][m] for m in success}
+    paper = {m: PAPER_SUCCESS[paper_task(task)][m] for m in success}
     wp = r["within_policy"]
     spread = wp["max_hausdorff_spread"]
     mixed = None if wp["mixed_outcome_share"] is None else 100 * wp["mixed_outcome_share"]

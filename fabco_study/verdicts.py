@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Any
 
 from fabco_envs.robot import RobotLimits
+from fabco_study.config import paper_task
 
 FEEDBACK_METHODS = ("fabco-visuo-haptic", "fabco-haptic", "fabco-visual")
 PAPER_ORDER = {
@@ -82,7 +83,7 @@ def verdicts(results: dict[str, Any], alpha: float = 0.05) -> list[dict[str, str
             ),
             _combine(parts),
         )
-        if task == "circle":
+        if paper_task(task) == "circle":
             limit = RobotLimits().max_linear_speed
             speeds = {c: s["mean"][-1] for c, s in r.get("speed_per_demo", {}).items()}
             feedback = [c for c in speeds if c != "none"]
@@ -109,7 +110,9 @@ def verdicts(results: dict[str, Any], alpha: float = 0.05) -> list[dict[str, str
             "RQ3",
             task,
             "FABCO with visuo-haptic feedback succeeds more often than BCO",
-            {"peg": "90.0 vs 0.0 % (p < 0.05)", "circle": "88.0 vs 26.7 % (p < 0.05)"}[task],
+            {"peg": "90.0 vs 0.0 % (p < 0.05)", "circle": "88.0 vs 26.7 % (p < 0.05)"}[
+                paper_task(task)
+            ],
             "–"
             if vh is None
             else f"Δ success {_fmt(vh['difference'])} pp, 95 % CI "
@@ -144,7 +147,7 @@ def verdicts(results: dict[str, Any], alpha: float = 0.05) -> list[dict[str, str
             order = tuple(sorted(rates, key=lambda m: -rates[m]))
             verdict = (
                 "reproduced"
-                if order == PAPER_ORDER[task]
+                if order == PAPER_ORDER[paper_task(task)]
                 else "partly"
                 if order[0] == "fabco-visuo-haptic"
                 else "not reproduced"
@@ -155,7 +158,7 @@ def verdicts(results: dict[str, Any], alpha: float = 0.05) -> list[dict[str, str
             "RQ3",
             task,
             "order of the feedback arms by success",
-            " > ".join(m.removeprefix("fabco-") for m in PAPER_ORDER[task]),
+            " > ".join(m.removeprefix("fabco-") for m in PAPER_ORDER[paper_task(task)]),
             " > ".join(m.removeprefix("fabco-") for m in order) or "–",
             verdict,
         )
@@ -178,7 +181,9 @@ def verdicts(results: dict[str, Any], alpha: float = 0.05) -> list[dict[str, str
             "RQ4",
             task,
             "FPL raises success on the first half of the visuo-haptic data",
-            {"peg": "76.0 vs 32.0 % (p < 0.05)", "circle": "64.0 vs 36.0 % (p < 0.05)"}[task],
+            {"peg": "76.0 vs 32.0 % (p < 0.05)", "circle": "64.0 vs 36.0 % (p < 0.05)"}[
+                paper_task(task)
+            ],
             "–"
             if half is None
             else f"paired Δ {_fmt(half['success_paired']['difference'])} pp, "
@@ -198,7 +203,7 @@ def verdicts(results: dict[str, Any], alpha: float = 0.05) -> list[dict[str, str
             "RQ4",
             task,
             "with the full data FPL makes no significant difference",
-            {"peg": "90.0 vs 88.0 % (n.s.)", "circle": "88.0 vs 88.0 % (n.s.)"}[task],
+            {"peg": "90.0 vs 88.0 % (n.s.)", "circle": "88.0 vs 88.0 % (n.s.)"}[paper_task(task)],
             "–"
             if full is None
             else f"paired Δ {_fmt(full['success_paired']['difference'])} pp, "
