@@ -18,6 +18,8 @@ The command lines, as run here (``OUT``, ``ROOT``, ``CKPT``, ``EVAL`` are folder
         --env.task=PegInsertion-v0 --env.episode_length=20 \\
         --eval.n_episodes=1 --eval.batch_size=1 --policy.device=cpu --output_dir=EVAL
 
+(and the same ``lerobot-eval`` with ``--env.task=PegInsertion-v1``, the arm)
+
 (the ``--policy.dim_*``/``n_*_layers`` flags only make the test model small; the real study
 drops them). ``lerobot-dataset-viz`` needs ``rerun-sdk`` (lerobot's ``viz`` extra) and
 ``lerobot-train`` needs ``accelerate`` (lerobot's ``training`` extra); without them those
@@ -149,15 +151,16 @@ def test_lerobot_act_trains_on_a_fabco_dataset(act_checkpoint: Path) -> None:
 
 
 @needs_accelerate
-def test_lerobot_eval_runs_act_on_a_fabco_env(act_checkpoint: Path, workdir: Path) -> None:
-    out = workdir / "eval"
+@pytest.mark.parametrize("task", ["PegInsertion-v0", "PegInsertion-v1"])
+def test_lerobot_eval_runs_act_on_a_fabco_env(act_checkpoint: Path, workdir: Path, task) -> None:
+    out = workdir / f"eval_{task}"
     lerobot(
         "lerobot-eval",
         [
             f"--policy.path={act_checkpoint}",
             "--env.type=fabco",
             "--env.discover_packages_path=fabco_envs",
-            "--env.task=PegInsertion-v0",
+            f"--env.task={task}",
             "--env.episode_length=20",
             "--eval.n_episodes=1",
             "--eval.batch_size=1",
