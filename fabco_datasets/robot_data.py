@@ -23,6 +23,10 @@ from fabco_envs.tasks import task_spec
 
 TASK_TEXT = "track random reference"
 """LeRobot task string of robot-data episodes."""
+COMMIT_EVERY = 10
+"""Episodes per commit of the writer: a commit costs about what one episode's tracking does,
+so committing one by one spent 60 % of a v1 recording writing; a crash loses at most the
+uncommitted episodes, and resuming records them again, bit for bit."""
 
 
 def record_robot_data(
@@ -70,6 +74,7 @@ def record_robot_data(
                 desc=f"robot data {env_id}",
                 unit="episode",
             )
+            batch = []
             for index in bar:
                 episode = track_episode(env, episode_rng(seed, index))
                 length = len(episode.poses)
@@ -78,9 +83,12 @@ def record_robot_data(
                     "observation.environment_state": np.broadcast_to(target, (length, 3)),
                     "action": episode.actions,
                 }
-                writer.write_episode(
-                    frames, TASK_TEXT, {"reference": "random spline", "seed": [seed, index]}
+                batch.append(
+                    (frames, TASK_TEXT, {"reference": "random spline", "seed": [seed, index]})
                 )
+                if len(batch) == COMMIT_EVERY or index == episodes - 1:
+                    writer.write_episodes(batch)
+                    batch = []
     finally:
         env.close()
     return root

@@ -27,8 +27,9 @@ and on the current ``meta/episodes`` file until ``finalize()``; a parquet file w
 footer is unreadable, and lerobot's reader globs *every* ``data/*/*.parquet`` and
 ``meta/episodes/*/*.parquet``, so one unfinished file makes the whole dataset fail to load.
 ``resume()`` never appends to an existing file: it starts the next data file and the next
-episodes file (``update_chunk_file_indices``), so finalize + resume per episode gives one
-data file and one episodes file per episode. ``info.json``, ``stats.json`` and
+episodes file (``update_chunk_file_indices``), so finalize + resume per commit gives one
+data file and one episodes file per commit (one episode, or a batch with
+:meth:`FabcoDatasetWriter.write_episodes`). ``info.json``, ``stats.json`` and
 ``tasks.parquet`` are rewritten in place (not atomically) by ``save_episode``.
 
 So each episode is first written by lerobot into a staging copy, ``<root>/.fabco-staging``
@@ -65,6 +66,7 @@ import logging
 import os
 import shutil
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Literal, Self
@@ -173,26 +175,46 @@ class FabcoDatasetWriter:
         ``episode_meta`` (JSON-serialisable) goes to the sidecar. Everything is checked before
         anything is written: a bad episode raises ``ValueError`` and writes nothing.
         """
+        return self.write_episodes([(frames, task_text, episode_meta)])[0]
+
+    def write_episodes(
+        self, episodes: Sequence[tuple[dict[str, np.ndarray], str, dict]]
+    ) -> list[int]:
+        """Append several episodes, each ``(frames, task_text, episode_meta)`` as for
+        :meth:`write_episode`, in one commit (all of them or none); returns their indices.
+
+        One commit costs about as much as one episode's (lerobot's resume and finalize, the
+        fsyncs), so batching many short episodes (robot data) saves most of the writing time.
+        Everything is checked before anything is written.
+        """
         if self._lock_fd is None:
             raise RuntimeError("write_episode() on a closed FabcoDatasetWriter")
-        arrays = _check_frames(frames, SCHEMAS[self.kind], self.kind)
-        _check_meta(task_text, episode_meta, self.kind)
+        if not episodes:
+            return []
+        checked = []
+        for frames, task_text, episode_meta in episodes:
+            arrays = _check_frames(frames, SCHEMAS[self.kind], self.kind)
+            _check_meta(task_text, episode_meta, self.kind)
+            checked.append((arrays, task_text))
         self._recover()
         sidecar = read_sidecar(self.root)
-        index = self.num_episodes
-        sidecar["episodes"][str(index)] = _json_roundtrip(episode_meta)
+        first = self.num_episodes
+        indices = list(range(first, first + len(episodes)))
+        for index, (_, _, episode_meta) in zip(indices, episodes, strict=True):
+            sidecar["episodes"][str(index)] = _json_roundtrip(episode_meta)
         staging = self.root / STAGING_DIR
         try:
-            moves = self._stage(staging, arrays, task_text, sidecar)
+            moves = self._stage(staging, checked, sidecar)
         except BaseException:
             shutil.rmtree(staging, ignore_errors=True)
             raise
         for rel in moves:
             _fsync(staging / rel)
         _fsync_tree_dirs(staging)
-        _write_json_atomic(staging / JOURNAL, {"episode_index": index, "moves": moves})
+        journal = {"episode_index": first, "episodes": len(indices), "moves": moves}
+        _write_json_atomic(staging / JOURNAL, journal)
         self._recover()
-        return index
+        return indices
 
     def close(self) -> None:
         """Release the folder (idempotent). Every written episode is already committed."""
@@ -212,9 +234,10 @@ class FabcoDatasetWriter:
         self.close()
 
     def _stage(
-        self, staging: Path, arrays: dict[str, np.ndarray], task_text: str, sidecar: dict
+        self, staging: Path, episodes: list[tuple[dict[str, np.ndarray], str]], sidecar: dict
     ) -> list[str]:
-        """Write the episode into ``staging`` with lerobot; return the files to move, in order."""
+        """Write the episodes (checked arrays, task text) into ``staging`` with lerobot; return
+        the files to move, in order."""
         (staging / EPISODES_DIR).mkdir(parents=True)
         copied = [INFO_PATH, STATS_PATH, DEFAULT_TASKS_PATH]
         last_episodes = sorted((self.root / EPISODES_DIR).glob("*/*.parquet"))[-1:]
@@ -224,13 +247,14 @@ class FabcoDatasetWriter:
                 (staging / rel).parent.mkdir(parents=True, exist_ok=True)
                 shutil.copy2(self.root / rel, staging / rel)
         dataset = LeRobotDataset.resume(self.repo_id, root=staging, video_backend=NO_VIDEO_BACKEND)
-        length = len(next(iter(arrays.values())))
-        for t in range(length):
-            dataset.add_frame(
-                {key: values[t] for key, values in arrays.items()} | {"task": task_text}
-            )
-        with SuppressProgressBars():
-            dataset.save_episode()
+        for arrays, task_text in episodes:
+            length = len(next(iter(arrays.values())))
+            for t in range(length):
+                dataset.add_frame(
+                    {key: values[t] for key, values in arrays.items()} | {"task": task_text}
+                )
+            with SuppressProgressBars():
+                dataset.save_episode()
         dataset.finalize()
         _write_json_atomic(staging / SIDECAR_PATH, sidecar)
         new = sorted(

@@ -26,6 +26,12 @@ def file_hashes(root: Path) -> dict[str, str]:
     }
 
 
+def contents(root: Path) -> tuple[dict, list[dict[str, bytes]]]:
+    """What a reader gets: the sidecar and every episode's columns (as bytes)."""
+    episodes = [{k: np.asarray(v).tobytes() for k, v in e.items()} for e in load_episodes(root)]
+    return read_sidecar(root), episodes
+
+
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("robot") / "circle"
@@ -71,9 +77,12 @@ def test_a_resumed_recording_equals_an_uninterrupted_one(
     record_robot_data(CIRCLE_TRACING_ID, root, episodes=1, seed=7, progress=False)
     record_robot_data(CIRCLE_TRACING_ID, root, episodes=EPISODES, seed=7, progress=False)
     assert capsys.readouterr().err == ""
-    assert file_hashes(root) == file_hashes(recorded)
+    # The same data, bit for bit (the files differ where the commits fell: episodes are
+    # committed in batches of COMMIT_EVERY).
+    assert contents(root) == contents(recorded)
+    again = file_hashes(root)
     record_robot_data(CIRCLE_TRACING_ID, root, episodes=EPISODES, seed=7, progress=False)
-    assert file_hashes(root) == file_hashes(recorded)
+    assert file_hashes(root) == again
 
 
 def test_another_seed_differs_and_cannot_resume(recorded: Path, tmp_path: Path) -> None:

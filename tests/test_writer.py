@@ -196,6 +196,27 @@ def test_a_bad_episode_writes_nothing(two_episodes: Path, edit, message: str) ->
     assert snapshot(two_episodes) == before
 
 
+def test_a_batch_is_written_whole_or_not_at_all(two_episodes: Path, tmp_path: Path) -> None:
+    root = shutil.copytree(two_episodes, tmp_path / "demos")
+    bad = demo_frames(5, 3)
+    bad["weight"] = np.full(5, 0.5)
+    before = snapshot(root)
+    batch = [(demo_frames(6, 2), "insert the peg", demo_meta(2)), (bad, "insert", demo_meta(3))]
+    with open_demos(root) as writer, pytest.raises(ValueError, match="weight"):
+        writer.write_episodes(batch)
+    assert snapshot(root) == before
+    batch[1] = (demo_frames(4, 3), "insert the peg", demo_meta(3))
+    with open_demos(root) as writer:
+        assert writer.write_episodes(batch) == [2, 3]
+    assert validate_dataset(root) == []
+    episodes = load_episodes(root)
+    assert [len(e["action"]) for e in episodes] == [5, 7, 6, 4]
+    np.testing.assert_array_equal(
+        episodes[3]["action"], demo_frames(4, 3)["action"].astype(np.float32)
+    )
+    assert LeRobotDataset("fabco/test-demos", root=root).meta.total_episodes == 4
+
+
 @pytest.mark.parametrize(
     ("task_text", "meta", "message"),
     [
