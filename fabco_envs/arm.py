@@ -16,7 +16,10 @@ Control (:class:`ArmController`), once per control step of ``dt``:
    6-D task), and respects the joint position and velocity limits and, with
    ``collision_avoidance=True``, a minimum distance between the arm's links and the table
    and the task's obstacles;
-3. joint servos (an integrated-velocity position servo plus a velocity feed-forward per
+3. the joint velocities are slowed, if need be, until the tool's actual motion over the
+   step (the forward kinematics, not the IK's first-order twist) keeps the Cartesian speed
+   caps (:meth:`ArmController.chord_scale`);
+4. joint servos (an integrated-velocity position servo plus a velocity feed-forward per
    joint, with Franka's torque limits on the joint) execute those velocities for ``dt``. The
    servo's setpoint restarts from the measured joints every control step, so a contact that
    stops the arm never lets the setpoint run ahead by more than one step's motion.
@@ -300,6 +303,7 @@ class ArmController:
         )
         self.max_velocity = np.array(limits.max_joint_velocity)
         self.tool_id = model.site(TOOL_SITE).id
+        self._scratch = mujoco.MjData(model)
         self.tool_task = mink.FrameTask(
             TOOL_SITE, "site", position_cost=1.0, orientation_cost=1.0, gain=1.0
         )
@@ -403,6 +407,38 @@ class ArmController:
                 scale = min(scale, float(ratio.min()))
             velocity = self.joint_velocities(scale * twist)
         return self.joint_velocities(np.zeros(6)), 0.0
+
+    def chord_scale(
+        self, velocity: np.ndarray, speed_caps: tuple[float, float], iterations: int = 3
+    ) -> float:
+        """The factor (in (0, 1]) that slows joint velocities (nv,) until the tool's actual
+        motion over one ``dt`` keeps the Cartesian speed caps (m/s, rad/s).
+
+        The IK is first order: ``J q_dot`` meets the command, but over a 50 ms step with wrist
+        joints near 2 rad/s the tool's chord (the forward kinematics at ``q + q_dot dt``)
+        is longer than ``J q_dot dt`` by the arm's curvature: in combined translation and
+        rotation it was measured up to 18 % over the linear cap, with the servos following
+        their setpoints within 0.6 mrad. Slowing every joint by the same factor keeps the
+        joint-space direction; the second-order part shrinks faster than the first, so the
+        factor found by dividing by the chord's excess is on the safe side.
+        """
+        data = self._scratch
+        start = self.configuration.data
+        position = start.site_xpos[self.tool_id].copy()
+        rotation = start.site_xmat[self.tool_id].reshape(3, 3).copy()
+        factor = 1.0
+        for _ in range(iterations):
+            data.qpos[:] = self.configuration.q
+            mujoco.mj_integratePos(self.model, data.qpos, factor * velocity, self.dt)
+            mujoco.mj_kinematics(self.model, data)
+            linear = np.linalg.norm(data.site_xpos[self.tool_id] - position) / self.dt
+            turned = data.site_xmat[self.tool_id].reshape(3, 3) @ rotation.T
+            angular = np.linalg.norm(_rotation_vector(turned)) / self.dt
+            excess = max(linear / speed_caps[0], angular / speed_caps[1])
+            if excess <= 1.0:
+                break
+            factor /= excess
+        return factor
 
     def tool_twist(self, velocity: np.ndarray) -> np.ndarray:
         """The tool twist (6,) (world frame) that joint velocities (nv,) produce now."""

@@ -208,11 +208,11 @@ class ArmTaskMixin:
         controller.update(data.qpos)
         feedback = controller.tracking_feedback()
         velocity = np.zeros(model.nv)
+        caps = (limits.max_linear_speed, limits.max_angular_speed)
         if self.arm_limits.on_limit == "abort":
             # libfranka's checks apply to what the user commands, not to the feedback.
             self._fault = _cartesian_fault(twist, self._command, limits, dt)
             if not self._fault:
-                caps = (limits.max_linear_speed, limits.max_angular_speed)
                 executed = _cap_norms(twist + feedback, caps)
                 velocity = controller.joint_velocities(executed)
                 free = controller.joint_velocities(executed, with_limits=False)
@@ -220,13 +220,16 @@ class ArmTaskMixin:
             if self._fault:
                 velocity[:] = 0.0
                 twist = np.zeros(6)
+            slow = controller.chord_scale(velocity, caps)
+            velocity = slow * velocity
             self._command = twist
-            controller.advance(twist)
+            controller.advance(slow * twist)
         else:
             self._command = limit_twist(twist + feedback, self._command, limits, dt)
-            velocity, scale = controller.scaled_velocities(
-                self._command, (limits.max_linear_speed, limits.max_angular_speed)
-            )
+            velocity, scale = controller.scaled_velocities(self._command, caps)
+            # The tool's actual motion over the step, not only the IK's twist, keeps the caps.
+            slow = controller.chord_scale(velocity, caps)
+            velocity, scale = slow * velocity, slow * scale
             controller.advance(scale * (self._command - feedback))
             # The rate limiter continues from what was executed: a command held back by a
             # limit ramps up again from there instead of jumping back to full speed.

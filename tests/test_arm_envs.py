@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from scipy.spatial.transform import Rotation
 
 import fabco_envs
 from fabco_envs import ArmLimits, RobotLimits, TrackingPolicy
@@ -390,6 +391,20 @@ def test_robot_data_records_what_the_arm_did() -> None:
         # The poses are the arm's tool as it moved: steps no longer than its reach allows.
         speed = np.linalg.norm(np.diff(episode.poses[:, :3], axis=0), axis=1) / DT
         assert speed.max() < 2 * RobotLimits().max_linear_speed
+
+
+def test_robot_data_never_moves_faster_than_the_cartesian_limits() -> None:
+    # Random references: translation and rotation together at full speed, where the IK's
+    # first-order twist and the tool's actual motion over a step differ most.
+    from fabco_envs.robot_data import robot_data_episodes
+
+    limits = RobotLimits()
+    for episode in robot_data_episodes(CIRCLE, 8, seed=1):
+        speed = np.linalg.norm(np.diff(episode.poses[:, :3], axis=0), axis=1) / DT
+        assert speed.max() <= 1.05 * limits.max_linear_speed
+        rotation = Rotation.from_euler("xyz", episode.poses[:, 3:])
+        turn = (rotation[1:] * rotation[:-1].inv()).magnitude() / DT
+        assert turn.max() <= 1.05 * limits.max_angular_speed
 
 
 def test_lerobot_env_config_accepts_the_arm_tasks() -> None:
