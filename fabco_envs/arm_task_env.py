@@ -52,6 +52,11 @@ from fabco_envs.tasks import register_task
 
 REACH_TOLERANCE = 1e-3
 """A start pose counts as reachable when the IK puts the tool within this distance (m)."""
+ROBOT_VOLUME_MARGIN = 0.1
+"""How far (m) past the workspace the arm's tool goes in robot data: the random references
+stay in the workspace, and the arm, which has no box-shaped reach, overshoots a reference
+that stops at its edge by its braking distance at the Cartesian acceleration limit (31 mm from
+0.25 m/s at 1 m/s^2) plus its tracking lag (measured up to 44 mm); 0.1 m bounds both."""
 
 
 class ArmTaskMixin:
@@ -125,6 +130,15 @@ class ArmTaskMixin:
         )
         self._act_adr = model.actuator_actadr[self._position_actuators]
 
+    @classmethod
+    def robot_volume(cls, limits: Any) -> np.ndarray:
+        """The box (2, 3) the arm's tool positions lie in (m): the workspace grown by
+        :data:`ROBOT_VOLUME_MARGIN` on every side. The arm's reach is not a box, so the reach
+        box of ``limits`` (a field of the v0 robot) does not apply."""
+        low = np.asarray(cls.workspace_low, dtype=float) - ROBOT_VOLUME_MARGIN
+        high = np.asarray(cls.workspace_high, dtype=float) + ROBOT_VOLUME_MARGIN
+        return np.array([low, high])
+
     def _nominal_pose(self) -> np.ndarray:
         """The pose the arm's home posture is solved for: the workspace's centre, peg down."""
         centre = (np.asarray(self.workspace_low) + np.asarray(self.workspace_high)) / 2
@@ -194,11 +208,11 @@ class ArmTaskMixin:
         controller.update(data.qpos)
         feedback = controller.tracking_feedback()
         velocity = np.zeros(model.nv)
+        caps = (limits.max_linear_speed, limits.max_angular_speed)
         if self.arm_limits.on_limit == "abort":
             # libfranka's checks apply to what the user commands, not to the feedback.
             self._fault = _cartesian_fault(twist, self._command, limits, dt)
             if not self._fault:
-                caps = (limits.max_linear_speed, limits.max_angular_speed)
                 executed = _cap_norms(twist + feedback, caps)
                 velocity = controller.joint_velocities(executed)
                 free = controller.joint_velocities(executed, with_limits=False)
@@ -206,13 +220,16 @@ class ArmTaskMixin:
             if self._fault:
                 velocity[:] = 0.0
                 twist = np.zeros(6)
+            slow = controller.chord_scale(velocity, caps)
+            velocity = slow * velocity
             self._command = twist
-            controller.advance(twist)
+            controller.advance(slow * twist)
         else:
             self._command = limit_twist(twist + feedback, self._command, limits, dt)
-            velocity, scale = controller.scaled_velocities(
-                self._command, (limits.max_linear_speed, limits.max_angular_speed)
-            )
+            velocity, scale = controller.scaled_velocities(self._command, caps)
+            # The tool's actual motion over the step, not only the IK's twist, keeps the caps.
+            slow = controller.chord_scale(velocity, caps)
+            velocity, scale = slow * velocity, slow * scale
             controller.advance(scale * (self._command - feedback))
             # The rate limiter continues from what was executed: a command held back by a
             # limit ramps up again from there instead of jumping back to full speed.

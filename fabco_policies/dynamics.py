@@ -192,7 +192,7 @@ class DynamicsModels(
         robot: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
-        workspace = task_spec(task).workspace
+        spec = task_spec(task)
         if estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
         if not fps > 0:
@@ -241,7 +241,7 @@ class DynamicsModels(
         self.idm_hidden, self.fdm_hidden = idm_hidden, fdm_hidden
         self.fdm_velocity = bool(fdm_velocity)
         self.sigma_f = sigma_f  # validated by the setter
-        reach = self.robot_limits.reach(*workspace)
+        reach = spec.robot_volume(self.robot_limits)
         if operating_box is None:
             box = reach
         else:
@@ -254,8 +254,7 @@ class DynamicsModels(
                     f"operating_box must be [[min x, y, z], [max x, y, z]], got {operating_box!r}"
                 )
             past = np.maximum(reach[0] - box[0], box[1] - reach[1])
-            # An arm's reach is not the v0 robot's box: its data may lie past it.
-            if not is_arm_task(task) and np.any(past > OPERATING_BOX_TOLERANCE):
+            if np.any(past > OPERATING_BOX_TOLERANCE):
                 axis = "xyz"[int(np.argmax(past))]
                 raise ValueError(
                     f"operating_box reaches {past.max() * 1000:.0f} mm past {task}'s reachable "
