@@ -86,7 +86,6 @@ from fabco_policies.kinematic_feasibility import (
     ARM_SLACK,
     DEFAULT_SIGMA_REACH_ARM,
     ArmKinematics,
-    is_arm_task,
     robot_description,
     robot_mismatch,
 )
