@@ -53,7 +53,8 @@ def score(
     calibration = [episodes[i] for i in split_episodes(len(episodes), seed).calibration]
     variants = {
         "paper": models.with_estimator(
-            "paper", paper_sigma_f(models, calibration, DynamicsTrainingConfig.pose_noise, seed)
+            "paper",
+            paper_sigma_f(models, calibration, DynamicsTrainingConfig.calibration_noise, seed),
         ),
         "fabco": models.with_estimator("fabco", models.sigma_f),
         "kinematic": models.with_estimator("kinematic", models.sigma_f),

@@ -95,6 +95,7 @@ def train_dynamics_models(
     robot_limits: RobotLimits | None = None,
     progress: bool = True,
     paper_idm: bool = False,
+    calibration_noise: float = DynamicsTrainingConfig.calibration_noise,
 ) -> DynamicsRun:
     """Record (or read) robot data, train and calibrate the dynamics models, write them and
     ``report.json`` to ``output_dir``. Defaults: :class:`RobotDataConfig`,
@@ -112,6 +113,8 @@ def train_dynamics_models(
         progress: tqdm progress bars.
         paper_idm: train the paper's IDM (three raw poses -> commanded twist, no input
             noise) instead of the default (``docs/labels.md``).
+        calibration_noise: std (m) of motion-capture-like noise on the calibration episodes'
+            positions before sigma_f is calibrated (``docs/estimator.md``).
     """
     output_dir = check_output_dir(output_dir, "--output-dir")
     limits = robot_limits if robot_limits is not None else RobotLimits()
@@ -139,11 +142,17 @@ def train_dynamics_models(
     # Training and the report's inference on one thread (see torch_threads).
     with torch_threads(DynamicsTrainingConfig.threads):
         result = train_dynamics(
-            data, env_id, robot_limits=limits, epochs=epochs, seed=seed, progress=progress, **idm
+            data,
+            env_id,
+            robot_limits=limits,
+            epochs=epochs,
+            seed=seed,
+            progress=progress,
+            calibration_noise=calibration_noise,
+            **idm,
         )
         calibration = [data[i] for i in result.split.calibration]
-        noise = idm.get("pose_noise", DynamicsTrainingConfig.pose_noise)
-        paper_sigma = paper_sigma_f(result.models, calibration, noise, seed)
+        paper_sigma = paper_sigma_f(result.models, calibration, calibration_noise, seed)
         test = [data[i] for i in result.split.test]
         report = dynamics_report(result.models, paper_sigma, test, seed)
     report.update(

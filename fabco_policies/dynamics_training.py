@@ -11,7 +11,8 @@ The action labels a demonstration gets are the IDM's outputs, so the defaults he
 ones measured to label held-out feasible motion without drift (``docs/labels.md``): the
 ``"motion"`` input (no position, :data:`DEFAULT_IDM_PAST` past steps), the ``"executed"``
 target, and :data:`DEFAULT_POSE_NOISE` of motion-capture-like noise on the IDM's input
-poses during training and on the calibration episodes' poses.
+poses during training. ``calibration_noise`` (default 0) adds such noise to the calibration
+episodes' poses too (:func:`calibrate`).
 ``idm_input="paper", idm_target="commanded", pose_noise=0`` is the paper's IDM.
 """
 
@@ -83,9 +84,13 @@ class DynamicsTrainingConfig:
     )
     pose_noise: float = field(
         default=DEFAULT_POSE_NOISE,
+        metadata={"help": "std (m) of the noise on the IDM's input positions in training"},
+    )
+    calibration_noise: float = field(
+        default=0.0,
         metadata={
-            "help": "std (m) of motion-capture-like noise on positions: on the IDM's inputs "
-            "in training and on the calibration episodes"
+            "help": "std (m) of motion-capture-like noise added to the calibration episodes' "
+            "positions before sigma_f is calibrated (0: the robot's exact poses)"
         },
     )
     seed: int = field(default=0, metadata={"help": "seeds the split and the training"})
@@ -202,6 +207,7 @@ def train_dynamics(
     idm_past: int = DynamicsTrainingConfig.idm_past,
     idm_target: str = DynamicsTrainingConfig.idm_target,
     pose_noise: float = DynamicsTrainingConfig.pose_noise,
+    calibration_noise: float = DynamicsTrainingConfig.calibration_noise,
     seed: int = DynamicsTrainingConfig.seed,
     threads: int = DynamicsTrainingConfig.threads,
     progress: bool = True,
@@ -210,8 +216,9 @@ def train_dynamics(
 
     ``idm_input``, ``idm_past``, ``idm_target``: the IDM's parametrisation
     (:class:`DynamicsModels`; ``idm_past`` applies to ``"motion"`` only); ``pose_noise``: std
-    (m) of the noise on the IDM's input positions during training and on the calibration
-    episodes (module docstring, :func:`calibrate`); ``threads``: torch intra-op threads while
+    (m) of the noise on the IDM's input positions during training (module docstring);
+    ``calibration_noise``: std (m) of the noise on the calibration episodes' positions
+    (:func:`calibrate`); ``threads``: torch intra-op threads while
     training (:func:`torch_threads`).
 
     The operating box is the bounding box of the training positions. Returns the models
@@ -225,6 +232,8 @@ def train_dynamics(
     limits = robot_limits if robot_limits is not None else RobotLimits()
     if not pose_noise >= 0:
         raise ValueError(f"pose_noise must be >= 0, got {pose_noise!r}")
+    if not calibration_noise >= 0:
+        raise ValueError(f"calibration_noise must be >= 0, got {calibration_noise!r}")
     idm_past = idm_past if idm_input == "motion" else 1
     split = split_episodes(len(episodes), seed)
     data = transitions([episodes[i] for i in split.train], idm_past, idm_target, limits, 1.0 / fps)
@@ -304,7 +313,7 @@ def train_dynamics(
     history["train_time_s"] = time.perf_counter() - start
     history["train_transitions"] = len(action_target)
 
-    calibrate(models, [episodes[i] for i in split.calibration], pose_noise, seed)
+    calibrate(models, [episodes[i] for i in split.calibration], calibration_noise, seed)
     return TrainingResult(models, split, history)
 
 
@@ -318,9 +327,7 @@ def calibrate(
 
     ``pose_noise``: std (m) of white noise added to the episodes' positions first (seeded by
     ``seed``), so that sigma_f is calibrated on poses that look like demonstrations, which
-    reach the estimator through motion capture; calibrated on the robot's exact poses, the
-    same feasible motion with 0.3 mm of such noise scored a median f_t of 0.77 instead of
-    0.92 and lost a fifth of its steps to weight 0 (``docs/estimator.md``).
+    reach the estimator through motion capture (measured trade-off: ``docs/estimator.md``).
 
     The shape across components is each component's 90th-percentile error
     (:func:`fabco_policies.feasibility.calibrate_sigma_f`); one common factor then scales all
