@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> None:
         help="feasible scripted demonstrations in the mixed datasets (default: 30 8)",
     )
     args = parser.parse_args(argv)
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)
     start = time.perf_counter()
     rows = []
     for name in args.tasks:

@@ -18,6 +18,9 @@ constant = command lag + servo); replayed open loop on the robot env it stays wi
         paper=outputs/labels/models/paper former=outputs/labels/models/delta-commanded
     # per-family success (both tasks) with the default labels, FPL and the default trainer
     python benchmarks/labels.py families --peg-models DIR --circle-models DIR
+    # what the corrective augmentation and the normalisation floor buy (and --history 0: the
+    # pose-only policy)
+    python benchmarks/labels.py families --peg-models DIR --variant no-corrective
 
 The figures and the exact commands behind them are in ``docs/labels.md``.
 Everything prints a table and writes JSON beside it under ``--output-dir``.
@@ -44,7 +47,7 @@ from fabco_pipelines.workflows import robot_episodes  # noqa: E402
 from fabco_policies.dynamics import DynamicsModels  # noqa: E402
 from fabco_policies.dynamics_training import train_dynamics  # noqa: E402
 from fabco_policies.evaluation import evaluate_policy  # noqa: E402
-from fabco_policies.policy_training import train_policy  # noqa: E402
+from fabco_policies.policy_training import PolicyTrainingConfig, train_policy  # noqa: E402
 from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, lag_inverted_twist  # noqa: E402
 
 PEG, CIRCLE = "fabco/PegInsertion-v0", "fabco/CircleTracing-v0"
@@ -70,6 +73,13 @@ VARIANTS = {
 }  # fmt: skip
 """IDM parametrisations compared on the same robot data (``delta-commanded`` is the
 project's former default, ``paper`` the paper's IDM input and target)."""
+TRAINER_VARIANTS = {
+    "default": {},
+    "no-corrective": {"corrective_noise": None},
+    "no-floor": {"normalization_floor": False},
+}
+"""Policy trainers compared per family: the default, without the corrective augmentation,
+without the physical normalisation floor."""
 
 
 def true_labels(clean: np.ndarray, limits, dt: float) -> np.ndarray:
@@ -177,7 +187,7 @@ def _off_axis_mm(path: np.ndarray) -> float:
 
 def train_and_evaluate(
     env_id: str, demos: list[np.ndarray], actions: list[np.ndarray], weights, rollouts: int,
-    limits, epochs: int | None, seed: int = 0,
+    limits, epochs: int | None, seed: int = 0, **train: object,
 ) -> dict:  # fmt: skip
     episodes = [
         {"states": d, "actions": a, **({"weights": w} if w is not None else {})}
@@ -186,7 +196,7 @@ def train_and_evaluate(
     kwargs = {} if epochs is None else {"epochs": epochs}
     policy, history = train_policy(
         episodes, fpl=weights[0] is not None, seed=seed, progress=False, task=env_id,
-        robot_limits=limits.to_dict(), **kwargs,
+        robot_limits=limits.to_dict(), **kwargs, **train,
     )  # fmt: skip
     info = evaluate_policy(
         policy, env_id, rollouts, seed=ROLLOUT_SEED, reference_paths=[d[:, :3] for d in demos]
@@ -248,11 +258,14 @@ def cmd_families(args: argparse.Namespace) -> None:
             continue
         models = _models(path)
         for name in FAMILIES[env_id]:
+            if args.families and name not in args.families:
+                continue
             demos = family(env_id, name, args.demos[env_id == CIRCLE], TRAIN_SEED)
             labels = [label_demonstration(models, d) for d in demos]
             row = train_and_evaluate(
                 env_id, demos, [lab.actions for lab in labels], [lab.weight for lab in labels],
-                args.rollouts, models.robot_limits, args.epochs,
+                args.rollouts, models.robot_limits, args.epochs, history=args.history,
+                **TRAINER_VARIANTS[args.variant],
             )  # fmt: skip
             rows[f"{env_id} {name}"] = row
             off = row.get("off_axis_mm")
@@ -263,7 +276,10 @@ def cmd_families(args: argparse.Namespace) -> None:
                 flush=True,
             )
     args.output_dir.mkdir(parents=True, exist_ok=True)
-    (args.output_dir / "families.json").write_text(json.dumps(rows, indent=2))
+    name = "families" + (
+        "" if args.history == PolicyTrainingConfig.history else f"_history{args.history}"
+    ) + ("" if args.variant == "default" else f"_{args.variant}") + ".json"  # fmt: skip
+    (args.output_dir / name).write_text(json.dumps(rows, indent=2))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -290,6 +306,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--demos", nargs=2, type=int, default=[20, 8], metavar=("PEG", "CIRCLE"))
     p.add_argument("--rollouts", type=int, default=10)
     p.add_argument("--epochs", type=int)
+    p.add_argument("--families", nargs="+", help="only these families")
+    p.add_argument("--variant", choices=list(TRAINER_VARIANTS), default="default")
+    p.add_argument(
+        "--history", type=int, default=PolicyTrainingConfig.history,
+        help="the policy's direction-of-travel window (0: the pose alone)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.command == "variants":
         args.output_dir = (

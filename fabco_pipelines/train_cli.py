@@ -77,6 +77,7 @@ def _policy(args: argparse.Namespace) -> None:
         episodes=args.episodes,
         seed=args.seed,
         epochs=args.epochs,
+        history=args.history,
     )
     r = run.report
     print(f"policy for {r['task']} -> {run.output_dir}")
@@ -149,7 +150,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="all",
         help="all, first-half (of each session) or a comma-separated list of episode indices",
     )
-    add_config_arguments(policy, PolicyTrainingConfig, only=("fpl", "epochs", "seed"))
+    add_config_arguments(policy, PolicyTrainingConfig, only=("fpl", "epochs", "seed", "history"))
     policy.set_defaults(run=_policy)
     return parser
 

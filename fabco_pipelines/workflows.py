@@ -262,6 +262,7 @@ def train_policy_from_dataset(
     seed: int = PolicyTrainingConfig.seed,
     epochs: int | None = PolicyTrainingConfig.epochs,
     corrective_noise: tuple[float, float] | None = PolicyTrainingConfig.corrective_noise,
+    history: int = PolicyTrainingConfig.history,
     progress: bool = True,
 ) -> PolicyRun:
     """Train a policy on a labelled demonstration dataset and save it to ``output_dir``.
@@ -300,6 +301,7 @@ def train_policy_from_dataset(
         fps=float(sidecar.get("fps", 20.0)),
         robot_limits=sidecar.get("robot_limits"),
         corrective_noise=corrective_noise,
+        history=history,
         **kwargs,
     )
     output_dir.mkdir(parents=True, exist_ok=True)
@@ -311,6 +313,7 @@ def train_policy_from_dataset(
         "fpl": fpl,
         "seed": seed,
         "corrective_noise": None if corrective_noise is None else list(corrective_noise),
+        "history": history,
         "episodes": episodes if isinstance(episodes, str) else sorted(episodes),
         "episode_indices": [int(e["episode_index"]) for e in data],
         "steps": int(weights.size),

@@ -9,11 +9,23 @@ anything (only ``model.safetensors`` is ever read, with strict key checking).
 
 Units: state = pose ``[x, y, z, roll, pitch, yaw]`` (m, rad); action = twist
 ``[vx, vy, vz, wx, wy, wz]`` (m/s, rad/s).
+
+Direction of travel (``history = h > 0``): the network also sees where the tool has been
+heading over the last h control steps, ``u_t = d / max(|d|, v_0 h dt)`` with ``d`` the
+position change ``x_t - x_{t-h}`` and ``v_0`` = :data:`DIRECTION_SPEED` (a unit vector when
+moving, shrinking to 0 at rest; before an episode's first pose the robot is taken to be at
+rest there). Demonstrations that pass the same pose in different directions (a circle traced
+either way) give the pose alone two opposite actions, which a unimodal regressor blends; the
+direction of travel tells them apart once the robot moves. It carries no speed on purpose:
+given the recent velocity, a policy learns to copy it (a robot that slows down is taken to be
+where the demonstrations stop), and the pose no longer sets where the motion ends.
+``history = 0`` is the paper's input, the pose alone.
 """
 
 from __future__ import annotations
 
 import json
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -23,6 +35,9 @@ from torch import nn
 from fabco_policies.checkpoint import SafetensorsModelMixin, check_task_rate
 from fabco_policies.ensembling import TemporalEnsembler
 from fabco_policies.networks import five_layer_mlp
+
+DIRECTION_SPEED = 0.02
+"""Speed (m/s) below which the direction of travel shrinks towards 0 (the robot at rest)."""
 
 
 class ChunkingPolicy(
@@ -43,6 +58,8 @@ class ChunkingPolicy(
         fps: control rate the policy was trained for (Hz).
         task: Gymnasium env id of the task, e.g. ``"fabco/PegInsertion-v0"`` (or ``None``).
         robot_limits: the robot limits the data came from, as a JSON-serialisable dict.
+        history: control steps over which the direction of travel is measured (module
+            docstring); 0 = the pose alone. Needs 6-D poses.
     """
 
     def __init__(
@@ -55,6 +72,7 @@ class ChunkingPolicy(
         fps: float = 20.0,
         task: str | None = None,
         robot_limits: dict[str, Any] | None = None,
+        history: int = 0,
     ) -> None:
         super().__init__()
         for name, size in (
@@ -65,6 +83,10 @@ class ChunkingPolicy(
         ):
             if not isinstance(size, int) or isinstance(size, bool) or size < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {size!r}")
+        if not isinstance(history, int) or isinstance(history, bool) or history < 0:
+            raise ValueError(f"history must be an integer >= 0, got {history!r}")
+        if history and state_dim != 6:
+            raise ValueError("a direction of travel (history > 0) needs 6-D pose states")
         if not isinstance(newest_first, bool):
             raise ValueError(f"newest_first must be true or false, got {newest_first!r}")
         fps = check_task_rate(task, fps)
@@ -81,8 +103,9 @@ class ChunkingPolicy(
         self.fps = float(fps)
         self.task = task
         self.robot_limits = robot_limits
+        self.history = history
 
-        self.net = five_layer_mlp(state_dim, k * action_dim, hidden)
+        self.net = five_layer_mlp(state_dim + (3 if history else 0), k * action_dim, hidden)
         self._linears = [m for m in self.net if isinstance(m, nn.Linear)]
 
         self.register_buffer("state_mean", torch.zeros(state_dim))
@@ -90,6 +113,7 @@ class ChunkingPolicy(
         self.register_buffer("action_mean", torch.zeros(action_dim))
         self.register_buffer("action_std", torch.ones(action_dim))
 
+        self._past: deque[np.ndarray] = deque(maxlen=history + 1)
         self._ensembler = TemporalEnsembler(k, action_dim, newest_first=newest_first)
 
     def set_normalization(
@@ -117,26 +141,48 @@ class ChunkingPolicy(
             getattr(self, name).copy_(torch.from_numpy(arr))
 
     def forward(self, state_norm: torch.Tensor) -> torch.Tensor:
-        """Normalised state (..., S) -> normalised action chunk (..., k, A)."""
+        """Normalised input (..., S [+ 3]) -> normalised action chunk (..., k, A).
+
+        The input is :func:`window_features` normalised by :meth:`normalize_features`
+        (for h = 0: the normalised state).
+        """
         out = self.net(state_norm)
         return out.unflatten(-1, (self.k, self.action_dim))
 
-    def predict_chunk(self, state: np.ndarray) -> np.ndarray:
+    def normalize_features(self, features: torch.Tensor) -> torch.Tensor:
+        """Features (..., S [+ 3]) of :func:`window_features` -> the network's input (the pose
+        normalised, the direction of travel as it is)."""
+        pose = (features[..., : self.state_dim] - self.state_mean) / self.state_std
+        return torch.cat([pose, features[..., self.state_dim :]], dim=-1)
+
+    def predict_chunk(self, state: np.ndarray, past: np.ndarray | None = None) -> np.ndarray:
         """State (S,) or (N, S) in m/rad -> float32 chunk (k, A) or (N, k, A) in m/s, rad/s.
 
-        Row i of a chunk is the action predicted for step t+i.
+        Row i of a chunk is the action predicted for step t+i. With a history, ``past``
+        holds the h poses before each state, oldest first ((h, S) or (N, h, S)); None
+        means at rest (the state repeated).
         """
         x = np.asarray(state, dtype=np.float32)
         if x.shape[-1:] != (self.state_dim,) or x.ndim > 2:
             raise ValueError(f"state must have shape ({self.state_dim},) or (N, {self.state_dim})")
+        if past is None:
+            window = np.repeat(x[..., None, :], self.history + 1, axis=-2)
+        else:
+            past = np.asarray(past, dtype=np.float32)
+            if past.shape != (*x.shape[:-1], self.history, self.state_dim):
+                raise ValueError(
+                    f"past must have shape {(*x.shape[:-1], self.history, self.state_dim)}"
+                )
+            window = np.concatenate([past, x[..., None, :]], axis=-2)
         with torch.inference_mode():
-            s = (torch.from_numpy(x) - self.state_mean) / self.state_std
+            s = self.normalize_features(torch.from_numpy(window_features(window, self.fps)))
             chunk = self.forward(s) * self.action_std + self.action_mean
         return chunk.numpy()
 
     def reset(self) -> None:
-        """Forget earlier predictions; call at the start of every episode."""
+        """Forget earlier predictions and poses; call at the start of every episode."""
         self._ensembler.reset()
+        self._past.clear()
 
     def select_action(self, state: np.ndarray) -> np.ndarray:
         """State (S,) in m/rad -> executed action (A,) in m/s, rad/s (temporal ensembling).
@@ -150,12 +196,43 @@ class ChunkingPolicy(
         x = np.asarray(state, dtype=np.float32)
         if x.shape != (self.state_dim,):
             raise ValueError(f"state must have shape ({self.state_dim},), got {x.shape}")
+        if self.history:
+            if not self._past:
+                self._past.extend([x] * self.history)
+            self._past.append(x)
+            x = window_features(np.stack(self._past), self.fps)
         with torch.inference_mode():
             # Same maths as forward(), unrolled into matrix-vector products for latency.
-            h = torch.sub(torch.from_numpy(x), self.state_mean).div_(self.state_std)
+            if self.history:
+                h = self.normalize_features(torch.from_numpy(x))
+            else:
+                h = torch.sub(torch.from_numpy(x), self.state_mean).div_(self.state_std)
             for layer in self._linears[:-1]:
                 h = torch.addmv(layer.bias, layer.weight, h).relu_()
             last = self._linears[-1]
             chunk = torch.addmv(last.bias, last.weight, h).view(self.k, self.action_dim)
             chunk.mul_(self.action_std).add_(self.action_mean)
         return self._ensembler.update(chunk.numpy())
+
+
+def window_features(window: np.ndarray, fps: float) -> np.ndarray:
+    """Poses ``p_{t-h} … p_t`` (..., h+1, 6), oldest first, at ``fps`` Hz -> the policy's
+    features, float32: the pose ``p_t`` (..., 6) for h = 0, else ``[p_t, u_t]`` (..., 9) with
+    ``u_t`` the direction of travel (module docstring)."""
+    window = np.asarray(window, dtype=np.float32)
+    current = window[..., -1, :]
+    history = window.shape[-2] - 1
+    if not history:
+        return current
+    d = current[..., :3] - window[..., 0, :3]
+    scale = np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), DIRECTION_SPEED * history / fps)
+    return np.concatenate([current, d / scale], axis=-1).astype(np.float32)
+
+
+def history_features(states: np.ndarray, history: int, fps: float) -> np.ndarray:
+    """An episode's poses (T, S) -> the policy's features at every step (T, S [+ 3]), the
+    robot at rest at the first pose before the episode (:func:`window_features`)."""
+    states = np.asarray(states, dtype=np.float32)
+    padded = np.concatenate([np.repeat(states[:1], history, axis=0), states])
+    index = np.arange(len(states))[:, None] + np.arange(history + 1)
+    return window_features(padded[index], fps)

@@ -18,7 +18,10 @@ states has never seen how to come back from a deviation, and its errors compound
 ends beside the vial). Because the state is the pose and the action its velocity, a
 deviation ``d`` has a known correction: half of the training inputs are perturbed,
 ``s + d`` with ``d ~ N(0, sigma)``, and their target chunk gets ``-gain * d`` added (a pose
-error corrected at ``gain`` per second), in the spirit of DART's noise injection.
+error corrected at ``gain`` per second), in the spirit of DART's noise injection. With an
+direction of travel (``history``) the whole window of past poses is offset by the same
+``d``: the robot beside the demonstration, heading as it did.
+
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
 from fabco_policies.fpl_loss import corrective_perturbation, weighted_chunk_l1
-from fabco_policies.policy import ChunkingPolicy
+from fabco_policies.policy import ChunkingPolicy, history_features
 
 STD_FLOOR = 1e-3
 """Smallest normalisation std of components without a physical floor below."""
@@ -46,6 +49,11 @@ CORRECTIVE_NOISE = (0.005, 0.02)
 """Default std of the corrective augmentation's pose perturbations (m, rad)."""
 CORRECTION_GAIN = 2.0
 """Default correction of the augmentation (1/s): velocity per unit pose error."""
+DIRECTION_NOISE = 0.3
+"""Default std of the noise on the direction of travel's components (a unit vector)."""
+DIRECTION_HISTORY = 3
+"""Default control steps over which a trained policy sees its direction of travel (0: the
+pose alone, the paper's input and the default of a :class:`ChunkingPolicy` built by hand)."""
 
 
 def _policy_default(name: str) -> Any:
@@ -88,6 +96,16 @@ class PolicyTrainingConfig:
     )
     correction_gain: float = field(
         default=CORRECTION_GAIN, metadata={"help": "the augmentation's correction (1/s)"}
+    )
+    direction_noise: float = field(
+        default=DIRECTION_NOISE,
+        metadata={"help": "std of the noise on the direction of travel while training"},
+    )
+    history: int = field(
+        default=DIRECTION_HISTORY,
+        metadata={
+            "help": "steps over which the policy sees the direction of travel (0: pose only)"
+        },
     )
 
 
@@ -132,13 +150,17 @@ def make_chunks(
     return states.copy(), targets, mask
 
 
-def weighted_stats(x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def weighted_stats(
+    x: np.ndarray, w: np.ndarray, floor: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Normalisation statistics: weighted mean and std over rows of x (N, D) with weights w
-    (N,), float32 (D,) each; std floored (in physical units for 6-D poses and twists)."""
+    (N,), float32 (D,) each; std floored at ``floor`` (default: in physical units for 6-D
+    poses and twists, :data:`STD_FLOOR` otherwise)."""
     w = w.astype(np.float64) / w.sum()
     mean = w @ x
     std = np.sqrt(w @ (x - mean) ** 2)
-    floor = POSE_STD_FLOOR if x.shape[1] == len(POSE_STD_FLOOR) else STD_FLOOR
+    if floor is None:
+        floor = POSE_STD_FLOOR if x.shape[1] == len(POSE_STD_FLOOR) else STD_FLOOR
     return mean.astype(np.float32), np.maximum(std, floor).astype(np.float32)
 
 
@@ -159,6 +181,9 @@ def train_policy(
     robot_limits: dict[str, Any] | None = None,
     corrective_noise: tuple[float, float] | None = PolicyTrainingConfig.corrective_noise,
     correction_gain: float = PolicyTrainingConfig.correction_gain,
+    history: int = PolicyTrainingConfig.history,
+    direction_noise: float = PolicyTrainingConfig.direction_noise,
+    normalization_floor: bool = True,
 ) -> tuple[ChunkingPolicy, dict[str, Any]]:
     """Train a :class:`ChunkingPolicy` with the feasibility-weighted chunked L1 loss
     (defaults: :class:`PolicyTrainingConfig`).
@@ -181,6 +206,13 @@ def train_policy(
             pose states (module docstring); None turns it off. Needs 6-D pose states and
             twist actions.
         correction_gain: the augmentation's correction (1/s).
+        history: control steps over which the policy sees the direction of travel
+            (:class:`ChunkingPolicy`); 0 = the pose alone.
+        direction_noise: std of the noise on the direction of travel (module docstring);
+            0 turns it off.
+        normalization_floor: floor the pose and twist std in physical units
+            (:data:`POSE_STD_FLOOR`); False floors every std at :data:`STD_FLOOR` only (for
+            measuring what the floor buys).
 
     Loss per batch (:func:`fabco_policies.fpl_loss.weighted_chunk_l1`):
     Σ mask·|ã − π(s)| / (Σ mask · A), in normalised action units (the mean absolute error over
@@ -201,7 +233,12 @@ def train_policy(
     if epochs < 1 or batch_size < 1 or not lr > 0:
         raise ValueError("epochs and batch_size must be >= 1 and lr > 0")
 
+    if not isinstance(history, int) or isinstance(history, bool) or history < 0:
+        raise ValueError(f"history must be an integer >= 0, got {history!r}")
+    if not direction_noise >= 0:
+        raise ValueError(f"direction_noise must be >= 0, got {direction_noise!r}")
     inputs, targets, masks, step_actions, step_w = [], [], [], [], []
+    features = []
     for n, ep in enumerate(episodes):
         states, actions = ep["states"], ep["actions"]
         if fpl:
@@ -211,6 +248,7 @@ def train_policy(
         else:
             w = np.ones(len(states), dtype=np.float32)
         x, y, m = make_chunks(states, actions, w, k)
+        features.append(history_features(x, history, fps))
         inputs.append(x)
         targets.append(y)
         masks.append(m)
@@ -225,16 +263,16 @@ def train_policy(
             "no feasible steps to learn from: every training weight is zero "
             "(all demonstrations were rejected by feasibility-aware policy learning)"
         )
-    x_all = np.concatenate(inputs)
-    s_mean, s_std = weighted_stats(x_all, w_all)
-    a_mean, a_std = weighted_stats(np.concatenate(step_actions), w_all)
+    state_dim = inputs[0].shape[1]
+    f_all = np.concatenate(features)
+    floor = None if normalization_floor else np.float32(STD_FLOOR)
+    s_mean, s_std = weighted_stats(f_all[:, :state_dim], w_all, floor)
+    a_mean, a_std = weighted_stats(np.concatenate(step_actions), w_all, floor)
     y_all = np.concatenate(targets)
     m_all = np.concatenate(masks)
     keep = m_all.sum(axis=1) > 0  # inputs whose whole chunk is masked add nothing
-    x_t = torch.from_numpy((x_all[keep] - s_mean) / s_std)
     y_t = torch.from_numpy((y_all[keep] - a_mean) / a_std)
     m_t = torch.from_numpy(m_all[keep])
-    n_samples, state_dim = x_t.shape
     action_dim = y_t.shape[2]
     if corrective_noise is not None:
         if state_dim != 6 or action_dim != 6:
@@ -253,14 +291,18 @@ def train_policy(
             fps=fps,
             task=task,
             robot_limits=robot_limits,
+            history=history,
         )
     policy.set_normalization(s_mean, s_std, a_mean, a_std)
+    with torch.no_grad():
+        x_t = policy.normalize_features(torch.from_numpy(f_all[keep]))
+    n_samples = x_t.shape[0]
     gen = torch.Generator().manual_seed(seed)
     optimiser = torch.optim.Adam(policy.parameters(), lr=lr)
     steps_per_epoch = -(-n_samples // batch_size)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, epochs * steps_per_epoch)
 
-    history: dict[str, Any] = {
+    log: dict[str, Any] = {
         "loss": [],
         "n_samples": int(n_samples),
         "n_weighted_steps": int(np.count_nonzero(w_all)),
@@ -277,9 +319,13 @@ def train_policy(
             m = m_t[idx]
             x_b, y_b = x_t[idx], y_t[idx]
             if corrective_noise is not None:
-                x_b, y_b = corrective_perturbation(
-                    x_b, y_b, s_std_t, a_std_t, noise_std, correction_gain, gen
+                pose_b, y_b = corrective_perturbation(
+                    x_b[:, :state_dim], y_b, s_std_t, a_std_t, noise_std, correction_gain, gen
                 )
+                x_b = torch.cat([pose_b, x_b[:, state_dim:]], dim=1)
+            if history and direction_noise > 0:
+                heading = torch.randn(len(idx), 3, generator=gen) * direction_noise
+                x_b = torch.cat([x_b[:, :state_dim], x_b[:, state_dim:] + heading], dim=1)
             loss, weighted, denom = weighted_chunk_l1(policy(x_b), y_b, m)
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
@@ -288,12 +334,12 @@ def train_policy(
             loss_sum += weighted.detach()
             weight_sum += denom
         epoch_loss = float(loss_sum / weight_sum)
-        history["loss"].append(epoch_loss)
+        log["loss"].append(epoch_loss)
         bar.set_postfix(loss=f"{epoch_loss:.4f}")
-    history["train_time_s"] = time.perf_counter() - start
+    log["train_time_s"] = time.perf_counter() - start
     policy.eval()
     policy.reset()
-    return policy, history
+    return policy, log
 
 
 def plot_loss_curve(history: dict[str, Any], path: str | Path) -> Path:

@@ -48,7 +48,7 @@ def _defaults(function) -> dict[str, object]:
         (train_dynamics_models, DynamicsTrainingConfig, ("epochs", "seed")),
         (train_dynamics_models, RobotDataConfig, ("episodes",)),
         (train_policy, PolicyTrainingConfig, None),
-        (train_policy_from_dataset, PolicyTrainingConfig, ("fpl", "seed", "epochs")),
+        (train_policy_from_dataset, PolicyTrainingConfig, ("fpl", "seed", "epochs", "history")),
         (record_session, SessionConfig, None),
         (evaluate_policy, EvaluationConfig, None),
         (evaluate_policy_dir, EvaluationConfig, None),
@@ -68,6 +68,7 @@ def test_the_numbers_users_get_by_default() -> None:
         ["policy", "--dataset-root", "d", "--output-dir", "o"]
     )
     assert (policy.fpl, policy.epochs, policy.seed, policy.episodes) == (True, 150, 0, "all")
+    assert policy.history == 3
     no_fpl = ["policy", "--dataset-root", "d", "--output-dir", "o", "--no-fpl"]
     assert train_cli.build_parser().parse_args(no_fpl).fpl is False
     evaluation = eval_cli.build_parser().parse_args(

@@ -153,19 +153,9 @@ def test_peg_policies_insert_from_every_family(peg_dynamics, name) -> None:
     assert _policy_success(peg_dynamics[0].models, PEG, name, 20, 10) >= 9
 
 
-EASE_SHORTFALL = (
-    "known shortfall (docs/labels.md): the ease family mixes both directions and the "
-    "unimodal chunking policy stalls, with true labels too"
-)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(reason=EASE_SHORTFALL)) if n == "ease" else n
-        for n in FAMILIES[CIRCLE]
-    ],
-)
+@pytest.mark.parametrize("name", list(FAMILIES[CIRCLE]))
 def test_circle_policies_trace_from_every_family(circle_dynamics, name) -> None:
+    # ease mixes both directions of tracing: the default policy's direction of travel
+    # tells them apart (docs/labels.md).
     assert _policy_success(circle_dynamics[0].models, CIRCLE, name, 8, 10) >= 9

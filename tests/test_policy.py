@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from fabco_policies.policy import ChunkingPolicy
+from fabco_policies.policy import ChunkingPolicy, history_features, window_features
 from fabco_policies.policy_training import make_chunks, plot_loss_curve, train_policy
 
 torch.set_num_threads(1)
 
-SMALL = {"hidden": 32, "batch_size": 64, "progress": False}
+SMALL = {"hidden": 32, "batch_size": 64, "progress": False, "history": 0}
+"""Small, pose-only policies (the direction of travel has its own tests below)."""
 
 
 def _linear_episodes(n: int = 4, T: int = 40, seed: int = 0) -> list[dict[str, np.ndarray]]:
@@ -187,3 +188,93 @@ def test_select_action_rejects_wrong_shape() -> None:
 def test_plot_loss_curve(tmp_path) -> None:
     path = plot_loss_curve({"loss": [1.0, 0.5, 0.2]}, tmp_path / "plots" / "loss.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _ring(direction: float, laps: float = 1.5, T: int = 120) -> np.ndarray:
+    """Poses (T, 6) tracing a 50 mm circle from angle 0 in ``direction`` (+1: counter-
+    clockwise) at constant speed, the twist as the action."""
+    angle = direction * np.linspace(0.0, 2 * np.pi * laps, T)
+    poses = np.zeros((T, 6))
+    poses[:, 0], poses[:, 1] = 0.05 * np.cos(angle), 0.05 * np.sin(angle)
+    return poses
+
+
+def test_direction_of_travel_features() -> None:
+    poses = _ring(1.0)
+    features = history_features(poses, 3, fps=20.0)
+    assert features.shape == (len(poses), 9)
+    np.testing.assert_allclose(features[:, :6], poses, atol=1e-7)
+    # Before the first pose the robot is at rest there: no direction at the first step.
+    np.testing.assert_allclose(features[0, 6:], 0.0, atol=1e-7)
+    # Moving (here about 0.17 m/s, well above DIRECTION_SPEED) the direction is a unit vector
+    # along the motion of the last 3 steps.
+    d = poses[10, :3] - poses[7, :3]
+    np.testing.assert_allclose(features[10, 6:], d / np.linalg.norm(d), rtol=1e-5)
+    # Slow motion shrinks it towards 0 instead of amplifying noise.
+    still = np.zeros((5, 6))
+    still[:, 0] = np.arange(5) * 1e-5
+    assert np.linalg.norm(history_features(still, 3, 20.0)[-1, 6:]) < 0.05
+    assert history_features(poses, 0, 20.0).shape == (len(poses), 6)
+    np.testing.assert_array_equal(window_features(poses[7:11], 20.0), features[10])
+
+
+def test_select_action_sees_the_same_direction_as_training() -> None:
+    torch.manual_seed(0)
+    policy = ChunkingPolicy(hidden=16, history=3).eval()
+    poses = _ring(-1.0, T=30)
+    features = torch.from_numpy(history_features(poses, 3, 20.0))
+    with torch.no_grad():
+        first_steps = policy(policy.normalize_features(features))[:, 0]
+    first_steps = first_steps * policy.action_std + policy.action_mean
+    policy.reset()
+    # k = 8 predictions are ensembled, so compare the very first step, then the chunk API.
+    np.testing.assert_allclose(policy.select_action(poses[0]), first_steps[0], atol=1e-6)
+    chunk = policy.predict_chunk(poses[12], past=poses[9:12])
+    np.testing.assert_allclose(chunk[0], first_steps[12].numpy(), atol=1e-6)
+    np.testing.assert_allclose(
+        policy.predict_chunk(poses[:1])[0, 0], first_steps[0].numpy(), atol=1e-6
+    )
+    with pytest.raises(ValueError, match="past must have shape"):
+        policy.predict_chunk(poses[12], past=poses[10:12])
+    with pytest.raises(ValueError, match="6-D pose"):
+        ChunkingPolicy(state_dim=4, history=3)
+    with pytest.raises(ValueError, match="history"):
+        ChunkingPolicy(history=-1)
+    with pytest.raises(ValueError, match="direction_noise"):
+        train_policy([{"states": poses, "actions": poses}], direction_noise=-1.0, **SMALL)
+
+
+def test_the_direction_of_travel_tells_opposite_demonstrations_apart() -> None:
+    """Two demonstrations pass the same poses in opposite directions: the pose alone gives
+    two opposite actions at each pose (the policy blends them), the direction of travel
+    tells them apart."""
+    dt = 0.05
+    episodes = []
+    for direction in (1.0, -1.0):
+        poses = _ring(direction)
+        twist = np.zeros_like(poses)
+        twist[:-1] = np.diff(poses, axis=0) / dt
+        twist[-1] = twist[-2]
+        episodes.append({"states": poses, "actions": twist, "weights": np.ones(len(poses))})
+    train = {**SMALL, "epochs": 150, "lr": 3e-3, "corrective_noise": None}
+    with_history, _ = train_policy(episodes, **{**train, "history": 3})
+    pose_only, _ = train_policy(episodes, **train)
+    speed = np.linalg.norm(episodes[0]["actions"][5, :2])
+    for ep in episodes:
+        t = 30  # mid-lap: the pose alone is ambiguous here
+        truth = ep["actions"][t, :2]
+        cont = with_history.predict_chunk(ep["states"][t], past=ep["states"][t - 3 : t])[0, :2]
+        assert np.linalg.norm(cont - truth) < 0.25 * speed, (cont, truth)
+        blend = pose_only.predict_chunk(ep["states"][t])[0, :2]
+        assert np.linalg.norm(blend - truth) > 0.5 * speed, (blend, truth)
+
+
+def test_a_policy_with_a_direction_round_trips(tmp_path) -> None:
+    episodes = [{"states": _ring(1.0), "actions": np.zeros((120, 6)), "weights": np.ones(120)}]
+    policy, _ = train_policy(episodes, epochs=1, **{**SMALL, "history": 3})
+    assert policy.history == 3
+    policy.save_pretrained(tmp_path)
+    loaded = ChunkingPolicy.from_pretrained(tmp_path)
+    assert loaded.config == policy.config and _state_dicts_equal(loaded, policy)
+    for pose in _ring(1.0, T=12):
+        np.testing.assert_array_equal(loaded.select_action(pose), policy.select_action(pose))
