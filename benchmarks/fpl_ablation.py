@@ -32,6 +32,7 @@ from fabco_pipelines.recording import record_session
 from fabco_pipelines.workflows import reference_paths, train_policy_from_dataset
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.evaluation import evaluate_policy
+from fabco_policies.policy_training import PolicyTrainingConfig
 
 TASKS = {"peg": {"feasible": 30, "rollouts": 10}, "circle": {"feasible": 8, "rollouts": 5}}
 MIX = {
@@ -64,8 +65,12 @@ def _record(env_id: str, root: Path, dynamics: Path, scripted: int, subjects, pe
         )  # fmt: skip
 
 
-def _run(root: Path, out: Path, env_id: str, rollouts: int, fpl: bool, seed: int) -> dict:
-    run = train_policy_from_dataset(root, out / "policy", fpl=fpl, seed=seed, progress=False)
+def _run(
+    root: Path, out: Path, env_id: str, rollouts: int, fpl: bool, seed: int, history: int
+) -> dict:
+    run = train_policy_from_dataset(
+        root, out / "policy", fpl=fpl, seed=seed, history=history, progress=False
+    )
     info = evaluate_policy(
         run.policy,
         env_id,
@@ -101,6 +106,12 @@ def main(argv: list[str] | None = None) -> None:
         metavar=("PEG", "CIRCLE"),
         help="feasible scripted demonstrations in the mixed datasets (default: 30 8)",
     )
+    parser.add_argument(
+        "--history",
+        type=int,
+        default=PolicyTrainingConfig.history,
+        help="the policy's direction-of-travel window (0: the pose alone)",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     start = time.perf_counter()
@@ -124,8 +135,13 @@ def main(argv: list[str] | None = None) -> None:
         for seed in args.seeds:
             for fpl in conditions:
                 label = "fpl" if fpl else "no_fpl"
-                out = args.output_dir / f"{root.name}_{label}_seed{seed}"
-                row = {"task": name, **_run(root, out, env_id, task["rollouts"], fpl, seed)}
+                tag = "" if args.history == PolicyTrainingConfig.history else f"_h{args.history}"
+                out = args.output_dir / f"{root.name}_{label}_seed{seed}{tag}"
+                row = {
+                    "task": name,
+                    "history": args.history,
+                    **_run(root, out, env_id, task["rollouts"], fpl, seed, args.history),
+                }
                 rows.append(row)
                 print(
                     f"{name:6s} {'FPL   ' if fpl else 'no FPL'} seed {seed}:"
@@ -146,9 +162,9 @@ def main(argv: list[str] | None = None) -> None:
                     f"  (seeds {[r['seed'] for r in mine]})"
                 )
     summary = {"sanity": args.sanity, "rows": rows, "wall_s": time.perf_counter() - start}
-    (args.output_dir / ("sanity.json" if args.sanity else "summary.json")).write_text(
-        json.dumps(summary, indent=2)
-    )
+    suffix = "" if args.history == PolicyTrainingConfig.history else f"_h{args.history}"
+    name = ("sanity" if args.sanity else "summary") + suffix + ".json"
+    (args.output_dir / name).write_text(json.dumps(summary, indent=2))
     print(f"wall time {summary['wall_s']:.0f} s; results in {args.output_dir}")
 
 

@@ -51,9 +51,6 @@ CORRECTION_GAIN = 2.0
 """Default correction of the augmentation (1/s): velocity per unit pose error."""
 DIRECTION_NOISE = 0.3
 """Default std of the noise on the direction of travel's components (a unit vector)."""
-DIRECTION_HISTORY = 3
-"""Default control steps over which a trained policy sees its direction of travel (0: the
-pose alone, the paper's input and the default of a :class:`ChunkingPolicy` built by hand)."""
 
 
 def _policy_default(name: str) -> Any:
@@ -102,7 +99,7 @@ class PolicyTrainingConfig:
         metadata={"help": "std of the noise on the direction of travel while training"},
     )
     history: int = field(
-        default=DIRECTION_HISTORY,
+        default=_policy_default("history"),
         metadata={
             "help": "steps over which the policy sees the direction of travel (0: pose only)"
         },

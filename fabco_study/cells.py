@@ -44,7 +44,7 @@ from fabco_pipelines.workflows import (
     train_policy_from_dataset,
 )
 from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.policy_training import CORRECTIVE_NOISE, DIRECTION_HISTORY, NoFeasibleStepsError
+from fabco_policies.policy_training import CORRECTIVE_NOISE, NoFeasibleStepsError
 from fabco_study.config import TASKS, StudyConfig
 
 STAGES = ("dynamics", "sessions", "policies", "evaluations")
@@ -236,7 +236,6 @@ def _policy(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
             seed=config.seed,
             epochs=config.policy_epochs,
             corrective_noise=None if config.paper_faithful else CORRECTIVE_NOISE,
-            history=0 if config.paper_faithful else DIRECTION_HISTORY,
             progress=False,
         )
     except NoFeasibleStepsError as err:
