@@ -292,7 +292,7 @@ def train_policy_from_dataset(
             "demonstrations, or train without FPL (--no-fpl)"
         )
     kwargs: dict[str, Any] = {} if epochs is None else {"epochs": epochs}
-    policy, history = train_policy(
+    policy, log = train_policy(
         data,
         fpl=fpl,
         seed=seed,
@@ -306,7 +306,7 @@ def train_policy_from_dataset(
     )
     output_dir.mkdir(parents=True, exist_ok=True)
     policy.save_pretrained(output_dir)
-    plot_loss_curve(history, output_dir / LOSS_FIGURE)
+    plot_loss_curve(log, output_dir / LOSS_FIGURE)
     report = {
         "dataset": str(dataset_root),
         "task": policy.task,
@@ -320,10 +320,10 @@ def train_policy_from_dataset(
         "weight_one_share": float(np.mean(weights > 0)),
         "rejected_episodes": int(sum(not e["weights"].any() for e in data)),
         "mean_feasibility": float(np.concatenate([e["feasibility"] for e in data]).mean()),
-        "epochs": len(history["loss"]),
-        "n_samples": history["n_samples"],
-        "final_loss": history["loss"][-1],
-        "train_time_s": history["train_time_s"],
+        "epochs": len(log["loss"]),
+        "n_samples": log["n_samples"],
+        "final_loss": log["loss"][-1],
+        "train_time_s": log["train_time_s"],
     }
     (output_dir / TRAINING_FILE).write_text(json.dumps(report, indent=2))
     return PolicyRun(policy, report, output_dir)

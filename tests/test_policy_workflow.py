@@ -153,6 +153,8 @@ def test_train_then_eval_round_trip_through_the_clis(
             "3",
             "--seed",
             "5",
+            "--history",
+            "3",
         ]
     )
     assert status == 0
@@ -163,7 +165,9 @@ def test_train_then_eval_round_trip_through_the_clis(
     training = json.loads((policy_dir / "training.json").read_text())
     assert training["seed"] == 5 and training["episode_indices"] == [0, 1, 4, 5]
     assert training["fpl"] is True and 0 < training["weight_one_share"] <= 1
-    assert json.loads((policy_dir / "config.json").read_text())["fabco_class"] == "ChunkingPolicy"
+    assert training["history"] == 3  # the policy sees its direction of travel
+    config = json.loads((policy_dir / "config.json").read_text())
+    assert config["fabco_class"] == "ChunkingPolicy" and config["history"] == 3
 
     eval_dir = tmp_path / "eval"
     status = eval_cli.main(
