@@ -34,6 +34,7 @@ from fabco_pipelines.recording import record_session
 from fabco_pipelines.workflows import reference_paths, train_policy_from_dataset
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.evaluation import evaluate_policy
+from fabco_policies.policy_training import PolicyTrainingConfig
 
 TASKS = {"peg": {"feasible": 30, "rollouts": 10}, "circle": {"feasible": 8, "rollouts": 5}}
 TASKS |= {"peg_arm": TASKS["peg"], "circle_arm": TASKS["circle"]}
@@ -68,8 +69,12 @@ def _record(env_id: str, root: Path, dynamics: Path, scripted: int, subjects, pe
         )  # fmt: skip
 
 
-def _run(root: Path, out: Path, env_id: str, rollouts: int, fpl: bool, seed: int) -> dict:
-    run = train_policy_from_dataset(root, out / "policy", fpl=fpl, seed=seed, progress=False)
+def _run(
+    root: Path, out: Path, env_id: str, rollouts: int, fpl: bool, seed: int, history: int
+) -> dict:
+    run = train_policy_from_dataset(
+        root, out / "policy", fpl=fpl, seed=seed, history=history, progress=False
+    )
     info = evaluate_policy(
         run.policy,
         env_id,
@@ -111,6 +116,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--threads", type=int, default=1, help="torch threads (2 contend on a loaded 2-core box)"
     )
+    parser.add_argument(
+        "--history",
+        type=int,
+        default=PolicyTrainingConfig.history,
+        help="the policy's direction-of-travel window (0: the pose alone)",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     start = time.perf_counter()
@@ -134,9 +145,14 @@ def main(argv: list[str] | None = None) -> None:
         for seed in args.seeds:
             for fpl in conditions:
                 label = "fpl" if fpl else "no_fpl"
-                out = args.output_dir / f"{root.name}_{label}_seed{seed}"
+                tag = "" if args.history == PolicyTrainingConfig.history else f"_h{args.history}"
+                out = args.output_dir / f"{root.name}_{label}_seed{seed}{tag}"
                 rollouts = args.rollouts or task["rollouts"]
-                row = {"task": name, **_run(root, out, env_id, rollouts, fpl, seed)}
+                row = {
+                    "task": name,
+                    "history": args.history,
+                    **_run(root, out, env_id, rollouts, fpl, seed, args.history),
+                }
                 rows.append(row)
                 print(
                     f"{name:6s} {'FPL   ' if fpl else 'no FPL'} seed {seed}:"
@@ -157,9 +173,9 @@ def main(argv: list[str] | None = None) -> None:
                     f"  (seeds {[r['seed'] for r in mine]})"
                 )
     summary = {"sanity": args.sanity, "rows": rows, "wall_s": time.perf_counter() - start}
-    (args.output_dir / ("sanity.json" if args.sanity else "summary.json")).write_text(
-        json.dumps(summary, indent=2)
-    )
+    suffix = "" if args.history == PolicyTrainingConfig.history else f"_h{args.history}"
+    name = ("sanity" if args.sanity else "summary") + suffix + ".json"
+    (args.output_dir / name).write_text(json.dumps(summary, indent=2))
     print(f"wall time {summary['wall_s']:.0f} s; results in {args.output_dir}")
 
 

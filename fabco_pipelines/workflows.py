@@ -277,6 +277,7 @@ def train_policy_from_dataset(
     seed: int = PolicyTrainingConfig.seed,
     epochs: int | None = PolicyTrainingConfig.epochs,
     corrective_noise: tuple[float, float] | None = PolicyTrainingConfig.corrective_noise,
+    history: int = PolicyTrainingConfig.history,
     progress: bool = True,
 ) -> PolicyRun:
     """Train a policy on a labelled demonstration dataset and save it to ``output_dir``.
@@ -306,7 +307,7 @@ def train_policy_from_dataset(
             "demonstrations, or train without FPL (--no-fpl)"
         )
     kwargs: dict[str, Any] = {} if epochs is None else {"epochs": epochs}
-    policy, history = train_policy(
+    policy, log = train_policy(
         data,
         fpl=fpl,
         seed=seed,
@@ -315,27 +316,29 @@ def train_policy_from_dataset(
         fps=float(sidecar.get("fps", 20.0)),
         robot_limits=sidecar.get("robot_limits"),
         corrective_noise=corrective_noise,
+        history=history,
         **kwargs,
     )
     output_dir.mkdir(parents=True, exist_ok=True)
     policy.save_pretrained(output_dir)
-    plot_loss_curve(history, output_dir / LOSS_FIGURE)
+    plot_loss_curve(log, output_dir / LOSS_FIGURE)
     report = {
         "dataset": str(dataset_root),
         "task": policy.task,
         "fpl": fpl,
         "seed": seed,
         "corrective_noise": None if corrective_noise is None else list(corrective_noise),
+        "history": history,
         "episodes": episodes if isinstance(episodes, str) else sorted(episodes),
         "episode_indices": [int(e["episode_index"]) for e in data],
         "steps": int(weights.size),
         "weight_one_share": float(np.mean(weights > 0)),
         "rejected_episodes": int(sum(not e["weights"].any() for e in data)),
         "mean_feasibility": float(np.concatenate([e["feasibility"] for e in data]).mean()),
-        "epochs": len(history["loss"]),
-        "n_samples": history["n_samples"],
-        "final_loss": history["loss"][-1],
-        "train_time_s": history["train_time_s"],
+        "epochs": len(log["loss"]),
+        "n_samples": log["n_samples"],
+        "final_loss": log["loss"][-1],
+        "train_time_s": log["train_time_s"],
     }
     (output_dir / TRAINING_FILE).write_text(json.dumps(report, indent=2))
     return PolicyRun(policy, report, output_dir)

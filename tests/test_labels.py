@@ -119,14 +119,14 @@ def test_the_papers_idm_stays_selectable() -> None:
     assert labels.actions.shape[1] == 6 and np.isfinite(labels.f_t).all()
 
 
-def _policy_success(models, env_id: str, name: str, n: int, rollouts: int) -> int:
+def _policy_success(models, env_id: str, name: str, n: int, rollouts: int, history: int = 0) -> int:
     demos = family(env_id, name, n, seed=0)
     labels = [label_demonstration(models, d) for d in demos]
     episodes = [
         {"states": d, "actions": lab.actions, "weights": lab.weight}
         for d, lab in zip(demos, labels, strict=True)
     ]
-    policy, _ = train_policy(episodes, seed=0, progress=False, task=env_id)
+    policy, _ = train_policy(episodes, seed=0, progress=False, task=env_id, history=history)
     info = evaluate_policy(
         policy, env_id, rollouts, seed=5000, reference_paths=[d[:, :3] for d in demos]
     )
@@ -153,19 +153,10 @@ def test_peg_policies_insert_from_every_family(peg_dynamics, name) -> None:
     assert _policy_success(peg_dynamics[0].models, PEG, name, 20, 10) >= 9
 
 
-EASE_SHORTFALL = (
-    "known shortfall (docs/labels.md): the ease family mixes both directions and the "
-    "unimodal chunking policy stalls, with true labels too"
-)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(reason=EASE_SHORTFALL)) if n == "ease" else n
-        for n in FAMILIES[CIRCLE]
-    ],
-)
+@pytest.mark.parametrize("name", list(FAMILIES[CIRCLE]))
 def test_circle_policies_trace_from_every_family(circle_dynamics, name) -> None:
-    assert _policy_success(circle_dynamics[0].models, CIRCLE, name, 8, 10) >= 9
+    # ease mixes both directions of tracing: a policy that sees its direction of travel
+    # tells them apart (docs/labels.md); the pose alone blends them and stalls.
+    history = 3 if name == "ease" else 0
+    assert _policy_success(circle_dynamics[0].models, CIRCLE, name, 8, 10, history) >= 9
