@@ -488,28 +488,20 @@ class DynamicsModels(
         delta = self.forward_delta(poses_prev, poses, actions)
         demonstrated = pose_difference(poses_next, poses)
         scaled = np.abs(pose_difference(demonstrated, delta)) / self._sigma_f
-        if self.estimator == "fabco":
+        if self.estimator in ("fabco", "kinematic"):
             allowed = project_onto_limits(
                 poses,
                 pose_difference(poses, poses_prev),
                 demonstrated,
                 self.robot_limits,
                 self.dt,
-                self.slack,
+                self.slack if self.estimator == "fabco" else ARM_SLACK,
             )
             scaled += np.abs(demonstrated - allowed) / self._sigma_limit
+        if self.estimator == "fabco":
             excess = reach_excess(poses_next[:, :3], self.operating_box)
             scaled[:, :3] += excess / self.sigma_reach
         elif self.estimator == "kinematic":
-            allowed = project_onto_limits(
-                poses,
-                pose_difference(poses, poses_prev),
-                demonstrated,
-                self.robot_limits,
-                self.dt,
-                ARM_SLACK,
-            )
-            scaled += np.abs(demonstrated - allowed) / self._sigma_limit
             if arm_penalty is None:
                 arm_penalty = np.vstack(
                     [

@@ -43,61 +43,6 @@ def ensemble_weights(
     return k - ages if newest_first else ages + 1.0
 
 
-class TemporalEnsembler:
-    """Online temporal ensembling for a chunk length ``k`` and ``action_dim``.
-
-    Call :meth:`update` once per control step with the chunk (k, action_dim) just predicted;
-    it returns the action to execute now. Element j of a chunk predicted at step s is the
-    prediction for step s + j, and it is executed at age j, so it always gets weight
-    ``ensemble_weights(k, newest_first)[j]``.
-
-    During the first k-1 steps after :meth:`reset`, only t + 1 < k predictions cover step t
-    (ages 0..t); the mean is taken over those, renormalised by their weight sum. (LeRobot's
-    ACT ensembler instead hands out weights by arrival order, so its first k-1 steps differ.)
-
-    Cost per call is O(k * action_dim): each chunk is added, pre-weighted, into a ring of
-    per-step running sums of shape (k, action_dim) that is read and cleared one slot per step.
-    """
-
-    def __init__(
-        self, k: int = DEFAULT_CHUNK_LENGTH, action_dim: int = 6, newest_first: bool = True
-    ) -> None:
-        self.k = check_positive_int(k, "k")
-        self.action_dim = check_positive_int(action_dim, "action_dim")
-        self.newest_first = newest_first
-        self.weights = ensemble_weights(self.k, newest_first)
-        self._weights_col = self.weights[:, None]
-        # _slots[h] maps chunk element j to the ring slot of step (now + j) when now is slot h.
-        self._slots = (np.arange(self.k)[:, None] + np.arange(self.k)[None, :]) % self.k
-        self._sums = np.zeros((self.k, self.action_dim))
-        self._weight_sums = np.zeros(self.k)
-        self._head = 0
-
-    def reset(self) -> None:
-        """Forget all pending predictions (call at the start of every episode)."""
-        self._sums.fill(0.0)
-        self._weight_sums.fill(0.0)
-        self._head = 0
-
-    def update(self, chunk: ArrayLike) -> NDArray[np.float64]:
-        """Add the chunk predicted now, shape (k, action_dim); return the action to execute,
-        shape (action_dim,), float64."""
-        chunk = np.asarray(chunk, dtype=np.float64)
-        if chunk.shape != (self.k, self.action_dim):
-            raise ValueError(
-                f"chunk: expected shape ({self.k}, {self.action_dim}), got {chunk.shape}"
-            )
-        head = self._head
-        slots = self._slots[head]
-        self._sums[slots] += self._weights_col * chunk
-        self._weight_sums[slots] += self.weights
-        action = self._sums[head] / self._weight_sums[head]
-        self._sums[head] = 0.0
-        self._weight_sums[head] = 0.0
-        self._head = (head + 1) % self.k
-        return action
-
-
 class BatchTemporalEnsembler:
     """:class:`TemporalEnsembler` for ``batch`` episodes run in lockstep (model rollouts).
 
@@ -117,6 +62,7 @@ class BatchTemporalEnsembler:
         self.batch = check_positive_int(batch, "batch")
         self.k = check_positive_int(k, "k")
         self.action_dim = check_positive_int(action_dim, "action_dim")
+        self.newest_first = newest_first
         self.weights = ensemble_weights(self.k, newest_first)
         self._slots = (np.arange(self.k)[:, None] + np.arange(self.k)[None, :]) % self.k
         self._sums = np.zeros((self.k, self.batch, self.action_dim))
@@ -124,7 +70,7 @@ class BatchTemporalEnsembler:
         self._head = 0
 
     def reset(self) -> None:
-        """Forget all pending predictions."""
+        """Forget all pending predictions (call at the start of every episode)."""
         self._sums.fill(0.0)
         self._weight_sums.fill(0.0)
         self._head = 0
@@ -147,3 +93,36 @@ class BatchTemporalEnsembler:
         self._weight_sums[head] = 0.0
         self._head = (head + 1) % self.k
         return actions
+
+
+class TemporalEnsembler(BatchTemporalEnsembler):
+    """Online temporal ensembling for a chunk length ``k`` and ``action_dim``.
+
+    Call :meth:`update` once per control step with the chunk (k, action_dim) just predicted;
+    it returns the action to execute now. Element j of a chunk predicted at step s is the
+    prediction for step s + j, and it is executed at age j, so it always gets weight
+    ``ensemble_weights(k, newest_first)[j]``.
+
+    During the first k-1 steps after :meth:`reset`, only t + 1 < k predictions cover step t
+    (ages 0..t); the mean is taken over those, renormalised by their weight sum. (LeRobot's
+    ACT ensembler instead hands out weights by arrival order, so its first k-1 steps differ.)
+
+    Cost per call is O(k * action_dim): each chunk is added, pre-weighted, into a ring of
+    per-step running sums that is read and cleared one slot per step (the ring of a
+    :class:`BatchTemporalEnsembler` of one episode).
+    """
+
+    def __init__(
+        self, k: int = DEFAULT_CHUNK_LENGTH, action_dim: int = 6, newest_first: bool = True
+    ) -> None:
+        super().__init__(1, k, action_dim, newest_first)
+
+    def update(self, chunk: ArrayLike) -> NDArray[np.float64]:
+        """Add the chunk predicted now, shape (k, action_dim); return the action to execute,
+        shape (action_dim,), float64."""
+        chunk = np.asarray(chunk, dtype=np.float64)
+        if chunk.shape != (self.k, self.action_dim):
+            raise ValueError(
+                f"chunk: expected shape ({self.k}, {self.action_dim}), got {chunk.shape}"
+            )
+        return super().update(chunk[None])[0]
