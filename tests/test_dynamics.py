@@ -21,7 +21,7 @@ from fabco_policies.dynamics_evaluation import (
     excursion_path,
     overspeed_replay,
 )
-from fabco_policies.dynamics_training import paper_sigma_f, train_dynamics
+from fabco_policies.dynamics_training import calibrate, noisy_poses, paper_sigma_f, train_dynamics
 from fabco_policies.feasibility import pose_difference
 from fabco_policies.online import OnlineFeasibility
 
@@ -65,6 +65,20 @@ def test_excursion_past_reach_scores_low(figures) -> None:
 
 def test_feasible_and_infeasible_separate(figures) -> None:
     assert figures["auroc"] >= 0.95
+
+
+def test_calibrating_on_noisy_poses_keeps_noisy_feasible_motion_feasible(trained) -> None:
+    # Demonstrations arrive through motion capture; calibration_noise calibrates for that.
+    models, test, calibration = trained
+    exact = np.median(np.concatenate([models.feasibility(p).f_t for p in noisy_poses(test, 3e-4)]))
+    recalibrated = models.with_estimator("fabco", models.sigma_f)
+    sigma = calibrate(recalibrated, calibration, pose_noise=3e-4, seed=0)
+    assert np.all(sigma > models.sigma_f)
+    assert np.array_equal(sigma, calibrate(recalibrated, calibration, pose_noise=3e-4, seed=0))
+    noisy_scores = np.concatenate(
+        [recalibrated.feasibility(p).f_t for p in noisy_poses(test, 3e-4)]
+    )
+    assert np.median(noisy_scores) > exact
 
 
 def test_paper_formula_misses_single_axis_violations(trained) -> None:
