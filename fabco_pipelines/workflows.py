@@ -116,6 +116,8 @@ def train_dynamics_models(
         calibration_noise: std (m) of motion-capture-like noise on the calibration episodes'
             positions before sigma_f is calibrated (``docs/estimator.md``).
     """
+    if not calibration_noise >= 0:
+        raise ValueError(f"--calibration-noise must be >= 0 (m), got {calibration_noise!r}")
     output_dir = check_output_dir(output_dir, "--output-dir")
     limits = robot_limits if robot_limits is not None else RobotLimits()
     root = Path(dataset_root) if dataset_root is not None else output_dir / ROBOT_DATA_DIR

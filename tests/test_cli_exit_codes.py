@@ -55,7 +55,7 @@ def test_fabco_dataset_exit_codes(datasets, capsys) -> None:
     assert _run(dataset_cli.main, ["inspect"], capsys)[0] == 2  # ROOT missing
 
 
-def test_fabco_train_exit_codes(datasets, policy_dir, capsys) -> None:
+def test_fabco_train_exit_codes(datasets, policy_dir, tmp_path, capsys) -> None:
     assert (policy_dir / "model.safetensors").is_file()  # exit 0: the fixture's run
     argv = ["policy", "--dataset-root", str(datasets["plain"]), "--output-dir", "unused"]
     code, err = _run(train_cli.main, argv, capsys)
@@ -65,6 +65,13 @@ def test_fabco_train_exit_codes(datasets, policy_dir, capsys) -> None:
     bad_episodes = ["policy", "--dataset-root", ".", "--output-dir", ".", "--episodes", "1,x"]
     for argv in (["dynamics", "--output-dir", "out"], bad_episodes):  # no --env; bad list
         assert _run(train_cli.main, argv, capsys)[0] == 2
+    out = tmp_path / "dynamics"
+    argv = ["dynamics", "--env", PEG, "--output-dir", str(out), "--calibration-noise", "-1"]
+    code, err = _run(train_cli.main, argv, capsys)
+    assert code == 1
+    _one_line_failure(err, "train.py dynamics")
+    assert "--calibration-noise" in err
+    assert not out.exists()  # refused before any robot data are recorded
 
 
 def test_fabco_eval_exit_codes(datasets, policy_dir, tmp_path, capsys) -> None:
