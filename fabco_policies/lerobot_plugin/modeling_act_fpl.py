@@ -22,9 +22,11 @@ from torch import Tensor
 
 from fabco_policies.fpl_loss import weighted_chunk_l1
 from fabco_policies.lerobot_plugin.configuration_act_fpl import ACTFPLConfig
-from fabco_policies.lerobot_plugin.training_data import chunk_weights, read_columns, weight_table
-
-PAD_KEY = f"{ACTION}_is_pad"
+from fabco_policies.lerobot_plugin.training_data import (
+    batch_chunk_weights,
+    read_columns,
+    weight_table,
+)
 
 
 class ACTFPLPolicy(ACTPolicy):
@@ -55,15 +57,7 @@ class ACTFPLPolicy(ACTPolicy):
 
     def chunk_weights(self, batch: dict[str, Tensor]) -> Tensor:
         """The loss weights (B, chunk_size): w[index + i] (FPL) or 1, times ACT's padding mask."""
-        is_pad = batch[PAD_KEY]
-        if not self.config.use_fpl:
-            return (~is_pad.bool()).float()
-        if self.weights_by_index.numel() == 0:
-            raise ValueError(
-                "FPL needs the training dataset's weight column: build the policy with the "
-                "dataset's metadata (lerobot-train does), or set use_fpl=False"
-            )
-        return chunk_weights(self.weights_by_index, batch["index"], is_pad)
+        return batch_chunk_weights(self.weights_by_index, batch, self.config.use_fpl)
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """ACT's forward with the L1 term weighted by :meth:`chunk_weights`."""

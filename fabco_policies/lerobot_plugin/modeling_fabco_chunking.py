@@ -26,15 +26,13 @@ from fabco_policies.ensembling import TemporalEnsembler
 from fabco_policies.fpl_loss import corrective_perturbation, weighted_chunk_l1
 from fabco_policies.lerobot_plugin.configuration_fabco_chunking import FabcoChunkingConfig
 from fabco_policies.lerobot_plugin.training_data import (
-    chunk_weights,
+    batch_chunk_weights,
     normalization_stats,
     read_columns,
     read_sidecar,
     weight_table,
 )
 from fabco_policies.policy import ChunkingPolicy
-
-PAD_KEY = f"{ACTION}_is_pad"
 
 
 class FabcoChunkingPolicy(PreTrainedPolicy):
@@ -105,15 +103,7 @@ class FabcoChunkingPolicy(PreTrainedPolicy):
     def chunk_weights(self, batch: dict[str, Tensor]) -> Tensor:
         """The loss weights (B, k) of a preprocessed batch: w[index + i] (FPL) or 1, times
         the padding mask ``action_is_pad``."""
-        is_pad = batch[PAD_KEY]
-        if not self.config.use_fpl:
-            return (~is_pad.bool()).float()
-        if self.weights_by_index.numel() == 0:
-            raise ValueError(
-                "FPL needs the training dataset's weight column: build the policy with the "
-                "dataset's metadata (lerobot-train does), or set use_fpl=False"
-            )
-        return chunk_weights(self.weights_by_index, batch["index"], is_pad)
+        return batch_chunk_weights(self.weights_by_index, batch, self.config.use_fpl)
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
         """FPL loss of a preprocessed batch (normalised ``observation.state`` (B, S),

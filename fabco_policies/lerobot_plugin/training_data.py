@@ -137,3 +137,18 @@ def read_sidecar(root: str | Path) -> dict[str, Any]:
     """The dataset's FABCO sidecar, ``{}`` for a plain LeRobot dataset."""
     path = Path(root) / SIDECAR
     return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def batch_chunk_weights(table: torch.Tensor, batch: dict, use_fpl: bool) -> torch.Tensor:
+    """A plugin policy's loss weights (B, k) for a preprocessed ``batch``: w[index + i]
+    (:func:`chunk_weights`) when ``use_fpl``, else 1, times the padding mask
+    ``action_is_pad``. Raises ``ValueError`` for FPL without the dataset's weight column."""
+    is_pad = batch["action_is_pad"]
+    if not use_fpl:
+        return (~is_pad.bool()).float()
+    if table.numel() == 0:
+        raise ValueError(
+            "FPL needs the training dataset's weight column: build the policy with the "
+            "dataset's metadata (lerobot-train does), or set use_fpl=False"
+        )
+    return chunk_weights(table, batch["index"], is_pad)
