@@ -2,6 +2,7 @@
 
     fabco-study --tasks peg,circle --subjects 15 --output-dir S --workers 2
     fabco-study --quick --output-dir /tmp/quick        # minutes, a smoke test of the pipeline
+    fabco-study --seeds 0,1,2,3,4 --output-dir S       # five populations, one report across them
 
 Rerunning the same command on the same folder resumes: finished cells are never recomputed.
 Exit status 0 / 1 (a failure, one line on stderr; ``--debug`` adds the traceback) / 2 (a
@@ -15,9 +16,10 @@ import dataclasses
 import os
 from collections.abc import Sequence
 
-from fabco_pipelines.cli_support import add_config_arguments, run_cli
+from fabco_pipelines.cli_support import UsageError, add_config_arguments, run_cli
 from fabco_study.cells import EXECUTORS, run_stages
 from fabco_study.config import TASKS, StudyConfig
+from fabco_study.populations import check_seeds, run_populations
 from fabco_study.report import headline_decidable, write_report
 
 
@@ -26,6 +28,15 @@ def _tasks(text: str) -> tuple[str, ...]:
     if not tasks or any(t not in TASKS for t in tasks):
         raise argparse.ArgumentTypeError(f"tasks must be a comma list of {sorted(TASKS)}")
     return tasks
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    try:
+        return check_seeds([int(s) for s in text.split(",") if s.strip()])
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(
+            f"seeds must be a comma list of distinct integers >= 0 ({error})"
+        ) from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -52,29 +63,38 @@ def build_parser() -> argparse.ArgumentParser:
         StudyConfig,
         only=("seed", "paper_faithful", "design", "subject_model", "rollout_start_noise"),
     )
+    parser.add_argument(
+        "--seeds",
+        type=_seeds,
+        default=None,
+        help="comma list of seeds (populations): each a whole study in S/seed_<n>, then one "
+        "report across them in S/report (instead of --seed)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(seed=None)
     return parser
 
 
 def _run(args: argparse.Namespace) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
+    if args.seeds is not None and args.seed is not None:
+        raise UsageError("give --seed or --seeds, not both")
+    seed = StudyConfig.seed if args.seed is None else args.seed
     preset = StudyConfig.quick if args.quick else StudyConfig.full
     kwargs = {} if args.subjects is None else {"subjects": args.subjects}
     config = dataclasses.replace(
-        preset(tasks=args.tasks, seed=args.seed, **kwargs),
+        preset(tasks=args.tasks, seed=seed, **kwargs),
         paper_faithful=args.paper_faithful,
         design=args.design,
         rollout_start_noise=args.rollout_start_noise,
         subject_model=args.subject_model,
     )
-    run_stages(
-        config,
-        args.output_dir,
-        workers=args.workers,
-        executor=args.executor,
-        progress=not args.no_progress,
-    )
-    report = write_report(config, args.output_dir)
+    options = {"workers": args.workers, "executor": args.executor, "progress": not args.no_progress}
+    if args.seeds is not None:
+        report = run_populations(config, args.seeds, args.output_dir, **options)
+    else:
+        run_stages(config, args.output_dir, **options)
+        report = write_report(config, args.output_dir)
     decidable, floor = headline_decidable(config)
     if not decidable:
         print(

@@ -19,6 +19,9 @@ that subject's policy over its rollouts) and compares groups of subjects:
   subject).
 
 Duplicating every rollout of every policy changes no outcome and so no p-value.
+
+Across populations (one study per seed, :mod:`fabco_study.populations`) the replicate is the
+seed: :func:`across_seeds` gives the mean of a seed-level figure with its Student-t interval.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+import scipy.stats
 
 EXACT_LIMIT = 200_000
 """Largest number of group splits (or sign patterns) enumerated exactly."""
@@ -185,3 +189,20 @@ def smallest_p(n_a: int, n_b: int) -> float:
         return 1.0
     splits = math.comb(n_a + n_b, n_a)
     return (1.0 if n_a != n_b else 2.0) / splits
+
+
+def across_seeds(values: Sequence[float | None], level: float = LEVEL) -> dict[str, Any]:
+    """Mean of one figure over independent populations (one value per study seed) with its
+    Student-t interval, ``mean ± t_{n-1} · sd / sqrt(n)``: each seed is a whole study on a
+    new population, so the seeds are the replicates; with 5 of them a bootstrap would only
+    resample 5 numbers. Seeds without the figure (None) are left out; one seed gives no
+    interval."""
+    x = np.array([v for v in values if v is not None], dtype=float)
+    if not len(x):
+        return {"n": 0, "mean": None, "sd": None, "ci95": None}
+    if len(x) == 1:
+        return {"n": 1, "mean": float(x[0]), "sd": None, "ci95": None}
+    sd = float(x.std(ddof=1))
+    half = float(scipy.stats.t.ppf(0.5 + level / 2.0, len(x) - 1)) * sd / math.sqrt(len(x))
+    mean = float(x.mean())
+    return {"n": len(x), "mean": mean, "sd": sd, "ci95": (mean - half, mean + half)}

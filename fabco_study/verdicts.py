@@ -33,7 +33,9 @@ def _directional(difference: float | None, p: float | None, alpha: float, sign: 
     return "reproduced" if p is not None and p < alpha else "partly"
 
 
-def _combine(verdicts: list[str]) -> str:
+def combine_verdicts(verdicts: list[str]) -> str:
+    """One verdict from several (arms of a claim, or seeds): reproduced if all are, not
+    reproduced if all are, partly otherwise; not measured if any is."""
     if not verdicts or "not measured" in verdicts:
         return "not measured"
     if all(v == "reproduced" for v in verdicts):
@@ -81,7 +83,7 @@ def verdicts(results: dict[str, Any], alpha: float = 0.05) -> list[dict[str, str
                 f"{c}: Δf_t {_fmt(g['difference'], 1.0, digits=3)} (p {_p(g['p'])}, n {g['n']})"
                 for c, g in gains.items()
             ),
-            _combine(parts),
+            combine_verdicts(parts),
         )
         if paper_task(task) == "circle":
             limit = RobotLimits().max_linear_speed
@@ -131,7 +133,7 @@ def verdicts(results: dict[str, Any], alpha: float = 0.05) -> list[dict[str, str
                 for m, a in zip(FEEDBACK_METHODS, arms, strict=True)
                 if a is not None
             ),
-            _combine(
+            combine_verdicts(
                 [
                     "not measured"
                     if a is None
@@ -226,7 +228,7 @@ def verdicts(results: dict[str, Any], alpha: float = 0.05) -> list[dict[str, str
             "FPL gives robot paths closer to the demonstrations (Hausdorff)",
             "significantly smaller with FPL, first half and full (figure)",
             "; ".join(texts) or "–",
-            _combine(parts),
+            combine_verdicts(parts),
         )
     for claim in (
         "workload (NASA-TLX) per feedback method",

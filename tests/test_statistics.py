@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fabco_study.statistics import (
+    across_seeds,
     bootstrap_interval,
     compare,
     paired,
@@ -90,3 +91,12 @@ def test_permutation_p_is_a_probability_and_symmetric(a, b):
 def test_bad_outcomes_are_refused():
     with pytest.raises(ValueError, match="finite"):
         permutation_p([np.nan], [1.0])
+
+
+def test_figures_across_seeds_get_a_student_t_interval():
+    summary = across_seeds([0.2, None, 0.4, 0.6])  # a seed without the figure is left out
+    assert summary["n"] == 3 and summary["mean"] == pytest.approx(0.4)
+    half = 4.302653 * 0.2 / np.sqrt(3)  # t(0.975, 2 degrees of freedom)
+    assert summary["ci95"] == pytest.approx((0.4 - half, 0.4 + half), rel=1e-5)
+    assert across_seeds([0.7])["ci95"] is None
+    assert across_seeds([None])["mean"] is None

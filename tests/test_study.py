@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -21,7 +22,9 @@ from fabco_study.config import (
     assigned_condition,
     condition_order,
 )
+from fabco_study.populations import run_populations, seed_folder
 from fabco_study.report import collect_results, headline_decidable, write_report
+from fabco_study.verdicts import combine_verdicts
 
 TINY = StudyConfig(
     tasks=("peg",),
@@ -212,3 +215,42 @@ def test_rollouts_start_from_the_documented_wider_distribution():
     assert np.abs(offsets).max() > 0.002  # wider than the envs' default of 2 mm
     with pytest.raises(ValueError, match="rollout_start_noise"):
         StudyConfig(rollout_start_noise=0.01)
+
+
+@pytest.mark.slow
+def test_several_populations_give_one_report_across_seeds(tiny_study, tmp_path):
+    root, _, _ = tiny_study
+    shutil.copytree(root, seed_folder(tmp_path, 0))  # a finished seed is reused, not rerun
+    report = run_populations(TINY, (0, 1), tmp_path, progress=False)
+    summary = json.loads((report.parent / "results.json").read_text())
+    seeds = {
+        s: json.loads((seed_folder(tmp_path, s) / "report" / "results.json").read_text())
+        for s in (0, 1)
+    }
+    assert summary["seeds"] == [0, 1]
+    # Seed 1 is another population: its subject 0 demonstrates differently.
+    subject = [seeds[s]["tasks"]["peg"]["per_subject"]["0"]["dtw_none"] for s in (0, 1)]
+    assert subject[0] != subject[1]
+    peg = summary["tasks"]["peg"]
+    for method, figure in peg["success"].items():
+        values = [seeds[s]["tasks"]["peg"]["success"][method]["success"]["mean"] for s in (0, 1)]
+        assert figure["per_seed"] == {"0": values[0], "1": values[1]}
+        assert figure["mean"] == pytest.approx(np.mean(values)) and figure["n"] == 2
+    headline = peg["headline"]
+    assert headline["seeds"] == 2 and 0 <= headline["seeds_significant"] <= headline["seeds_above"]
+    for row in summary["verdicts"]:
+        assert set(row["per_seed"]) == {"0", "1"}
+        if row["verdict"] != "not simulated":
+            assert row["verdict"] == combine_verdicts(list(row["per_seed"].values()))
+    text = report.read_text()
+    assert text.startswith("# FABCO study in simulation: 2 populations")
+    assert "No single population of this size can decide" in text
+    assert "seed_1/report/report.md" in text
+
+
+def test_the_study_cli_refuses_seed_and_seeds_together(tmp_path, capsys):
+    assert main(["--quick", "--seed", "1", "--seeds", "0,1", "--output-dir", str(tmp_path)]) == 2
+    assert "--seed or --seeds" in capsys.readouterr().err
+    assert main(["--quick", "--seeds", "0,0", "--output-dir", str(tmp_path)]) == 2
+    assert "must not repeat" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # nothing was started
