@@ -87,11 +87,21 @@ def _lookup(tree: Any, path: Sequence[str | int]) -> float | None:
     return tree
 
 
-def _figure(per_seed: dict[int, dict[str, Any]], *path: str | int) -> dict[str, Any]:
-    """One figure per seed (at ``path`` in a task's results) and its mean across seeds."""
+FRACTION = (0.0, 1.0)
+DIFFERENCE = (-1.0, 1.0)
+"""The ranges of a success fraction (or f_t) and of a difference of two."""
+
+
+def _figure(
+    per_seed: dict[int, dict[str, Any]],
+    *path: str | int,
+    bounds: tuple[float, float] | None = None,
+) -> dict[str, Any]:
+    """One figure per seed (at ``path`` in a task's results) and its mean across seeds (its
+    interval cut to ``bounds``)."""
     values = {seed: _lookup(r, path) for seed, r in per_seed.items()}
     return {"per_seed": {str(s): v for s, v in values.items()}} | across_seeds(
-        list(values.values())
+        list(values.values()), bounds=bounds
     )
 
 
@@ -108,11 +118,16 @@ def collect_populations(results: dict[int, dict[str, Any]]) -> dict[str, Any]:
         conditions = ("none", *FEEDBACK_CONDITIONS)
         tasks[task] = {
             "env_id": TASKS[task],
-            "success": {m: _figure(per_seed, "success", m, "success", "mean") for m in methods},
+            "success": {
+                m: _figure(per_seed, "success", m, "success", "mean", bounds=FRACTION)
+                for m in methods
+            },
             "hausdorff": {m: _figure(per_seed, "success", m, "hausdorff", "mean") for m in methods},
             "paper_pc_success": {m: PAPER_SUCCESS[paper_task(task)][m] for m in methods},
             "headline": {
-                "difference": _figure(per_seed, "pairwise", "success", a, b, "difference"),
+                "difference": _figure(
+                    per_seed, "pairwise", "success", a, b, "difference", bounds=DIFFERENCE
+                ),
                 "p_per_seed": {str(s): c["p"] for s, c in measured.items()},
                 "seeds_above": sum(c["difference"] > 0 for c in measured.values()),
                 "seeds_significant": sum(
@@ -123,10 +138,14 @@ def collect_populations(results: dict[int, dict[str, Any]]) -> dict[str, Any]:
             },
             "fpl_visuo_haptic": {
                 data: {
-                    "fabco": _figure(per_seed, *vh, data, "fabco", "success", "mean"),
-                    "fabco-no-fpl": _figure(per_seed, *vh, data, "fabco-no-fpl", "success", "mean"),
+                    "fabco": _figure(
+                        per_seed, *vh, data, "fabco", "success", "mean", bounds=FRACTION
+                    ),
+                    "fabco-no-fpl": _figure(
+                        per_seed, *vh, data, "fabco-no-fpl", "success", "mean", bounds=FRACTION
+                    ),
                     "paired_difference": _figure(
-                        per_seed, *vh, data, "success_paired", "difference"
+                        per_seed, *vh, data, "success_paired", "difference", bounds=DIFFERENCE
                     ),
                     "hausdorff_difference": _figure(
                         per_seed, *vh, data, "hausdorff_paired", "difference"
@@ -136,13 +155,16 @@ def collect_populations(results: dict[int, dict[str, Any]]) -> dict[str, Any]:
                 for data in ("first-half", "full")
             },
             "last_demo_feasibility": {
-                c: _figure(per_seed, "last_demo_feasibility", c, "mean") for c in conditions
+                c: _figure(per_seed, "last_demo_feasibility", c, "mean", bounds=FRACTION)
+                for c in conditions
             },
             "dtw": {c: _figure(per_seed, "dtw", c, "mean") for c in conditions},
             "last_demo_speed": {
                 c: _figure(per_seed, "speed_per_demo", c, "mean", -1) for c in conditions
             },
-            "mixed_outcome_share": _figure(per_seed, "within_policy", "mixed_outcome_share"),
+            "mixed_outcome_share": _figure(
+                per_seed, "within_policy", "mixed_outcome_share", bounds=FRACTION
+            ),
         }
     return {"seeds": sorted(results), "tasks": tasks, "verdicts": _verdicts(results)}
 

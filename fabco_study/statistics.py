@@ -191,7 +191,11 @@ def smallest_p(n_a: int, n_b: int) -> float:
     return (1.0 if n_a != n_b else 2.0) / splits
 
 
-def across_seeds(values: Sequence[float | None], level: float = LEVEL) -> dict[str, Any]:
+def across_seeds(
+    values: Sequence[float | None],
+    level: float = LEVEL,
+    bounds: tuple[float, float] | None = None,
+) -> dict[str, Any]:
     """Mean of one figure over independent populations (one value per study seed) with its
     Student-t interval, ``mean ± t_{n-1} · sd / sqrt(n)``: each seed is a whole study on a
     new population, so the seeds are the replicates; with 5 of them a bootstrap would only
@@ -205,4 +209,7 @@ def across_seeds(values: Sequence[float | None], level: float = LEVEL) -> dict[s
     sd = float(x.std(ddof=1))
     half = float(scipy.stats.t.ppf(0.5 + level / 2.0, len(x) - 1)) * sd / math.sqrt(len(x))
     mean = float(x.mean())
-    return {"n": len(x), "mean": mean, "sd": sd, "ci95": (mean - half, mean + half)}
+    lo, hi = mean - half, mean + half
+    if bounds is not None:
+        lo, hi = max(lo, bounds[0]), min(hi, bounds[1])
+    return {"n": len(x), "mean": mean, "sd": sd, "ci95": (lo, hi)}

@@ -98,5 +98,6 @@ def test_figures_across_seeds_get_a_student_t_interval():
     assert summary["n"] == 3 and summary["mean"] == pytest.approx(0.4)
     half = 4.302653 * 0.2 / np.sqrt(3)  # t(0.975, 2 degrees of freedom)
     assert summary["ci95"] == pytest.approx((0.4 - half, 0.4 + half), rel=1e-5)
+    assert across_seeds([0.0, 0.0, 1.0], bounds=(0.0, 1.0))["ci95"][0] == 0.0  # a fraction
     assert across_seeds([0.7])["ci95"] is None
     assert across_seeds([None])["mean"] is None
