@@ -16,7 +16,7 @@ import dataclasses
 import os
 from collections.abc import Sequence
 
-from fabco_pipelines.cli_support import UsageError, add_config_arguments, run_cli
+from fabco_pipelines.cli_support import add_config_arguments, non_negative_int, run_cli
 from fabco_study.cells import EXECUTORS, run_stages
 from fabco_study.config import TASKS, StudyConfig
 from fabco_study.populations import check_seeds, run_populations
@@ -30,6 +30,9 @@ def _tasks(text: str) -> tuple[str, ...]:
     return tasks
 
 
+SEED_HELP = next(f for f in dataclasses.fields(StudyConfig) if f.name == "seed").metadata["help"]
+
+
 def _seeds(text: str) -> tuple[int, ...]:
     try:
         return check_seeds([int(s) for s in text.split(",") if s.strip()])
@@ -40,7 +43,7 @@ def _seeds(text: str) -> tuple[int, ...]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command-line parser (``--seed`` from :class:`StudyConfig`)."""
+    """The command-line parser (flags and defaults from :class:`StudyConfig`)."""
     parser = argparse.ArgumentParser(prog="fabco-study", description=__doc__.splitlines()[0])
     parser.add_argument(
         "--tasks",
@@ -61,9 +64,16 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_arguments(
         parser,
         StudyConfig,
-        only=("seed", "paper_faithful", "design", "subject_model", "rollout_start_noise"),
+        only=("paper_faithful", "design", "subject_model", "rollout_start_noise"),
     )
-    parser.add_argument(
+    population = parser.add_mutually_exclusive_group()
+    population.add_argument(
+        "--seed",
+        type=non_negative_int,
+        default=StudyConfig.seed,
+        help=f"{SEED_HELP} (default: {StudyConfig.seed})",
+    )
+    population.add_argument(
         "--seeds",
         type=_seeds,
         default=None,
@@ -71,19 +81,15 @@ def build_parser() -> argparse.ArgumentParser:
         "report across them in S/report (instead of --seed)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.set_defaults(seed=None)
     return parser
 
 
 def _run(args: argparse.Namespace) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    if args.seeds is not None and args.seed is not None:
-        raise UsageError("give --seed or --seeds, not both")
-    seed = StudyConfig.seed if args.seed is None else args.seed
     preset = StudyConfig.quick if args.quick else StudyConfig.full
     kwargs = {} if args.subjects is None else {"subjects": args.subjects}
     config = dataclasses.replace(
-        preset(tasks=args.tasks, seed=seed, **kwargs),
+        preset(tasks=args.tasks, seed=args.seed, **kwargs),
         paper_faithful=args.paper_faithful,
         design=args.design,
         rollout_start_noise=args.rollout_start_noise,

@@ -250,7 +250,7 @@ def test_several_populations_give_one_report_across_seeds(tiny_study, tmp_path):
 
 def test_the_study_cli_refuses_seed_and_seeds_together(tmp_path, capsys):
     assert main(["--quick", "--seed", "1", "--seeds", "0,1", "--output-dir", str(tmp_path)]) == 2
-    assert "--seed or --seeds" in capsys.readouterr().err
+    assert "not allowed with argument --seed" in capsys.readouterr().err
     assert main(["--quick", "--seeds", "0,0", "--output-dir", str(tmp_path)]) == 2
     assert "must not repeat" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())  # nothing was started
