@@ -193,20 +193,23 @@ def main() -> None:
             figure(results, args.figure)
         return
     torch.set_num_threads(1)
-    results: dict[str, Any] = {}
-    held_out = {}
-    for name in args.tasks:
-        task = TASKS[name]
-        start = time.perf_counter()
-        test = list(robot_data_episodes(task, args.test_episodes, seed=1000))
-        sets = arm_evaluation_sets(task, test, seed=args.seed)
-        held_out[name] = (test, sets)
-        episodes = list(robot_data_episodes(task, max(args.sizes), seed=args.seed))
-        print(f"{task}: data and sets in {time.perf_counter() - start:.0f} s", flush=True)
-        results[name] = {"passive": {}}
-        for size in args.sizes:
+    results: dict[str, Any] = {name: {"passive": {}} for name in args.tasks}
+    held_out, episodes = {}, {}
+    # Sizes outer, tasks inner, in the order given: the first sizes' cells come first; the
+    # robot references are recorded as the sizes need them (reference i is the same draw
+    # whichever run records it).
+    for size in args.sizes:
+        for name in args.tasks:
+            task = TASKS[name]
             start = time.perf_counter()
-            subset = episodes[:size]
+            if name not in held_out:
+                test = list(robot_data_episodes(task, args.test_episodes, seed=1000))
+                held_out[name] = (test, arm_evaluation_sets(task, test, seed=args.seed))
+                print(f"{task}: held-out sets in {time.perf_counter() - start:.0f} s", flush=True)
+            test, sets = held_out[name]
+            recorded = episodes.setdefault(name, [])
+            recorded += robot_data_episodes(task, size, seed=args.seed, start=len(recorded))
+            subset = recorded[:size]
             models = train_dynamics(
                 subset, task, epochs=args.epochs, seed=args.seed, progress=False
             ).models

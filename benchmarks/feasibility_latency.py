@@ -3,28 +3,34 @@
 - Online: :class:`fabco_policies.online.OnlineFeasibility.update` on one pose at a time (as a
   motion-capture stream delivers them), single-threaded; p50/p99 over the poses. Target:
   p99 <= 0.5 ms (a 100 Hz mocap frame is 10 ms).
-- Batch: :meth:`DynamicsModels.feasibility` over a long pose sequence (frames/s, torch
-  using both cores). Target: >= 100k frames/s.
+- Batch: :meth:`DynamicsModels.feasibility` over one long pose sequence, and
+  :meth:`DynamicsModels.feasibility_many` over a dataset of many demonstrations (the task's
+  scripted demonstrations, ``--demos``; the kinematic estimator's IK follows them all at
+  once) (frames/s, torch using both cores). Target: >= 100k frames/s.
 
 Uses trained models if given (``--models DIR``, e.g. ``outputs/dynamics/peg``); the network
 sizes, not the weights, set the speed, so untrained default-size models of ``--task`` (with
 its estimator: ``kinematic`` for the v1 arm, whose targets are p99 <= 1 ms and >= 50k
-frames/s) are used otherwise. For the kinematic estimator the first pose of a demonstration
-(the arm placed by IK from its home posture) is timed on its own.
+frames/s on the dataset) are used otherwise. For the kinematic estimator the first pose of a
+demonstration (the arm placed by IK from its home posture) is timed on its own. The load
+average is printed with the figures (the machine's other work lengthens the wall-clock
+tail; the CPU-time percentiles leave out the time the scheduler gives other processes).
 
     uv run python benchmarks/feasibility_latency.py [--models DIR] [--poses 5000]
-    uv run python benchmarks/feasibility_latency.py --task fabco/PegInsertion-v1 --frames 20000
+    uv run python benchmarks/feasibility_latency.py --task fabco/PegInsertion-v1 --frames 5000
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
 import torch
 
 import fabco_envs  # noqa: F401  (registers the env ids)
+from fabco_demonstrators.scripted import scripted_demonstrations
 from fabco_envs.tasks import task_spec
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.online import OnlineFeasibility
@@ -81,12 +87,28 @@ def batch_throughput(models: DynamicsModels, frames: int, repeats: int = 3) -> f
     return frames / best
 
 
+def dataset_throughput(models: DynamicsModels, demos: int, repeats: int = 3) -> tuple[float, int]:
+    """Best frames/s of ``feasibility_many`` over ``demos`` scripted demonstrations of the
+    models' task, and their frame count."""
+    torch.set_num_threads(2)
+    dataset = scripted_demonstrations(models.task, demos, seed=0, fps=models.fps)
+    frames = sum(len(d) for d in dataset)
+    models.feasibility_many(dataset[:10])
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        models.feasibility_many(dataset)
+        best = min(best, time.perf_counter() - start)
+    return frames / best, frames
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--models", help="a folder of trained dynamics models")
     parser.add_argument("--task", default="fabco/PegInsertion-v0", help="without --models")
     parser.add_argument("--poses", type=int, default=5000, help="online poses to time")
     parser.add_argument("--frames", type=int, default=200_000, help="batch sequence length")
+    parser.add_argument("--demos", type=int, default=200, help="demonstrations in the dataset")
     args = parser.parse_args()
     if args.models:
         models = DynamicsModels.from_pretrained(args.models)
@@ -95,7 +117,9 @@ def main() -> None:
     arm = models.kinematics is not None
     p50, p99, cpu50, cpu99 = online_latency(models, args.poses)
     rate = batch_throughput(models, args.frames)
-    print(f"{models.task}, estimator {models.estimator}")
+    dataset_rate, dataset_frames = dataset_throughput(models, args.demos)
+    load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"{models.task}, estimator {models.estimator}; load average (1/5/15 min) {load}")
     print(f"{'benchmark':32s} {'figure':>16s} {'target':>12s}")
     print(f"{'online update p50':32s} {p50:13.3f} ms {'':>12s}")
     print(f"{'online update p99':32s} {p99:13.3f} ms {'<= 1 ms' if arm else '<= 0.5 ms':>12s}")
@@ -103,7 +127,11 @@ def main() -> None:
     if arm:
         first = first_pose_latency(models)
         print(f"{'online first pose (placing) p50':32s} {first:13.3f} ms {'':>12s}")
-    print(f"{'batch labelling':32s} {rate:10,.0f} fr/s {'>= 50k' if arm else '>= 100k':>12s}")
+    print(
+        f"{'batch labelling, one sequence':32s} {rate:10,.0f} fr/s {'' if arm else '>= 100k':>12s}"
+    )
+    name = f"batch, {args.demos} demos ({dataset_frames} fr)"
+    print(f"{name:32s} {dataset_rate:10,.0f} fr/s {'>= 50k' if arm else '>= 100k':>12s}")
 
 
 if __name__ == "__main__":

@@ -4,7 +4,9 @@ Every set is built here from held-out robot episodes (never from the training da
 step ``t`` (the transition ``p_t -> p_{t+1}``) is labelled feasible or infeasible by
 construction, from ground truth that does not use the estimator's warm-started IK:
 
-- ``feasible``: the poses the arm executed (all steps feasible);
+- ``feasible``: the poses the arm executed (all steps feasible, but for the last: the
+  estimator scores it as a stop, which the arm, still moving when its episode ends, never
+  made; it is left out);
 - ``overspeed_2x``: each executed path re-timed to twice the linear speed limit (all steps);
 - ``past_reach_50mm``: from a random step, a detour along the horizontal direction away from
   the arm's base (a minimum-jerk move at a feasible 0.1 m/s peak) to 50 mm past the arm's
@@ -20,9 +22,9 @@ construction, from ground truth that does not use the estimator's warm-started I
   the ray to 40 mm inside the arm's reach, then twice fast (0.24 m/s peak, under the 0.25
   m/s Cartesian limit, so no Cartesian prior objects) to 1 mm inside it and back: the arm
   stretches towards its elbow singularity, where the joint speeds this needs grow without
-  bound. Infeasible: the steps whose least-norm joint rates, at the configuration a
-  200-iteration IK finds for each pose, exceed a joint speed limit by more than the
-  estimator's 20 % slack (the arm model's own statement; see the note below);
+  bound. Infeasible: the steps for which the arm's own controller, where the simulated arm
+  is when it tracks the motion, needs joints faster than their speed limits by more than
+  20 % (:func:`controller_joint_rates`; see the note below);
 - ``joint_limit``: a motion of its own from the peg-down pose at such a step's position (the
   arm placed there from the home posture): the tool spins about
   the vertical at 0.8 rad/s (a feasible pace) towards joint 7's nearer range end until 0.3
@@ -30,10 +32,19 @@ construction, from ground truth that does not use the estimator's warm-started I
   so the joint angle the motion needs is known exactly; infeasible: the steps that need it
   past its range (less the controller's 0.01 rad margin).
 
-Note: the ``singular_fast`` labels use the same joint-rate model as the kinematic
-estimator (at a converged rather than warm-started configuration): the set tests that the
-estimator applies the arm's limits at the configuration it follows, and that box priors miss
-them; it does not test the rate model against the simulated servos.
+Note on the ``singular_fast`` labels: they come from the arm's controller
+(:class:`fabco_envs.arm.ArmController`, the mink QP of the v1 envs) at the configurations the
+arm takes, not from an IK of the evaluation's own. The motion is tracked in the task's v1 env
+(robot mode, placed at its start from the home posture as the env's reset does, the
+:class:`fabco_envs.tracking.TrackingPolicy` of the robot data); at each step the controller,
+at the simulated arm's configuration then, solves for the joint velocities of the
+demonstrated step ``p_t -> p_{t+1}`` without the QP's limits (``joint_velocities(...,
+with_limits=False)``, what libfranka's joint-velocity check of the abort mode judges), and the
+step is infeasible when one of them exceeds its joint's speed limit by more than
+:data:`fabco_policies.kinematic_feasibility.ARM_SLACK` (20 %: the servos' own overshoot).
+Earlier labels came from a converged multi-step IK per pose that let other joints take over
+at a range end; on the circle it sat in a stretched, near-singular branch the arm does not
+take and labelled slow steps the arm follows as infeasible.
 """
 
 from __future__ import annotations
@@ -46,9 +57,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from fabco_envs.robot import RobotLimits
-from fabco_envs.robot_data import RobotEpisode
+from fabco_envs.robot_data import RobotEpisode, make_robot_env
 from fabco_envs.tasks import task_spec
-from fabco_envs.tracking import minimum_jerk
+from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy, minimum_jerk
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_evaluation import _auroc, _summary, overspeed_replay
 from fabco_policies.feasibility import DEFAULT_KAPPA, DEFAULT_TAU, wrap_angle
@@ -56,7 +67,6 @@ from fabco_policies.kinematic_feasibility import (
     ARM_SLACK,
     REACH_TOLERANCE,
     ArmKinematics,
-    joint_rates,
     pose_twists,
     velocity_scale,
 )
@@ -79,10 +89,12 @@ GROUND_TRUTH_ITERATIONS = 300
 @dataclass(frozen=True)
 class LabelledMotion:
     """A test motion: ``poses`` (T, 6) and ``infeasible`` (T,) bool per step t
-    (the transition ``p_t -> p_{t+1}``)."""
+    (the transition ``p_t -> p_{t+1}``); ``unlabelled`` (T,) bool, if given: steps without a
+    ground truth, left out of the figures."""
 
     poses: np.ndarray
     infeasible: np.ndarray
+    unlabelled: np.ndarray | None = None
 
 
 def _starts(kinematics: ArmKinematics, seed: int = 0) -> list[np.ndarray]:
@@ -92,15 +104,17 @@ def _starts(kinematics: ArmKinematics, seed: int = 0) -> list[np.ndarray]:
 
 
 def reachable(kinematics: ArmKinematics, pose: np.ndarray, starts: Sequence[np.ndarray]) -> bool:
-    """Whether the IK reaches ``pose`` (6,) within 1 mm / 0.01 rad from any of ``starts``."""
-    for start in starts:
-        _, residual = kinematics.solve(pose, start, GROUND_TRUTH_ITERATIONS)
-        if (
-            np.abs(residual[:3]).max() <= REACH_TOLERANCE[0]
-            and np.abs(residual[3:]).max() <= REACH_TOLERANCE[1]
-        ):
-            return True
-    return False
+    """Whether the IK reaches ``pose`` (6,) within 1 mm / 0.01 rad from any of ``starts``
+    (all solved at once, :meth:`ArmKinematics.solve_many`)."""
+    residual = kinematics.solve_many(
+        np.repeat(np.asarray(pose, dtype=float)[None], len(starts), axis=0),
+        np.asarray(starts, dtype=float),
+        GROUND_TRUTH_ITERATIONS,
+    )[1]
+    within = (np.abs(residual[:, :3]).max(axis=1) <= REACH_TOLERANCE[0]) & (
+        np.abs(residual[:, 3:]).max(axis=1) <= REACH_TOLERANCE[1]
+    )
+    return bool(within.any())
 
 
 def _bisect(inside: Any, high: float, tolerance: float) -> float:
@@ -256,15 +270,32 @@ def singular_motion(
             _hold(origin, 0.25, dt),
         ]
     )
-    # The arm's configurations along the motion: placed at its start from the home posture
-    # (as the env's reset and the estimator do), then a converged IK per pose, warm-started.
-    q, path_jac = kinematics.home, []
-    for pose in poses:
-        q, _ = kinematics.solve(pose, q, 200)
-        path_jac.append(kinematics.jacobian())
-    rates = joint_rates(np.array(path_jac), pose_twists(poses, dt))
+    rates = controller_joint_rates(task, poses, dt)
     caps = np.repeat(kinematics.max_velocity[None], len(poses), axis=0)
     return LabelledMotion(poses, velocity_scale(rates, caps, ARM_SLACK) < 1.0)
+
+
+def controller_joint_rates(task: str, poses: np.ndarray, dt: float) -> np.ndarray:
+    """The joint velocities (T, 7) (rad/s) the arm's controller needs for each demonstrated
+    step ``p_t -> p_{t+1}`` of ``poses`` (T, 6) (at rest after the last), at the
+    configuration the simulated arm is in at step t while it tracks the poses in ``task``'s
+    v1 env: :meth:`fabco_envs.arm.ArmController.joint_velocities` of the demonstrated twist
+    without the QP's limits (the module docstring's note)."""
+    env = make_robot_env(task)
+    base = env.unwrapped
+    obs, _ = env.reset(seed=0, options={"initial_pose": poses[0]})
+    policy = TrackingPolicy(ReferenceTrajectory(np.arange(len(poses)) * dt, poses), dt=dt)
+    twists = pose_twists(poses, dt)
+    dof = base.controller.dof_adr
+    rates = np.empty((len(poses), 7))
+    space = env.action_space
+    for t in range(len(poses)):
+        base.controller.update(base.data.qpos)
+        rates[t] = base.controller.joint_velocities(twists[t], with_limits=False)[dof]
+        action = np.clip(policy(np.asarray(obs, dtype=float)), space.low, space.high)
+        obs, *_ = env.step(action.astype(np.float32))
+    env.close()
+    return rates
 
 
 def joint_limit_motion(
@@ -330,7 +361,13 @@ def arm_evaluation_sets(
     sets: dict[str, list[LabelledMotion]] = {name: [] for name in ARM_SETS}
     for episode in episodes:
         poses = np.asarray(episode.poses, dtype=float)
-        sets["feasible"].append(LabelledMotion(poses, np.zeros(len(poses), dtype=bool)))
+        # The estimator scores the last step as a stop (at rest after the last pose); a robot
+        # episode ends while the arm still moves, so that stop was never executed.
+        sets["feasible"].append(
+            LabelledMotion(
+                poses, np.zeros(len(poses), dtype=bool), np.arange(len(poses)) == len(poses) - 1
+            )
+        )
         replay = overspeed_replay(poses, 2 * speed, dt)
         if len(replay) >= 2:
             sets["overspeed_2x"].append(LabelledMotion(replay, np.ones(len(replay), dtype=bool)))
@@ -357,8 +394,12 @@ def evaluate_arm_feasibility(
     against ``feasible``; ``auroc_all`` pools every infeasible set."""
     scored: dict[str, np.ndarray] = {}
     for name, motions in sets.items():
-        values = [models.feasibility(m.poses).f_t for m in motions]
-        keep = [~m.infeasible if name == "feasible" else m.infeasible for m in motions]
+        values = [result.f_t for result in models.feasibility_many([m.poses for m in motions])]
+        keep = [
+            (~m.infeasible if name == "feasible" else m.infeasible)
+            & (True if m.unlabelled is None else ~m.unlabelled)
+            for m in motions
+        ]
         scored[name] = (
             np.concatenate([v[k] for v, k in zip(values, keep, strict=True)])
             if values

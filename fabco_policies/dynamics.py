@@ -66,6 +66,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -86,6 +87,7 @@ from fabco_policies.kinematic_feasibility import (
     ARM_SLACK,
     DEFAULT_SIGMA_REACH_ARM,
     ArmKinematics,
+    KinematicTrace,
     robot_description,
     robot_mismatch,
 )
@@ -313,12 +315,15 @@ class DynamicsModels(
         """The arm's kinematic model (``estimator="kinematic"``), else None."""
         return self._kinematics
 
-    def arm_penalty(self, poses: np.ndarray) -> np.ndarray:
+    def arm_penalty(self, poses: np.ndarray, trace: KinematicTrace | None = None) -> np.ndarray:
         """The arm's terms of ``-ln f_{t,d}`` (T, 6) for the steps of a pose sequence (T, 6)
-        (:meth:`fabco_policies.kinematic_feasibility.ArmKinematics.penalty`)."""
+        (:meth:`fabco_policies.kinematic_feasibility.ArmKinematics.penalty`), following it
+        unless its ``trace`` is given."""
         if self._kinematics is None:
             raise ValueError(f"estimator {self.estimator!r} has no arm model")
-        return self._kinematics.penalty(poses, self.dt, self.sigma_limit, DEFAULT_SIGMA_REACH_ARM)
+        return self._kinematics.penalty(
+            poses, self.dt, self.sigma_limit, DEFAULT_SIGMA_REACH_ARM, trace
+        )
 
     def _save_pretrained(self, save_directory: Any) -> None:
         # sigma_f is calibrated after construction: config.json is written from ``config``
@@ -503,12 +508,11 @@ class DynamicsModels(
             scaled[:, :3] += excess / self.sigma_reach
         elif self.estimator == "kinematic":
             if arm_penalty is None:
+                lone = list(np.stack([poses_prev, poses, poses_next], axis=1))
+                traces = self._kinematics.follow_many(lone)
                 arm_penalty = np.vstack(
-                    [
-                        self.arm_penalty(np.stack([a, b, c]))[1]
-                        for a, b, c in zip(poses_prev, poses, poses_next, strict=True)
-                    ]
-                )
+                    [self.arm_penalty(p, t)[1] for p, t in zip(lone, traces, strict=True)]
+                ).reshape(-1, 6)
             scaled += arm_penalty
         f_td = np.exp(-scaled)
         predicted = poses + delta
@@ -523,21 +527,54 @@ class DynamicsModels(
         warns (``UserWarning``) when steps are faster than any person or robot moves — they
         are scored (as infeasible), but the warning names the likely unit mistake.
         """
+        return self.feasibility_many([poses])[0]
+
+    def feasibility_many(self, sequences: Sequence[np.ndarray]) -> list[Feasibility]:
+        """:meth:`feasibility` of each pose sequence (T_i, 6), all labelled together: the
+        kinematic estimator's IK follows every sequence at once
+        (:meth:`fabco_policies.kinematic_feasibility.ArmKinematics.follow_many`) and the
+        networks see all transitions in one batch. Each result is that sequence's own (the
+        networks' float32 arithmetic may differ by ~1e-7 between batch sizes)."""
+        checked = [self._checked_poses(p) for p in sequences]
+        full = [p for p in checked if len(p)]
+        penalties: list[np.ndarray] = []
+        if self._kinematics is not None and full:
+            for poses in full:
+                self._kinematics.check_reach(poses)
+            traces = self._kinematics.follow_many(full)
+            penalties = [self.arm_penalty(p, t) for p, t in zip(full, traces, strict=True)]
+        results: list[Feasibility] = []
+        if full:
+            parts = [self._sequence_transitions(p) for p in full]
+            columns = [
+                None if parts[0][i] is None else np.concatenate([part[i] for part in parts])
+                for i in range(4)
+            ]
+            joined = self.transition_feasibility(
+                *columns, np.concatenate(penalties) if penalties else None
+            )
+            ends = np.cumsum([len(p) for p in full])[:-1]
+            fields = ("f_t", "f_td", "actions", "predicted")
+            split = [np.split(getattr(joined, name), ends) for name in fields]
+            results = [Feasibility(*values) for values in zip(*split, strict=True)]
+        empty = np.zeros((0, 6))
+        found = iter(results)
+        return [
+            next(found) if len(p) else Feasibility(np.zeros(0), empty, empty, empty)
+            for p in checked
+        ]
+
+    def _checked_poses(self, poses: np.ndarray) -> np.ndarray:
+        """``poses`` as a float (T, 6) array, or the input errors and warnings of
+        :meth:`feasibility`."""
         poses = check_finite_poses(poses)
         if poses.ndim != 2 or poses.shape[-1] != 6:
             raise ValueError(f"poses must have shape (T, 6), got {poses.shape}")
         if problems := pose_range_problems(poses):
             raise ValueError("poses: " + "; ".join(problems))
         if step := pose_step_problem(poses, self.fps):
-            warnings.warn(f"poses: {step}", UserWarning, stacklevel=2)
-        if len(poses) == 0:
-            empty = np.zeros((0, 6))
-            return Feasibility(np.zeros(0), empty, empty, empty)
-        penalty = None
-        if self._kinematics is not None:
-            self._kinematics.check_reach(poses)
-            penalty = self.arm_penalty(poses)
-        return self.transition_feasibility(*self._sequence_transitions(poses), penalty)
+            warnings.warn(f"poses: {step}", UserWarning, stacklevel=4)
+        return poses
 
     def _sequence_transitions(self, poses: np.ndarray) -> tuple[Any, ...]:
         """``p_{t-1}``, ``p_t``, ``p_{t+1}`` (T, 6 each) and the IDM's older ``history`` of the

@@ -117,20 +117,23 @@ def evaluate_feasibility(
     """Feasibility figures of ``models`` on held-out robot ``episodes`` (see module docstring)."""
     rng = np.random.default_rng(seed)
     low, high = task_spec(models.task).workspace
-    feasible, overspeed, excursion = [], [], []
+    replays, detours, past = [], [], []
     for episode in episodes:
-        feasible.append(models.feasibility(episode.poses).f_t)
         replay = overspeed_replay(
             episode.poses, 2 * models.robot_limits.max_linear_speed, models.dt
         )
         if len(replay) >= 2:
-            overspeed.append(models.feasibility(replay).f_t)
+            replays.append(replay)
         detour = excursion_path(episode.poses, low, high, rng, models.dt)
-        past_reach = np.any(reach_excess(detour[:, :3], models.operating_box) > 0, axis=1)
-        excursion.append(models.feasibility(detour).f_t[past_reach])
-    feasible_f = np.concatenate(feasible)
-    overspeed_f = np.concatenate(overspeed)
-    excursion_f = np.concatenate(excursion)
+        detours.append(detour)
+        past.append(np.any(reach_excess(detour[:, :3], models.operating_box) > 0, axis=1))
+    # All sequences labelled together (one batch for the arm's IK and the networks).
+    scored = models.feasibility_many([e.poses for e in episodes] + replays + detours)
+    feasible_f = np.concatenate([r.f_t for r in scored[: len(episodes)]])
+    overspeed_f = np.concatenate([r.f_t for r in scored[len(episodes) : -len(detours)]])
+    excursion_f = np.concatenate(
+        [r.f_t[mask] for r, mask in zip(scored[-len(detours) :], past, strict=True)]
+    )
     return {
         "feasible": _summary(feasible_f, kappa, tau),
         "overspeed_2x": _summary(overspeed_f, kappa, tau),

@@ -59,6 +59,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -76,6 +77,13 @@ from fabco_envs.arm import (
     franka_assets_dir,
 )
 from fabco_envs.tasks import task_spec
+from fabco_policies.arm_chain import (
+    ChainPose,
+    KinematicChain,
+    euler_matrices,
+    matrix_eulers,
+    rotation_vectors,
+)
 from fabco_policies.feasibility import POSE_DIM, pose_difference
 
 FRANKA_MAX_JOINT_ACCEL = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
@@ -105,6 +113,11 @@ START_ITERATIONS = 200
 """IK iterations for the first pose (from the home posture, as the env's reset)."""
 _EYE6 = np.eye(6)
 _IK_REGULARISER = IK_DAMPING**2 * np.eye(6)
+_CONVERGED = np.repeat(IK_CONVERGED, 3)
+_CONVERGED = np.repeat(IK_CONVERGED, 3)
+MUJOCO_BATCH = 8
+"""From this many configurations on, forward kinematics come from the numpy chain (one pass
+for the batch) rather than MuJoCo's (one call per configuration, cheaper for a few)."""
 FAR_OUTSIDE_REACH = 0.5
 """Poses this far (m) beyond the arm's longest reach are refused as input errors (another
 frame or unit), not scored."""
@@ -126,49 +139,17 @@ class KinematicTrace:
 
 
 # ----------------------------------------------------------------------------- pure maths
-def euler_matrices(euler: np.ndarray) -> np.ndarray:
-    """Rotation matrices (T, 3, 3) of extrinsic xyz Euler angles (T, 3) (rad):
-    ``R = Rz(yaw) Ry(pitch) Rx(roll)``, the pose convention of :mod:`fabco_envs.arm`."""
-    c, s = np.cos(euler), np.sin(euler)
-    cr, cp, cy = c[:, 0], c[:, 1], c[:, 2]
-    sr, sp, sy = s[:, 0], s[:, 1], s[:, 2]
-    return np.stack(
-        [
-            np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], axis=-1),
-            np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], axis=-1),
-            np.stack([-sp, cp * sr, cp * cr], axis=-1),
-        ],
-        axis=-2,
-    )
-
-
-def rotation_vectors(matrices: np.ndarray) -> np.ndarray:
-    """Rotation vectors (T, 3) (rad) of rotation matrices (T, 3, 3) with angles below pi
-    (``log R``; exact at 0, within 1e-6 rad of pi)."""
-    trace = np.einsum("tii->t", matrices)
-    angle = np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
-    skew = np.stack(
-        [
-            matrices[:, 2, 1] - matrices[:, 1, 2],
-            matrices[:, 0, 2] - matrices[:, 2, 0],
-            matrices[:, 1, 0] - matrices[:, 0, 1],
-        ],
-        axis=-1,
-    )
-    sin = np.sin(angle)
-    factor = np.where(sin > 1e-9, angle / np.maximum(2.0 * sin, 1e-18), 0.5)
-    return skew * factor[:, None]
-
-
-def pose_twists(poses: np.ndarray, dt: float) -> np.ndarray:
+def pose_twists(poses: np.ndarray, dt: float, rotations: np.ndarray | None = None) -> np.ndarray:
     """World-frame tool twists (T, 6) of the steps ``p_t -> p_{t+1}`` of ``poses`` (T, 6),
     the last pose held (``xi_{T-1} = 0``): ``(p_{t+1} - p_t) / dt`` and
-    ``log(R_{t+1} R_t^T) / dt`` (rotation vector, rad/s); m/s and rad/s."""
+    ``log(R_{t+1} R_t^T) / dt`` (rotation vector, rad/s); m/s and rad/s. ``rotations``
+    (T, 3, 3): the poses' rotation matrices, if known (:func:`euler_matrices` otherwise)."""
     poses = np.asarray(poses, dtype=float)
-    nxt = np.vstack([poses[1:], poses[-1:]])
-    rot, rot_next = euler_matrices(poses[:, 3:]), euler_matrices(nxt[:, 3:])
-    angular = rotation_vectors(rot_next @ np.swapaxes(rot, 1, 2))
-    return np.hstack([nxt[:, :3] - poses[:, :3], angular]) / dt
+    rot = euler_matrices(poses[:, 3:]) if rotations is None else rotations
+    twists = np.zeros(poses.shape)
+    twists[:-1, :3] = poses[1:, :3] - poses[:-1, :3]
+    twists[:-1, 3:] = rotation_vectors(rot[1:] @ np.swapaxes(rot[:-1], 1, 2))
+    return twists / dt
 
 
 def joint_rates(
@@ -239,13 +220,15 @@ def kinematic_penalty(
     sigma_limit: tuple[float, float],
     sigma_reach: tuple[float, float],
     slack: float = ARM_SLACK,
+    rotations: np.ndarray | None = None,
 ) -> np.ndarray:
     """The arm's terms of ``-ln f_{t,d}`` (T, 6): ``u_{t,d}/sigma_limit + rho_{t,d}/sigma_reach``
-    for the T steps of ``poses`` (T, 6) followed by ``trace`` (module docstring); rad, m."""
+    for the T steps of ``poses`` (T, 6) followed by ``trace`` (module docstring); rad, m.
+    ``rotations`` (T, 3, 3): the poses' rotation matrices, if known."""
     poses = np.asarray(poses, dtype=float)
     nxt = np.vstack([poses[1:], poses[-1:]])
     steps = pose_difference(nxt, poses)
-    rates = joint_rates(trace.jacobian, pose_twists(poses, dt))
+    rates = joint_rates(trace.jacobian, pose_twists(poses, dt, rotations))
     caps = joint_speed_caps(trace.q, rates, joint_range, max_velocity, margin, dt)
     unmade = unmade_step(
         steps,
@@ -320,11 +303,12 @@ def robot_mismatch(saved: dict, current: dict) -> str | None:
     return None
 
 
-def _rotation_vector(matrix: np.ndarray) -> np.ndarray:
-    quat, vector = np.empty(4), np.empty(3)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(matrix).ravel())
-    mujoco.mju_quat2Vel(vector, quat, 1.0)
-    return vector
+def _gauss_newton(jacobian: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """``clip(J^T (J J^T + lambda^2 I)^-1 e, +-IK_MAX_STEP)`` (n, 7) for Jacobians (n, 6, 7)
+    and residuals (n, 6) (:data:`IK_DAMPING`, :data:`IK_MAX_STEP`)."""
+    transposed = np.swapaxes(jacobian, 1, 2)
+    solved = np.linalg.solve(jacobian @ transposed + _IK_REGULARISER, error[:, :, None])
+    return np.clip((transposed @ solved)[:, :, 0], -IK_MAX_STEP, IK_MAX_STEP)
 
 
 class ArmKinematics:
@@ -332,6 +316,10 @@ class ArmKinematics:
 
     Built like the env builds its arm (:func:`fabco_envs.arm.attach_arm` at the env class's
     ``arm_base_pos`` / ``arm_base_yaw``) in an empty scene: kinematics only, no contacts.
+    The IK works on a batch of configurations at once (:meth:`follow_many` follows many pose
+    sequences together); forward kinematics come from MuJoCo for a few configurations and from
+    the model's own kinematic tree in numpy (:class:`fabco_policies.arm_chain.KinematicChain`,
+    the same numbers to ~1e-15) for larger batches.
 
     Args:
         task: a v1 task id or short name.
@@ -348,6 +336,7 @@ class ArmKinematics:
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.site = self.model.site(TOOL_SITE).id
+        self.chain = KinematicChain(self.model, self.site, ARM_JOINTS)
         self.qpos_adr = np.array([self.model.joint(n).qposadr[0] for n in ARM_JOINTS])
         self.dof_adr = np.array([self.model.joint(n).dofadr[0] for n in ARM_JOINTS])
         self.joint_range = np.array(
@@ -368,27 +357,70 @@ class ArmKinematics:
         )
         self.home, _ = controller.solve_pose(self.data, centre, np.array(HOME_CONFIGURATION))
         self.shoulder, self.longest_reach = self._reach_sphere()
+        self._last = self.forward_kinematics(self.home[None])
 
     def _reach_sphere(self) -> tuple[np.ndarray, float]:
         """Joint 2's anchor (the shoulder) and an upper bound (m) on the tool's distance from
         it: the sum of the distances between successive joint anchors and to the tool."""
-        self._forward(self.home)
+        self.data.qpos[self.qpos_adr] = self.home
+        mujoco.mj_kinematics(self.model, self.data)
         anchors = [self.data.xanchor[self.model.joint(n).id].copy() for n in ARM_JOINTS[1:]]
         points = [*anchors, self.data.site_xpos[self.site].copy()]
         length = sum(float(np.linalg.norm(b - a)) for a, b in zip(points, points[1:], strict=False))
         return anchors[0], length
 
-    def _forward(self, q: np.ndarray) -> None:
-        self.data.qpos[self.qpos_adr] = q
-        mujoco.mj_kinematics(self.model, self.data)
-        mujoco.mj_comPos(self.model, self.data)
-        mujoco.mj_jacSite(self.model, self.data, self._jac[:3], self._jac[3:], self.site)
+    def forward_kinematics(self, q: np.ndarray) -> ChainPose:
+        """Tool site pose and Jacobian of configurations ``q`` (B, 7) (rad): MuJoCo's own
+        ``mj_kinematics`` / ``mj_jacSite`` below :data:`MUJOCO_BATCH` configurations (less
+        per-call cost), else :class:`fabco_policies.arm_chain.KinematicChain`."""
+        q = np.asarray(q, dtype=float)
+        if len(q) >= MUJOCO_BATCH:
+            return self.chain.forward(q)
+        n = len(q)
+        position, rotation, jacobian = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 6, 7))
+        model, data, site, jac = self.model, self.data, self.site, self._jac
+        for i in range(n):
+            data.qpos[self.qpos_adr] = q[i]
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_comPos(model, data)
+            mujoco.mj_jacSite(model, data, jac[:3], jac[3:], site)
+            position[i] = data.site_xpos[site]
+            rotation[i] = data.site_xmat[site].reshape(3, 3)
+            jacobian[i] = jac[:, self.dof_adr]
+        return ChainPose(position, rotation, jacobian)
 
-    def _error(self, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-        now = self.data.site_xmat[self.site].reshape(3, 3)
-        return np.concatenate(
-            [position - self.data.site_xpos[self.site], _rotation_vector(rotation @ now.T)]
-        )
+    def _step(
+        self, jacobian: np.ndarray, error: np.ndarray, q: np.ndarray, redistribute: bool
+    ) -> np.ndarray:
+        """One damped Gauss-Newton step (n, 7) per row: ``dq = J^T (J J^T + lambda^2 I)^-1 e``
+        clipped to :data:`IK_MAX_STEP`, with the joint-range handling of :meth:`_iterate`."""
+        step = _gauss_newton(jacobian, error)
+        moved = q + step
+        blocked = (moved < self._low) | (moved > self._high)
+        hit = np.flatnonzero(blocked.any(axis=1))
+        if not hit.size:
+            return step
+        if not redistribute:
+            # Scale the step down until no joint passes its range (the controller's scaling).
+            part, q_hit = step[hit], q[hit]
+            room = np.where(part > 0, self._high - q_hit, q_hit - self._low)
+            share = np.maximum(room, 0.0) / np.maximum(np.abs(part), 1e-12)
+            step[hit] = part * np.minimum(1.0, share.min(axis=1))[:, None]
+            return step
+        # A joint at its range's end drops out, the others take over (twice more at most).
+        free = np.ones(q.shape)
+        for _pass in range(2):
+            free[hit] = np.where(blocked[hit], 0.0, free[hit])
+            part = _gauss_newton(jacobian[hit] * free[hit, None, :], error[hit])
+            step[hit] = part
+            moved = q[hit] + part
+            blocked_hit = ((moved < self._low) | (moved > self._high)) & (free[hit] > 0)
+            again = blocked_hit.any(axis=1)
+            if not again.any():
+                break
+            blocked[hit] = blocked_hit
+            hit = hit[again]
+        return step
 
     def _iterate(
         self,
@@ -397,8 +429,12 @@ class ArmKinematics:
         q: np.ndarray,
         iterations: int,
         redistribute: bool = True,
-    ) -> np.ndarray:
-        """Damped Gauss-Newton steps towards the tool pose within the joint ranges.
+        reached: ChainPose | None = None,
+    ) -> tuple[np.ndarray, ChainPose]:
+        """Damped Gauss-Newton steps for B configurations ``q`` (B, 7) towards the tool poses
+        ``position`` (B, 3), ``rotation`` (B, 3, 3) within the joint ranges; each row stops
+        once its residual is below :data:`IK_CONVERGED`. Returns the configurations and their
+        forward kinematics; ``reached``: the forward kinematics of ``q``, if known.
 
         ``redistribute``: a joint at its range's end drops out of the next solve and the
         others take over (any configuration that reaches the pose: placing the arm, as the
@@ -406,49 +442,62 @@ class ArmKinematics:
         (as the arm's controller scales a command whose motion would pass a joint limit): the
         tool stops short along the step and the shortfall stays in the residual.
         """
-        moved = True
+        q = np.array(q, dtype=float)
+        now = self.forward_kinematics(q) if reached is None else reached
+        out = ChainPose(now.position.copy(), now.rotation.copy(), now.jacobian.copy())
+        rows = np.arange(len(q))
         for _ in range(iterations):
-            self._forward(q)
-            error = self._error(position, rotation)
-            if abs(error[:3]).max() < IK_CONVERGED[0] and abs(error[3:]).max() < IK_CONVERGED[1]:
-                moved = False
-                break
-            jac = self._jac[:, self.dof_adr]
-            free = np.ones(7)
-            for _pass in range(3 if redistribute else 1):
-                jf = jac * free
-                step = jf.T @ np.linalg.solve(jf @ jf.T + _IK_REGULARISER, error)
-                step = np.clip(step, -IK_MAX_STEP, IK_MAX_STEP)
-                blocked = ((q + step < self._low) | (q + step > self._high)) & (free > 0)
-                if not blocked.any():
+            angular = rotation_vectors(rotation[rows] @ np.swapaxes(now.rotation, 1, 2))
+            error = np.concatenate([position[rows] - now.position, angular], axis=1)
+            going = (np.abs(error) >= _CONVERGED).any(axis=1)
+            if not going.all():
+                rows, error, jacobian = rows[going], error[going], now.jacobian[going]
+                if not rows.size:
                     break
-                if not redistribute:
-                    room = np.where(step > 0, self._high - q, q - self._low)
-                    share = np.maximum(room, 0.0) / np.maximum(np.abs(step), 1e-12)
-                    step = step * min(1.0, float(share.min()))
-                    break
-                free[blocked] = 0.0
-            q = np.clip(q + step, self._low, self._high)
-        if moved:
-            self._forward(q)
-        return q
+            else:
+                jacobian = now.jacobian
+            q_rows = q[rows]
+            q_rows = np.clip(
+                q_rows + self._step(jacobian, error, q_rows, redistribute), self._low, self._high
+            )
+            q[rows] = q_rows
+            now = self.forward_kinematics(q_rows)
+            out.position[rows], out.rotation[rows], out.jacobian[rows] = (
+                now.position,
+                now.rotation,
+                now.jacobian,
+            )
+        return q, out
 
     def solve(
         self, pose: np.ndarray, start: np.ndarray, iterations: int = START_ITERATIONS
     ) -> tuple[np.ndarray, np.ndarray]:
         """Joint configuration (7,) putting the tool at ``pose`` (6,) from ``start`` (7,),
         and the residual ``pose - FK(q)`` (6,) (m, rad)."""
-        rotation = euler_matrices(np.asarray(pose[3:], dtype=float)[None])[0]
-        q = self._iterate(np.asarray(pose[:3], dtype=float), rotation, start, iterations)
-        return q, pose_difference(pose, self.tool_pose())
+        q, residual = self.solve_many(np.asarray(pose)[None], np.asarray(start)[None], iterations)
+        return q[0], residual[0]
+
+    def solve_many(
+        self, poses: np.ndarray, starts: np.ndarray, iterations: int = START_ITERATIONS
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`solve` for poses (B, 6) from starts (B, 7) at once (any joint at a range's
+        end handing over to the others): configurations (B, 7) and residuals (B, 6). The
+        last row is the configuration :meth:`tool_pose` and :meth:`jacobian` then describe."""
+        poses = np.asarray(poses, dtype=float)
+        q, reached = self._iterate(
+            poses[:, :3], euler_matrices(poses[:, 3:]), np.asarray(starts, dtype=float), iterations
+        )
+        self._last = ChainPose(reached.position[-1:], reached.rotation[-1:], reached.jacobian[-1:])
+        tool = np.concatenate([reached.position, matrix_eulers(reached.rotation)], axis=1)
+        return q, pose_difference(poses, tool)
 
     def tool_pose(self) -> np.ndarray:
-        """The tool pose (6,) of the last configuration solved or set."""
-        return arm_module.tool_pose(self.data, self.site)
+        """The tool pose (6,) of the last configuration solved."""
+        return np.concatenate([self._last.position[0], matrix_eulers(self._last.rotation)[0]])
 
     def jacobian(self) -> np.ndarray:
-        """The tool's world-frame Jacobian (6, 7) of the last configuration solved or set."""
-        return self._jac[:, self.dof_adr].copy()
+        """The tool's world-frame Jacobian (6, 7) of the last configuration solved."""
+        return self._last.jacobian[0].copy()
 
     def check_reach(self, poses: np.ndarray) -> None:
         """Raise a one-line ``ValueError`` for poses (T, 6) farther than
@@ -464,23 +513,100 @@ class ArmKinematics:
             )
 
     def follow(self, poses: np.ndarray, start: np.ndarray | None = None) -> KinematicTrace:
-        """Follow ``poses`` (T, 6) with warm-started IK: the first pose from ``start`` (or
-        placed from the home posture, :data:`START_ITERATIONS`), each next one from the
-        previous solution (:data:`FOLLOW_ITERATIONS`) as the controller moves: a step that
-        would take a joint past its range is scaled down, the tool stops short."""
-        poses = np.asarray(poses, dtype=float)
-        n = len(poses)
-        q_all, reached, jacobian = np.empty((n, 7)), np.empty((n, 6)), np.empty((n, 6, 7))
-        rotations = euler_matrices(poses[:, 3:])
-        q = self.home if start is None else np.asarray(start, dtype=float)
-        for t in range(n):
-            placing = t == 0 and start is None
-            iterations = START_ITERATIONS if placing else FOLLOW_ITERATIONS
-            q = self._iterate(poses[t, :3], rotations[t], q, iterations, redistribute=placing)
-            q_all[t] = q
-            reached[t] = self.tool_pose()
-            jacobian[t] = self._jac[:, self.dof_adr]
-        return KinematicTrace(q_all, pose_difference(poses, reached), jacobian)
+        """:meth:`follow_many` of one pose sequence (T, 6)."""
+        return self.follow_many([poses], None if start is None else [start])[0]
+
+    def follow_many(
+        self,
+        sequences: Sequence[np.ndarray],
+        starts: Sequence[np.ndarray | None] | None = None,
+    ) -> list[KinematicTrace]:
+        """Follow each pose sequence (T_i, 6) of ``sequences`` with warm-started IK, all at
+        once: at each time step one batched IK update for every sequence still running.
+
+        A sequence's first pose is reached from its ``starts`` entry (7,), or placed from the
+        home posture when that is None (:data:`START_ITERATIONS`, joints at a range's end
+        handing over to the others, as the env's reset places the arm); each next one from
+        the previous solution (:data:`FOLLOW_ITERATIONS`) as the controller moves: a step that
+        would take a joint past its range is scaled down, the tool stops short. Each trace is
+        what following its sequence alone gives.
+        """
+        poses = [np.asarray(p, dtype=float).reshape(-1, POSE_DIM) for p in sequences]
+        starts = [None] * len(poses) if starts is None else list(starts)
+        if len(starts) != len(poses):
+            raise ValueError(f"{len(starts)} starts for {len(poses)} sequences")
+        lengths = np.array([len(p) for p in poses], dtype=int)
+        order = np.argsort(-lengths, kind="stable")
+        n, longest = len(poses), int(lengths.max(initial=0))
+        target = np.zeros((n, longest, POSE_DIM))
+        for row, i in enumerate(order):
+            target[row, : lengths[i]] = poses[i]
+        rotations = euler_matrices(target[..., 3:].reshape(-1, 3)).reshape(n, longest, 3, 3)
+        q_all = np.empty((n, longest, 7))
+        position, rotation = np.empty((n, longest, 3)), np.empty((n, longest, 3, 3))
+        jacobian = np.empty((n, longest, 6, 7))
+        running = int((lengths > 0).sum())
+        q = np.array([self.home if starts[i] is None else starts[i] for i in order], dtype=float)
+        reached: ChainPose | None = None
+        for t in range(longest):
+            running = int((lengths > t).sum())
+            q = q[:running]
+            if t == 0:
+                placed = np.array([starts[i] is None for i in order[:running]])
+                q, reached = self._first_poses(
+                    target[:running, 0], rotations[:running, 0], q, placed
+                )
+            else:
+                reached = ChainPose(
+                    reached.position[:running],
+                    reached.rotation[:running],
+                    reached.jacobian[:running],
+                )
+                q, reached = self._iterate(
+                    target[:running, t, :3],
+                    rotations[:running, t],
+                    q,
+                    FOLLOW_ITERATIONS,
+                    redistribute=False,
+                    reached=reached,
+                )
+            q_all[:running, t] = q
+            position[:running, t], rotation[:running, t] = reached.position, reached.rotation
+            jacobian[:running, t] = reached.jacobian
+        traces: list[KinematicTrace | None] = [None] * n
+        for row, i in enumerate(order):
+            size = lengths[i]
+            tool = np.concatenate(
+                [position[row, :size], matrix_eulers(rotation[row, :size])], axis=1
+            )
+            traces[i] = KinematicTrace(
+                q_all[row, :size], pose_difference(poses[i], tool), jacobian[row, :size]
+            )
+        return traces
+
+    def _first_poses(
+        self, target: np.ndarray, rotation: np.ndarray, q: np.ndarray, placed: np.ndarray
+    ) -> tuple[np.ndarray, ChainPose]:
+        """The first poses (n, 6): placed (rows ``placed``) or reached from ``q``."""
+        out_q = np.empty_like(q)
+        parts = []
+        for rows, iterations, redistribute in (
+            (np.flatnonzero(placed), START_ITERATIONS, True),
+            (np.flatnonzero(~placed), FOLLOW_ITERATIONS, False),
+        ):
+            if rows.size:
+                out_q[rows], now = self._iterate(
+                    target[rows, :3], rotation[rows], q[rows], iterations, redistribute
+                )
+                parts.append((rows, now))
+        position, rot, jac = (
+            np.empty((len(q), 3)),
+            np.empty((len(q), 3, 3)),
+            np.empty((len(q), 6, 7)),
+        )
+        for rows, now in parts:
+            position[rows], rot[rows], jac[rows] = now.position, now.rotation, now.jacobian
+        return out_q, ChainPose(position, rot, jac)
 
     def penalty(
         self,
@@ -530,16 +656,35 @@ class ArmFollower:
 
     def reset(self) -> None:
         """Start a new sequence (the next pose is placed from the home posture)."""
-        self._rows: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._rows: list[_FollowedPose] = []
+        self._reached: ChainPose | None = None
 
     def push(self, pose: np.ndarray) -> None:
-        """Follow the next pose (6,) (m, rad) from the previous one's configuration."""
+        """Follow the next pose (6,) (m, rad) from the previous one's configuration (the IK
+        of :meth:`ArmKinematics.follow`, one pose: the same numbers)."""
         k = self.kinematics
         pose = np.asarray(pose, dtype=float)
         k.check_reach(pose[None])
-        start = self._rows[-1][1] if self._rows else None
-        trace = k.follow(pose[None], start)
-        self._rows = [*self._rows[-2:], (pose, trace.q[0], trace.residual[0], trace.jacobian[0])]
+        rotation = euler_matrices(pose[None, 3:])
+        if self._rows:
+            q, self._reached = k._iterate(
+                pose[None, :3],
+                rotation,
+                self._rows[-1].q[None],
+                FOLLOW_ITERATIONS,
+                redistribute=False,
+                reached=self._reached,
+            )
+        else:
+            q, self._reached = k._iterate(
+                pose[None, :3], rotation, k.home[None], START_ITERATIONS, redistribute=True
+            )
+        reached = self._reached
+        tool = np.concatenate([reached.position[0], matrix_eulers(reached.rotation)[0]])
+        row = _FollowedPose(
+            pose, rotation[0], q[0], pose_difference(pose, tool), reached.jacobian[0]
+        )
+        self._rows = [*self._rows[-2:], row]
 
     def step_penalty(self, last: bool = False) -> np.ndarray:
         """The arm's terms (6,) of the step from the second-last pushed pose to the last,
@@ -552,15 +697,14 @@ class ArmFollower:
             window = [rows[-2] if len(rows) > 1 else rows[-1], rows[-1], rows[-1]]
         else:
             window = [rows[-3] if len(rows) > 2 else rows[-2], rows[-2], rows[-1]]
-        poses = np.array([r[0] for r in window])
         trace = KinematicTrace(
-            np.array([r[1] for r in window]),
-            np.array([r[2] for r in window]),
-            np.array([r[3] for r in window]),
+            np.array([r.q for r in window]),
+            np.array([r.residual for r in window]),
+            np.array([r.jacobian for r in window]),
         )
         k = self.kinematics
         return kinematic_penalty(
-            poses,
+            np.array([r.pose for r in window]),
             trace,
             k.joint_range,
             k.max_velocity,
@@ -569,4 +713,14 @@ class ArmFollower:
             self.dt,
             self.sigma_limit,
             self.sigma_reach,
+            rotations=np.array([r.rotation for r in window]),
         )[1]
+
+
+@dataclass(frozen=True)
+class _FollowedPose:
+    pose: np.ndarray
+    rotation: np.ndarray
+    q: np.ndarray
+    residual: np.ndarray
+    jacobian: np.ndarray

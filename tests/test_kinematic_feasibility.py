@@ -10,19 +10,22 @@ import numpy as np
 import pytest
 from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import HfApi
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
+from fabco_envs.arm import ARM_JOINTS
 from fabco_envs.robot_data import make_robot_env, robot_data_episodes
 from fabco_envs.tasks import task_spec
 from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy
 from fabco_policies.active_robot_data import active_robot_data, disagreement, reference_poses
+from fabco_policies.arm_chain import KinematicChain
 from fabco_policies.arm_evaluation import (
     arm_evaluation_sets,
     evaluate_arm_feasibility,
     joint_limit_motion,
+    past_reach_motion,
     reachable,
 )
 from fabco_policies.dynamics import DynamicsModels
@@ -30,7 +33,9 @@ from fabco_policies.dynamics_training import train_dynamics
 from fabco_policies.hub_models import load_model
 from fabco_policies.kinematic_feasibility import (
     ARM_SLACK,
+    MUJOCO_BATCH,
     ArmKinematics,
+    KinematicTrace,
     acceleration_scale,
     euler_matrices,
     joint_rates,
@@ -154,6 +159,100 @@ def test_the_arm_follows_poses_of_its_own_joint_path(kinematics: ArmKinematics) 
     assert np.exp(-penalty).min() > 0.99  # slow joint motion within every limit
 
 
+_ARM: list[ArmKinematics] = []
+
+
+def _arm() -> ArmKinematics:
+    """One arm model for the hypothesis tests (built once: fixtures do not mix with given)."""
+    if not _ARM:
+        _ARM.append(ArmKinematics(PEG_V1))
+    return _ARM[0]
+
+
+@settings(deadline=None, max_examples=20)
+@given(st.integers(0, 2**31 - 1))
+def test_the_numpy_chain_is_mujocos_kinematics(seed: int) -> None:
+    arm = _arm()
+    low, high = arm.joint_range.T
+    q = np.random.default_rng(seed).uniform(low - 0.5, high + 0.5, (MUJOCO_BATCH, 7))
+    batched = arm.chain.forward(q)
+    for i in range(len(q)):
+        one = arm.forward_kinematics(q[i : i + 1])  # MuJoCo's mj_kinematics / mj_jacSite
+        np.testing.assert_allclose(batched.position[i], one.position[0], atol=1e-12)
+        np.testing.assert_allclose(batched.rotation[i], one.rotation[0], atol=1e-12)
+        np.testing.assert_allclose(batched.jacobian[i], one.jacobian[0], atol=1e-12)
+
+
+def test_the_chain_refuses_a_joint_list_that_is_not_the_arm(kinematics: ArmKinematics) -> None:
+    with pytest.raises(ValueError, match="panda0_link7: the chain needs at most one hinge of"):
+        KinematicChain(kinematics.model, kinematics.site, ARM_JOINTS[:6])
+
+
+def _random_walks(seed: int, n: int) -> list[np.ndarray]:
+    """n pose sequences of 1-60 poses wandering (2-8 mm, 0.01-0.05 rad a step) from the
+    poses the arm holds at random configurations near its home posture."""
+    arm = _arm()
+    rng = np.random.default_rng(seed)
+    walks = []
+    for _ in range(n):
+        arm.solve(arm.tool_pose(), arm.home + rng.normal(0.0, 0.4, 7), 0)
+        steps = rng.normal(0.0, 1.0, (int(rng.integers(1, 61)), 6)) * np.repeat(
+            rng.uniform([0.002, 0.01], [0.008, 0.05]), 3
+        )
+        steps[0] = 0.0
+        walks.append(arm.tool_pose() + np.cumsum(steps, axis=0))
+    return walks
+
+
+def _assert_same_trace(a: KinematicTrace, b: KinematicTrace) -> None:
+    """The numpy chain and MuJoCo differ by ~1e-15, which can move a pose across the IK's
+    convergence test (1e-5 m / 1e-4 rad): one step more or less, a change well under it."""
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(a.residual, b.residual, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(a.jacobian, b.jacobian, rtol=0, atol=1e-6)
+
+
+@settings(deadline=None, max_examples=15)
+@given(st.integers(0, 2**31 - 1))
+def test_following_many_sequences_at_once_is_following_each_alone(seed: int) -> None:
+    sequences = _random_walks(seed, MUJOCO_BATCH + 3)
+    arm = _arm()
+    together = arm.follow_many(sequences)
+    for poses, trace in zip(sequences, together, strict=True):
+        _assert_same_trace(trace, arm.follow(poses))
+
+
+def test_batched_following_holds_at_joint_limits_and_past_reach(
+    kinematics: ArmKinematics,
+) -> None:
+    episode = next(robot_data_episodes(PEG_V1, 1, seed=1000)).poses
+    rng = np.random.default_rng(3)
+    sequences = [
+        joint_limit_motion(kinematics, episode, rng, 0.05, PEG_V1).poses,
+        past_reach_motion(kinematics, episode, rng, 0.05).poses,
+        episode + [0.0, -0.3, 0.0, 0.0, 0.0, 0.0],  # 0.3 m further from the base
+        episode[:1],
+        *_random_walks(7, MUJOCO_BATCH),
+    ]
+    starts = [None, kinematics.home, None, None, *[None] * MUJOCO_BATCH]
+    together = kinematics.follow_many(sequences, starts)
+    for poses, start, trace in zip(sequences, starts, together, strict=True):
+        _assert_same_trace(trace, kinematics.follow(poses, start))
+    # The cases the test is about: a joint held at its range's end, poses left unreached.
+    low = kinematics.joint_range[:, 0] + kinematics.limits.joint_margin
+    high = kinematics.joint_range[:, 1] - kinematics.limits.joint_margin
+    q = together[0].q
+    assert np.isclose(q, low, atol=1e-9).any() or np.isclose(q, high, atol=1e-9).any()
+    assert np.abs(together[1].residual[:, :3]).max() > 0.04
+    assert np.linalg.norm(together[2].residual[:, :3], axis=1).max() > 0.1
+    # Much further out (0.6 m: the arm stretched straight, at its singularity) the damped
+    # Gauss-Newton steps amplify rounding and the two need not agree; both leave every pose
+    # far from reached (f ~ 0).
+    far = episode + [0.0, -0.6, 0.0, 0.0, 0.0, 0.0]
+    for trace in (kinematics.follow(far), kinematics.follow_many([far] * MUJOCO_BATCH)[0]):
+        assert np.linalg.norm(trace.residual[:, :3], axis=1).min() > 0.3
+
+
 def test_the_estimator_is_for_arm_tasks_only() -> None:
     with pytest.raises(ValueError, match="has no arm"):
         DynamicsModels("fabco/PegInsertion-v0", estimator="kinematic")
@@ -233,6 +332,18 @@ def test_online_equals_offline_on_the_arm(arm_models: DynamicsModels, arm_sets: 
     steps.append(online.finish())
     np.testing.assert_allclose([s.f_td for s in steps], offline.f_td, atol=1e-5)
     np.testing.assert_allclose([s.action for s in steps], offline.actions, atol=1e-4)
+
+
+def test_a_dataset_is_labelled_as_each_sequence_alone(
+    arm_models: DynamicsModels, arm_sets: dict
+) -> None:
+    sequences = [m.poses for motions in arm_sets.values() for m in motions[:2]]
+    sequences.insert(3, np.zeros((0, 6)))
+    together = arm_models.feasibility_many(sequences)
+    for poses, result in zip(sequences, together, strict=True):
+        alone = arm_models.feasibility(poses)
+        np.testing.assert_allclose(result.f_td, alone.f_td, atol=1e-5)
+        np.testing.assert_allclose(result.actions, alone.actions, atol=1e-4)
 
 
 def test_lone_transitions_are_followed_from_the_home_posture(arm_models: DynamicsModels) -> None:
