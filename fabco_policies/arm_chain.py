@@ -100,12 +100,13 @@ def rotation_vectors(matrices: np.ndarray) -> np.ndarray:
     quaternion of :func:`matrix_quaternions` gives the axis (``2 atan2(|v|, w) v / |v|``, w >= 0).
     """
     m = matrices
-    d = np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]], -1)
-    cos_part = 1.0 + m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
-    size = np.sqrt((d * d).sum(axis=1))
-    angle = 2.0 * np.arctan2(size, cos_part)
-    vectors = d * np.where(size > 0, angle / np.where(size > 0, size, 1.0), 0.5)[:, None]
-    if (turned := np.flatnonzero(cos_part < NEAR_HALF_TURN)).size:
+    d = (m - np.swapaxes(m, 1, 2))[:, _SKEW_ROWS, _SKEW_COLUMNS]
+    cos_part = 1.0 + np.einsum("tii->t", m)
+    size = np.sqrt(np.einsum("ti,ti->t", d, d))
+    # d = 0 gives angle 0 (or pi, handled below): the vector is 0 whatever the factor.
+    vectors = d * (2.0 * np.arctan2(size, cos_part) / np.maximum(size, 1e-300))[:, None]
+    if len(m) and cos_part.min() < NEAR_HALF_TURN:
+        turned = np.flatnonzero(cos_part < NEAR_HALF_TURN)
         quat = matrix_quaternions(m[turned])
         quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)
         sin_half = np.linalg.norm(quat[:, 1:], axis=-1)
@@ -114,6 +115,7 @@ def rotation_vectors(matrices: np.ndarray) -> np.ndarray:
     return vectors
 
 
+_SKEW_ROWS, _SKEW_COLUMNS = np.array([2, 0, 1]), np.array([1, 2, 0])
 NEAR_HALF_TURN = 0.5
 """``1 + tr R`` below which (rotations over ~139 degrees) :func:`rotation_vectors` reads the
 axis from the quaternion rather than from the skew part."""

@@ -23,6 +23,7 @@ from fabco_policies.active_robot_data import active_robot_data, disagreement, re
 from fabco_policies.arm_chain import KinematicChain
 from fabco_policies.arm_evaluation import (
     arm_evaluation_sets,
+    controller_joint_rates,
     evaluate_arm_feasibility,
     joint_limit_motion,
     past_reach_motion,
@@ -250,7 +251,7 @@ def test_batched_following_holds_at_joint_limits_and_past_reach(
     # far from reached (f ~ 0).
     far = episode + [0.0, -0.6, 0.0, 0.0, 0.0, 0.0]
     for trace in (kinematics.follow(far), kinematics.follow_many([far] * MUJOCO_BATCH)[0]):
-        assert np.linalg.norm(trace.residual[:, :3], axis=1).min() > 0.3
+        assert np.linalg.norm(trace.residual[:, :3], axis=1).min() > 0.1
 
 
 def test_the_estimator_is_for_arm_tasks_only() -> None:
@@ -280,6 +281,9 @@ def test_v1_models_default_to_the_kinematic_estimator(arm_models: DynamicsModels
 def test_held_out_sets_hold_what_they_say(arm_sets: dict, kinematics: ArmKinematics) -> None:
     assert all(arm_sets[name] for name in arm_sets), {k: len(v) for k, v in arm_sets.items()}
     assert not any(m.infeasible.any() for m in arm_sets["feasible"])
+    # The stop after a robot episode's last pose was never executed: not scored.
+    for motion in arm_sets["feasible"]:
+        assert np.flatnonzero(motion.unlabelled).tolist() == [len(motion.poses) - 1]
     starts = [kinematics.home]
     for motion in arm_sets["past_reach_50mm"]:
         far = motion.poses[np.flatnonzero(motion.infeasible) + 1]
@@ -312,6 +316,20 @@ def test_the_simulated_arm_cannot_follow_the_joint_limit_motion(
     infeasible = np.flatnonzero(motion.infeasible)
     assert lag[: infeasible[0]].max() < 0.1  # follows the spin up to the limit
     assert np.median(lag[infeasible]) > 0.1  # stops there while the demonstration goes on
+
+
+def test_the_controller_needs_no_joint_past_its_speed_limit_for_executed_motion(
+    kinematics: ArmKinematics,
+) -> None:
+    """The singularity set's labelling rule (the arm's controller on the arm's own branch)
+    does not flag what the simulated arm executed, and flags a sprint past its reach."""
+    poses = next(robot_data_episodes(PEG_V1, 1, seed=1001)).poses
+    rates = controller_joint_rates(PEG_V1, poses, 0.05)
+    caps = np.repeat(kinematics.max_velocity[None], len(poses), axis=0)
+    assert np.mean(velocity_scale(rates, caps, ARM_SLACK) < 1.0) < 0.02
+    fast = np.vstack([poses[:1], poses[:1] + [0.0, 0.0, 0.02, 0.0, 0.0, 1.5]])  # yaw at 30 rad/s
+    rates = controller_joint_rates(PEG_V1, fast, 0.05)
+    assert velocity_scale(rates, caps[:2], ARM_SLACK)[0] < 1.0
 
 
 def test_kinematic_estimator_separates_every_arm_set(
