@@ -509,10 +509,13 @@ class DynamicsModels(
         elif self.estimator == "kinematic":
             if arm_penalty is None:
                 lone = list(np.stack([poses_prev, poses, poses_next], axis=1))
-                traces = self._kinematics.follow_many(lone)
-                arm_penalty = np.vstack(
-                    [self.arm_penalty(p, t)[1] for p, t in zip(lone, traces, strict=True)]
-                ).reshape(-1, 6)
+                arm_penalty = self._kinematics.penalty_many(
+                    lone,
+                    self._kinematics.follow_many(lone),
+                    self.dt,
+                    self.sigma_limit,
+                    DEFAULT_SIGMA_REACH_ARM,
+                )[1::3]
             scaled += arm_penalty
         f_td = np.exp(-scaled)
         predicted = poses + delta
@@ -537,12 +540,17 @@ class DynamicsModels(
         networks' float32 arithmetic may differ by ~1e-7 between batch sizes)."""
         checked = [self._checked_poses(p) for p in sequences]
         full = [p for p in checked if len(p)]
-        penalties: list[np.ndarray] = []
+        penalties = None
         if self._kinematics is not None and full:
             for poses in full:
                 self._kinematics.check_reach(poses)
-            traces = self._kinematics.follow_many(full)
-            penalties = [self.arm_penalty(p, t) for p, t in zip(full, traces, strict=True)]
+            penalties = self._kinematics.penalty_many(
+                full,
+                self._kinematics.follow_many(full),
+                self.dt,
+                self.sigma_limit,
+                DEFAULT_SIGMA_REACH_ARM,
+            )
         results: list[Feasibility] = []
         if full:
             parts = [self._sequence_transitions(p) for p in full]
@@ -550,9 +558,7 @@ class DynamicsModels(
                 None if parts[0][i] is None else np.concatenate([part[i] for part in parts])
                 for i in range(4)
             ]
-            joined = self.transition_feasibility(
-                *columns, np.concatenate(penalties) if penalties else None
-            )
+            joined = self.transition_feasibility(*columns, penalties)
             ends = np.cumsum([len(p) for p in full])[:-1]
             fields = ("f_t", "f_td", "actions", "predicted")
             split = [np.split(getattr(joined, name), ends) for name in fields]

@@ -139,16 +139,33 @@ class KinematicTrace:
 
 
 # ----------------------------------------------------------------------------- pure maths
-def pose_twists(poses: np.ndarray, dt: float, rotations: np.ndarray | None = None) -> np.ndarray:
+def sequence_ends(first: np.ndarray | None, length: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(first, last)`` (T,) bool: where each of the sequences laid end to end in T rows
+    starts and ends, from ``first`` (None: one sequence)."""
+    if first is None:
+        first = np.zeros(length, dtype=bool)
+        first[:1] = True
+    return first, np.append(first[1:], True)
+
+
+def pose_twists(
+    poses: np.ndarray,
+    dt: float,
+    rotations: np.ndarray | None = None,
+    first: np.ndarray | None = None,
+) -> np.ndarray:
     """World-frame tool twists (T, 6) of the steps ``p_t -> p_{t+1}`` of ``poses`` (T, 6),
     the last pose held (``xi_{T-1} = 0``): ``(p_{t+1} - p_t) / dt`` and
     ``log(R_{t+1} R_t^T) / dt`` (rotation vector, rad/s); m/s and rad/s. ``rotations``
-    (T, 3, 3): the poses' rotation matrices, if known (:func:`euler_matrices` otherwise)."""
+    (T, 3, 3): the poses' rotation matrices, if known (:func:`euler_matrices` otherwise);
+    ``first`` (T,) bool: several sequences end to end, each starting where True."""
     poses = np.asarray(poses, dtype=float)
     rot = euler_matrices(poses[:, 3:]) if rotations is None else rotations
     twists = np.zeros(poses.shape)
     twists[:-1, :3] = poses[1:, :3] - poses[:-1, :3]
     twists[:-1, 3:] = rotation_vectors(rot[1:] @ np.swapaxes(rot[:-1], 1, 2))
+    if first is not None:
+        twists[sequence_ends(first, len(poses))[1]] = 0.0
     return twists / dt
 
 
@@ -184,20 +201,39 @@ def velocity_scale(rates: np.ndarray, caps: np.ndarray, slack: float = ARM_SLACK
     return np.minimum(1.0, ratio.min(axis=1))
 
 
+def _previous(values: np.ndarray, first: np.ndarray | None) -> np.ndarray:
+    """``values`` shifted one row down, zero (at rest) before each sequence's first row."""
+    before = np.vstack([np.zeros((1, values.shape[1])), values[:-1]])
+    if first is not None:
+        before[first] = 0.0
+    return before
+
+
 def acceleration_scale(
-    rates: np.ndarray, max_accel: np.ndarray, dt: float, slack: float = ARM_SLACK
+    rates: np.ndarray,
+    max_accel: np.ndarray,
+    dt: float,
+    slack: float = ARM_SLACK,
+    first: np.ndarray | None = None,
 ) -> np.ndarray:
     """``s^a_t = min(1, min_i amax_i dt (1 + slack) / |qdot_t,i - qdot_{t-1},i|)`` (T,),
-    the joints at rest before the first step (``qdot_{-1} = 0``)."""
-    change = np.diff(np.vstack([np.zeros((1, rates.shape[1])), rates]), axis=0)
+    the joints at rest before the first step (``qdot_{-1} = 0``; ``first``: of each
+    sequence, as for :func:`pose_twists`)."""
+    change = rates - _previous(rates, first)
     ratio = np.asarray(max_accel) * dt * (1.0 + slack) / np.maximum(np.abs(change), 1e-12)
     return np.minimum(1.0, ratio.min(axis=1))
 
 
-def unmade_step(steps: np.ndarray, s_velocity: np.ndarray, s_accel: np.ndarray) -> np.ndarray:
+def unmade_step(
+    steps: np.ndarray,
+    s_velocity: np.ndarray,
+    s_accel: np.ndarray,
+    first: np.ndarray | None = None,
+) -> np.ndarray:
     """``u_{t,d} = (1 - s^v_t)|Delta p_{t,d}| + (1 - s^a_t)|Delta p_{t,d} - Delta p_{t-1,d}|``
-    (T, 6), m and rad per step, for pose steps ``Delta p`` (T, 6) (wrapped; at rest before)."""
-    change = np.diff(np.vstack([np.zeros((1, POSE_DIM)), steps]), axis=0)
+    (T, 6), m and rad per step, for pose steps ``Delta p`` (T, 6) (wrapped; at rest before
+    the first, of each sequence with ``first``, as for :func:`pose_twists`)."""
+    change = steps - _previous(steps, first)
     return (1.0 - s_velocity)[:, None] * np.abs(steps) + (1.0 - s_accel)[:, None] * np.abs(change)
 
 
@@ -221,21 +257,27 @@ def kinematic_penalty(
     sigma_reach: tuple[float, float],
     slack: float = ARM_SLACK,
     rotations: np.ndarray | None = None,
+    first: np.ndarray | None = None,
 ) -> np.ndarray:
     """The arm's terms of ``-ln f_{t,d}`` (T, 6): ``u_{t,d}/sigma_limit + rho_{t,d}/sigma_reach``
     for the T steps of ``poses`` (T, 6) followed by ``trace`` (module docstring); rad, m.
-    ``rotations`` (T, 3, 3): the poses' rotation matrices, if known."""
+    ``rotations`` (T, 3, 3): the poses' rotation matrices, if known; ``first`` (T,) bool:
+    several sequences (and their traces) end to end, each starting where True."""
     poses = np.asarray(poses, dtype=float)
+    last = sequence_ends(first, len(poses))[1]
     nxt = np.vstack([poses[1:], poses[-1:]])
+    nxt[last] = poses[last]
     steps = pose_difference(nxt, poses)
-    rates = joint_rates(trace.jacobian, pose_twists(poses, dt, rotations))
+    rates = joint_rates(trace.jacobian, pose_twists(poses, dt, rotations, first))
     caps = joint_speed_caps(trace.q, rates, joint_range, max_velocity, margin, dt)
     unmade = unmade_step(
         steps,
         velocity_scale(rates, caps, slack),
-        acceleration_scale(rates, max_accel, dt, slack),
+        acceleration_scale(rates, max_accel, dt, slack, first),
+        first,
     )
     residual_next = np.vstack([trace.residual[1:], trace.residual[-1:]])
+    residual_next[last] = trace.residual[last]
     return unmade / np.repeat(sigma_limit, 3) + reach_excess_pose(residual_next) / np.repeat(
         sigma_reach, 3
     )
@@ -629,6 +671,34 @@ class ArmKinematics:
             dt,
             sigma_limit,
             sigma_reach,
+        )
+
+    def penalty_many(
+        self,
+        sequences: Sequence[np.ndarray],
+        traces: Sequence[KinematicTrace],
+        dt: float,
+        sigma_limit: tuple[float, float],
+        sigma_reach: tuple[float, float] = DEFAULT_SIGMA_REACH_ARM,
+    ) -> np.ndarray:
+        """:meth:`penalty` of each sequence (T_i, 6) given its trace, in one pass: the rows
+        of every sequence, end to end (sum T_i, 6)."""
+        lengths = [len(p) for p in sequences]
+        first = np.zeros(sum(lengths), dtype=bool)
+        first[np.cumsum([0, *lengths[:-1]])] = True
+        fields = ("q", "residual", "jacobian")
+        joined = KinematicTrace(*(np.concatenate([getattr(t, f) for t in traces]) for f in fields))
+        return kinematic_penalty(
+            np.concatenate(sequences),
+            joined,
+            self.joint_range,
+            self.max_velocity,
+            self.max_accel,
+            self.limits.joint_margin,
+            dt,
+            sigma_limit,
+            sigma_reach,
+            first=first,
         )
 
 

@@ -221,6 +221,11 @@ def test_following_many_sequences_at_once_is_following_each_alone(seed: int) -> 
     together = arm.follow_many(sequences)
     for poses, trace in zip(sequences, together, strict=True):
         _assert_same_trace(trace, arm.follow(poses))
+    # Scored end to end in one pass, each sequence's terms are its own.
+    pairs = zip(sequences, together, strict=True)
+    alone = [arm.penalty(p, 0.05, (0.002, 0.01), trace=t) for p, t in pairs]
+    joined = arm.penalty_many(sequences, together, 0.05, (0.002, 0.01))
+    np.testing.assert_allclose(joined, np.concatenate(alone), rtol=0, atol=1e-12)
 
 
 def test_batched_following_holds_at_joint_limits_and_past_reach(
