@@ -486,30 +486,38 @@ class ArmKinematics:
         """
         q = np.array(q, dtype=float)
         now = self.forward_kinematics(q) if reached is None else reached
-        out = ChainPose(now.position.copy(), now.rotation.copy(), now.jacobian.copy())
-        rows = np.arange(len(q))
+        # While every row is still iterating the arrays are used whole (no indexing); once
+        # some have converged, the others go on as ``rows`` and their results land in ``out``.
+        out: ChainPose | None = None
+        rows: np.ndarray | None = None
         for _ in range(iterations):
-            angular = rotation_vectors(rotation[rows] @ np.swapaxes(now.rotation, 1, 2))
-            error = np.concatenate([position[rows] - now.position, angular], axis=1)
+            goal = (position, rotation) if rows is None else (position[rows], rotation[rows])
+            angular = rotation_vectors(goal[1] @ np.swapaxes(now.rotation, 1, 2))
+            error = np.concatenate([goal[0] - now.position, angular], axis=1)
             going = (np.abs(error) >= _CONVERGED).any(axis=1)
+            jacobian = now.jacobian
             if not going.all():
-                rows, error, jacobian = rows[going], error[going], now.jacobian[going]
-                if not rows.size:
+                if not going.any():
                     break
-            else:
-                jacobian = now.jacobian
-            q_rows = q[rows]
+                if out is None:
+                    out = ChainPose(now.position.copy(), now.rotation.copy(), now.jacobian.copy())
+                    rows = np.arange(len(q))
+                rows, error, jacobian = rows[going], error[going], jacobian[going]
+            q_rows = q if rows is None else q[rows]
             q_rows = np.clip(
                 q_rows + self._step(jacobian, error, q_rows, redistribute), self._low, self._high
             )
-            q[rows] = q_rows
             now = self.forward_kinematics(q_rows)
-            out.position[rows], out.rotation[rows], out.jacobian[rows] = (
-                now.position,
-                now.rotation,
-                now.jacobian,
-            )
-        return q, out
+            if rows is None:
+                q = q_rows
+            else:
+                q[rows] = q_rows
+                out.position[rows], out.rotation[rows], out.jacobian[rows] = (
+                    now.position,
+                    now.rotation,
+                    now.jacobian,
+                )
+        return q, now if out is None else out
 
     def solve(
         self, pose: np.ndarray, start: np.ndarray, iterations: int = START_ITERATIONS
