@@ -1,7 +1,9 @@
 """The feasibility estimators on the arm's held-out sets, against the amount of robot data.
 
-For each v1 task: robot data are recorded once (``--references`` at most, seed 0; the first N
-references are the set of size N), held-out evaluation sets are built from separate robot
+For each v1 task: robot references are recorded as the sizes need them (seed 0; the first N
+references are the set of size N; sizes run in the order given, every task at one size
+before the next size, so the first sizes' cells come first), held-out evaluation sets are
+built once per task from separate robot
 episodes (``--test-episodes``, seed 1000) by :func:`fabco_policies.arm_evaluation.
 arm_evaluation_sets`, and for each N dynamics models are trained (``--epochs``, seed 0) and
 scored with three estimators sharing the same networks: ``paper`` (the paper's formula, one
@@ -13,9 +15,9 @@ vibration shares and AUROC against the feasible set, and the FDM's held-out next
 passive runs. ``--output`` writes everything as JSON, ``--figure`` draws AUROC and FDM error
 against N.
 
-    uv run python benchmarks/arm_feasibility.py --sizes 10 20 50 100 200 --epochs 40 \\
-        --active-sizes 10 20 50 100 --output results/arm_feasibility.json \\
-        --figure docs/figures/arm_data_efficiency.png
+    uv run python benchmarks/arm_feasibility.py --sizes 20 200 10 50 100 --epochs 40 \\
+        --output results/arm_feasibility.json --figure docs/figures/arm_data_efficiency.png
+    uv run python benchmarks/arm_feasibility.py --from-json results/arm_feasibility.json
 """
 
 from __future__ import annotations

@@ -6,6 +6,9 @@ on its configuration. For the v1 envs the demonstrated pose sequence is followed
 arm's own model (:class:`ArmKinematics`: the Franka of :mod:`fabco_envs.arm`, placed as the
 env places it), by warm-started inverse kinematics under the controller's joint-range
 constraint, and every step is scored from what the arm would need (pure functions below).
+Many sequences are followed together (:meth:`ArmKinematics.follow_many`: one batched IK
+update per time step for all of them, the batch's kinematics from
+:mod:`fabco_policies.arm_chain`), and scored together (:meth:`ArmKinematics.penalty_many`).
 
 For step t (the transition ``p_t -> p_{t+1}``; the demonstrator at rest before the first and
 after the last pose), with ``q_t`` the joint configuration the IK follows to ``p_t``,
@@ -51,7 +54,9 @@ and sigma_reach = 2 mm / 10 mrad per step. The IDM still labels the actions.
 What the model does not know: the controller's collision avoidance (links against the table
 and the obstacles) is not part of the IK here, and the IK follows one configuration (the
 warm-started one, as the controller does); another branch of the redundant arm may reach a
-pose this one does not.
+pose this one does not, and the redundancy is resolved by least-norm steps, not by the
+controller's posture pull, so the followed configuration drifts from the simulated arm's
+(0.1-0.3 rad in joints 1 and 3 on one checked episode; ``docs/arm_feasibility.md``).
 """
 
 from __future__ import annotations
