@@ -87,7 +87,6 @@ from fabco_policies.kinematic_feasibility import (
     ARM_SLACK,
     DEFAULT_SIGMA_REACH_ARM,
     ArmKinematics,
-    KinematicTrace,
     robot_description,
     robot_mismatch,
 )
@@ -315,15 +314,12 @@ class DynamicsModels(
         """The arm's kinematic model (``estimator="kinematic"``), else None."""
         return self._kinematics
 
-    def arm_penalty(self, poses: np.ndarray, trace: KinematicTrace | None = None) -> np.ndarray:
+    def arm_penalty(self, poses: np.ndarray) -> np.ndarray:
         """The arm's terms of ``-ln f_{t,d}`` (T, 6) for the steps of a pose sequence (T, 6)
-        (:meth:`fabco_policies.kinematic_feasibility.ArmKinematics.penalty`), following it
-        unless its ``trace`` is given."""
+        (:meth:`fabco_policies.kinematic_feasibility.ArmKinematics.penalty`)."""
         if self._kinematics is None:
             raise ValueError(f"estimator {self.estimator!r} has no arm model")
-        return self._kinematics.penalty(
-            poses, self.dt, self.sigma_limit, DEFAULT_SIGMA_REACH_ARM, trace
-        )
+        return self._kinematics.penalty(poses, self.dt, self.sigma_limit, DEFAULT_SIGMA_REACH_ARM)
 
     def _save_pretrained(self, save_directory: Any) -> None:
         # sigma_f is calibrated after construction: config.json is written from ``config``

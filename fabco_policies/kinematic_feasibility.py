@@ -600,7 +600,6 @@ class ArmKinematics:
         q_all = np.empty((n, longest, 7))
         position, rotation = np.empty((n, longest, 3)), np.empty((n, longest, 3, 3))
         jacobian = np.empty((n, longest, 6, 7))
-        running = int((lengths > 0).sum())
         q = np.array([self.home if starts[i] is None else starts[i] for i in order], dtype=float)
         reached: ChainPose | None = None
         for t in range(longest):
