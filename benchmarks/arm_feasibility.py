@@ -1,7 +1,9 @@
 """The feasibility estimators on the arm's held-out sets, against the amount of robot data.
 
-For each v1 task: robot data are recorded once (``--references`` at most, seed 0; the first N
-references are the set of size N), held-out evaluation sets are built from separate robot
+For each v1 task: robot references are recorded as the sizes need them (seed 0; the first N
+references are the set of size N; sizes run in the order given, every task at one size
+before the next size, so the first sizes' cells come first), held-out evaluation sets are
+built once per task from separate robot
 episodes (``--test-episodes``, seed 1000) by :func:`fabco_policies.arm_evaluation.
 arm_evaluation_sets`, and for each N dynamics models are trained (``--epochs``, seed 0) and
 scored with three estimators sharing the same networks: ``paper`` (the paper's formula, one
@@ -13,9 +15,9 @@ vibration shares and AUROC against the feasible set, and the FDM's held-out next
 passive runs. ``--output`` writes everything as JSON, ``--figure`` draws AUROC and FDM error
 against N.
 
-    uv run python benchmarks/arm_feasibility.py --sizes 10 20 50 100 200 --epochs 40 \\
-        --active-sizes 10 20 50 100 --output results/arm_feasibility.json \\
-        --figure docs/figures/arm_data_efficiency.png
+    uv run python benchmarks/arm_feasibility.py --sizes 20 200 10 50 100 --epochs 40 \\
+        --output results/arm_feasibility.json --figure docs/figures/arm_data_efficiency.png
+    uv run python benchmarks/arm_feasibility.py --from-json results/arm_feasibility.json
 """
 
 from __future__ import annotations
@@ -193,20 +195,23 @@ def main() -> None:
             figure(results, args.figure)
         return
     torch.set_num_threads(1)
-    results: dict[str, Any] = {}
-    held_out = {}
-    for name in args.tasks:
-        task = TASKS[name]
-        start = time.perf_counter()
-        test = list(robot_data_episodes(task, args.test_episodes, seed=1000))
-        sets = arm_evaluation_sets(task, test, seed=args.seed)
-        held_out[name] = (test, sets)
-        episodes = list(robot_data_episodes(task, max(args.sizes), seed=args.seed))
-        print(f"{task}: data and sets in {time.perf_counter() - start:.0f} s", flush=True)
-        results[name] = {"passive": {}}
-        for size in args.sizes:
+    results: dict[str, Any] = {name: {"passive": {}} for name in args.tasks}
+    held_out, episodes = {}, {}
+    # Sizes outer, tasks inner, in the order given: the first sizes' cells come first; the
+    # robot references are recorded as the sizes need them (reference i is the same draw
+    # whichever run records it).
+    for size in args.sizes:
+        for name in args.tasks:
+            task = TASKS[name]
             start = time.perf_counter()
-            subset = episodes[:size]
+            if name not in held_out:
+                test = list(robot_data_episodes(task, args.test_episodes, seed=1000))
+                held_out[name] = (test, arm_evaluation_sets(task, test, seed=args.seed))
+                print(f"{task}: held-out sets in {time.perf_counter() - start:.0f} s", flush=True)
+            test, sets = held_out[name]
+            recorded = episodes.setdefault(name, [])
+            recorded += robot_data_episodes(task, size, seed=args.seed, start=len(recorded))
+            subset = recorded[:size]
             models = train_dynamics(
                 subset, task, epochs=args.epochs, seed=args.seed, progress=False
             ).models

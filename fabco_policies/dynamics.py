@@ -66,6 +66,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -503,12 +504,14 @@ class DynamicsModels(
             scaled[:, :3] += excess / self.sigma_reach
         elif self.estimator == "kinematic":
             if arm_penalty is None:
-                arm_penalty = np.vstack(
-                    [
-                        self.arm_penalty(np.stack([a, b, c]))[1]
-                        for a, b, c in zip(poses_prev, poses, poses_next, strict=True)
-                    ]
-                )
+                lone = list(np.stack([poses_prev, poses, poses_next], axis=1))
+                arm_penalty = self._kinematics.penalty_many(
+                    lone,
+                    self._kinematics.follow_many(lone),
+                    self.dt,
+                    self.sigma_limit,
+                    DEFAULT_SIGMA_REACH_ARM,
+                )[1::3]
             scaled += arm_penalty
         f_td = np.exp(-scaled)
         predicted = poses + delta
@@ -523,21 +526,57 @@ class DynamicsModels(
         warns (``UserWarning``) when steps are faster than any person or robot moves — they
         are scored (as infeasible), but the warning names the likely unit mistake.
         """
+        return self.feasibility_many([poses])[0]
+
+    def feasibility_many(self, sequences: Sequence[np.ndarray]) -> list[Feasibility]:
+        """:meth:`feasibility` of each pose sequence (T_i, 6), all labelled together: the
+        kinematic estimator's IK follows every sequence at once
+        (:meth:`fabco_policies.kinematic_feasibility.ArmKinematics.follow_many`) and the
+        networks see all transitions in one batch. Each result is that sequence's own (the
+        networks' float32 arithmetic may differ by ~1e-7 between batch sizes)."""
+        checked = [self._checked_poses(p) for p in sequences]
+        full = [p for p in checked if len(p)]
+        penalties = None
+        if self._kinematics is not None and full:
+            for poses in full:
+                self._kinematics.check_reach(poses)
+            penalties = self._kinematics.penalty_many(
+                full,
+                self._kinematics.follow_many(full),
+                self.dt,
+                self.sigma_limit,
+                DEFAULT_SIGMA_REACH_ARM,
+            )
+        results: list[Feasibility] = []
+        if full:
+            parts = [self._sequence_transitions(p) for p in full]
+            columns = [
+                None if parts[0][i] is None else np.concatenate([part[i] for part in parts])
+                for i in range(4)
+            ]
+            joined = self.transition_feasibility(*columns, penalties)
+            ends = np.cumsum([len(p) for p in full])[:-1]
+            fields = ("f_t", "f_td", "actions", "predicted")
+            split = [np.split(getattr(joined, name), ends) for name in fields]
+            results = [Feasibility(*values) for values in zip(*split, strict=True)]
+        empty = np.zeros((0, 6))
+        found = iter(results)
+        return [
+            next(found) if len(p) else Feasibility(np.zeros(0), empty, empty, empty)
+            for p in checked
+        ]
+
+    def _checked_poses(self, poses: np.ndarray) -> np.ndarray:
+        """``poses`` as a float (T, 6) array, or the input errors and warnings of
+        :meth:`feasibility`."""
         poses = check_finite_poses(poses)
         if poses.ndim != 2 or poses.shape[-1] != 6:
             raise ValueError(f"poses must have shape (T, 6), got {poses.shape}")
         if problems := pose_range_problems(poses):
             raise ValueError("poses: " + "; ".join(problems))
         if step := pose_step_problem(poses, self.fps):
-            warnings.warn(f"poses: {step}", UserWarning, stacklevel=2)
-        if len(poses) == 0:
-            empty = np.zeros((0, 6))
-            return Feasibility(np.zeros(0), empty, empty, empty)
-        penalty = None
-        if self._kinematics is not None:
-            self._kinematics.check_reach(poses)
-            penalty = self.arm_penalty(poses)
-        return self.transition_feasibility(*self._sequence_transitions(poses), penalty)
+            warnings.warn(f"poses: {step}", UserWarning, stacklevel=4)
+        return poses
 
     def _sequence_transitions(self, poses: np.ndarray) -> tuple[Any, ...]:
         """``p_{t-1}``, ``p_t``, ``p_{t+1}`` (T, 6 each) and the IDM's older ``history`` of the
