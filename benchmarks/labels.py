@@ -230,9 +230,11 @@ def cmd_ablation(args: argparse.Namespace) -> None:
         sources["true twist (oracle)"] = [true_labels(c, limits, dt) for c in clean]
     rows = {}
     for name, actions in sources.items():
+        # The labels as they are, on the pose-only policy (as measured in docs/labels.md).
         row = train_and_evaluate(
-            env_id, demos, actions, [None] * len(demos), args.rollouts, limits, args.epochs
-        )
+            env_id, demos, actions, [None] * len(demos), args.rollouts, limits, args.epochs,
+            history=0, label_lead=0.0,
+        )  # fmt: skip
         rows[name] = row
         off = row.get("off_axis_mm")
         print(
@@ -260,12 +262,12 @@ def cmd_families(args: argparse.Namespace) -> None:
         for name in FAMILIES[env_id]:
             if args.families and name not in args.families:
                 continue
-            demos = family(env_id, name, args.demos[env_id == CIRCLE], TRAIN_SEED)
+            demos = family(env_id, name, args.demos[env_id == CIRCLE], args.demo_seed)
             labels = [label_demonstration(models, d) for d in demos]
             row = train_and_evaluate(
                 env_id, demos, [lab.actions for lab in labels], [lab.weight for lab in labels],
                 args.rollouts, models.robot_limits, args.epochs, history=args.history,
-                **TRAINER_VARIANTS[args.variant],
+                label_lead=args.label_lead, **TRAINER_VARIANTS[args.variant],
             )  # fmt: skip
             rows[f"{env_id} {name}"] = row
             off = row.get("off_axis_mm")
@@ -278,6 +280,8 @@ def cmd_families(args: argparse.Namespace) -> None:
     args.output_dir.mkdir(parents=True, exist_ok=True)
     name = "families" + (
         "" if args.history == PolicyTrainingConfig.history else f"_history{args.history}"
+    ) + ("" if args.label_lead is None else f"_lead{args.label_lead:g}") + (
+        "" if args.demo_seed == TRAIN_SEED else f"_demoseed{args.demo_seed}"
     ) + ("" if args.variant == "default" else f"_{args.variant}") + ".json"  # fmt: skip
     (args.output_dir / name).write_text(json.dumps(rows, indent=2))
 
@@ -312,6 +316,13 @@ def main(argv: list[str] | None = None) -> None:
         "--history", type=int, default=PolicyTrainingConfig.history,
         help="the policy's direction-of-travel window (0: the pose alone)",
     )  # fmt: skip
+    p.add_argument(
+        "--label-lead", type=float, default=PolicyTrainingConfig.label_lead,
+        help="lag (s) inverted on the IDM labels (0: as they are; default: the trainer's)",
+    )  # fmt: skip
+    p.add_argument(
+        "--demo-seed", type=int, default=TRAIN_SEED, help="seed of the training demonstrations"
+    )
     args = parser.parse_args(argv)
     if args.command == "variants":
         args.output_dir = (

@@ -56,8 +56,8 @@ def add_config_arguments(
     Type, default and help come from the field: ``metadata["help"]`` (required for a flag),
     ``metadata["choices"]``; a ``bool`` becomes ``--name/--no-name``, a fixed-length tuple
     takes that many values, ``X | None`` takes an ``X``; an ``int`` is a count (>= 1,
-    :func:`positive_int`) except a ``seed`` (>= 0). A field without a default is a required
-    flag. The help shows the default.
+    :func:`positive_int`) except a ``seed`` or a field with ``metadata["minimum"] = 0``
+    (>= 0). A field without a default is a required flag. The help shows the default.
     """
     hints = typing.get_type_hints(config)
     fields = {f.name: f for f in dataclasses.fields(config)}
@@ -86,7 +86,8 @@ def add_config_arguments(
                 kwargs.update(nargs=len(items), type=items[0])
             kwargs["metavar"] = name.upper()
         elif annotation is int:
-            kwargs["type"] = non_negative_int if name == "seed" else positive_int
+            zero = name == "seed" or field.metadata.get("minimum") == 0
+            kwargs["type"] = non_negative_int if zero else positive_int
         else:
             kwargs["type"] = annotation
         if "choices" in field.metadata:

@@ -22,6 +22,12 @@ error corrected at ``gain`` per second), in the spirit of DART's noise injection
 direction of travel (``history``) the whole window of past poses is offset by the same
 ``d``: the robot beside the demonstration, heading as it did.
 
+Label lead (``label_lead``): the IDM's labels follow the demonstrated motion and trail the
+commands that reproduce it by about the robot's command lag (``docs/labels.md``); the
+trainer turns them into commands with the lag's inverse
+(:func:`fabco_policies.robot_prior.lag_lead`) before chunking. Labels that already are
+commands (e.g. :func:`fabco_policies.robot_prior.lag_inverted_twist`) take ``label_lead=0``.
+
 """
 
 from __future__ import annotations
@@ -38,8 +44,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
+from fabco_envs.robot import RobotLimits
 from fabco_policies.fpl_loss import corrective_perturbation, weighted_chunk_l1
 from fabco_policies.policy import ChunkingPolicy, history_features
+from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, lag_lead
 
 STD_FLOOR = 1e-3
 """Smallest normalisation std of components without a physical floor below."""
@@ -51,6 +59,9 @@ CORRECTION_GAIN = 2.0
 """Default correction of the augmentation (1/s): velocity per unit pose error."""
 DIRECTION_NOISE = 0.3
 """Default std of the noise on the direction of travel's components (a unit vector)."""
+HISTORY = 3
+"""Default direction-of-travel window of a trained policy (control steps; 0: the pose alone).
+:class:`ChunkingPolicy`'s own default stays 0, so policies saved without one load as they were."""
 
 
 def _policy_default(name: str) -> Any:
@@ -99,9 +110,17 @@ class PolicyTrainingConfig:
         metadata={"help": "std of the noise on the direction of travel while training"},
     )
     history: int = field(
-        default=_policy_default("history"),
+        default=HISTORY,
         metadata={
-            "help": "steps over which the policy sees the direction of travel (0: pose only)"
+            "help": "steps over which the policy sees the direction of travel (0: pose only)",
+            "minimum": 0,
+        },
+    )
+    label_lead: float | None = field(
+        default=None,
+        metadata={
+            "help": "time constant (s) of the lag inverted on the labels (0: labels used as "
+            "they are; default: the robot's command lag + servo time constant)"
         },
     )
 
@@ -180,6 +199,7 @@ def train_policy(
     correction_gain: float = PolicyTrainingConfig.correction_gain,
     history: int = PolicyTrainingConfig.history,
     direction_noise: float = PolicyTrainingConfig.direction_noise,
+    label_lead: float | None = PolicyTrainingConfig.label_lead,
     normalization_floor: bool = True,
 ) -> tuple[ChunkingPolicy, dict[str, Any]]:
     """Train a :class:`ChunkingPolicy` with the feasibility-weighted chunked L1 loss
@@ -207,6 +227,10 @@ def train_policy(
             (:class:`ChunkingPolicy`); 0 = the pose alone.
         direction_noise: std of the noise on the direction of travel (module docstring);
             0 turns it off.
+        label_lead: time constant (s) of the lag inverted on the actions before training
+            (module docstring); None: ``robot_limits``' lag (the default limits' without
+            them) plus :data:`~fabco_policies.robot_prior.SERVO_TIME_CONSTANT`; 0: the actions
+            as they are.
         normalization_floor: floor the pose and twist std in physical units
             (:data:`POSE_STD_FLOOR`); False floors every std at :data:`STD_FLOOR` only (for
             measuring what the floor buys).
@@ -234,10 +258,17 @@ def train_policy(
         raise ValueError(f"history must be an integer >= 0, got {history!r}")
     if not direction_noise >= 0:
         raise ValueError(f"direction_noise must be >= 0, got {direction_noise!r}")
+    if label_lead is None:
+        limits = RobotLimits() if robot_limits is None else RobotLimits.from_dict(robot_limits)
+        label_lead = limits.lag + SERVO_TIME_CONSTANT
+    if not label_lead >= 0:
+        raise ValueError(f"label_lead must be >= 0, got {label_lead!r}")
     inputs, targets, masks, step_actions, step_w = [], [], [], [], []
     features = []
     for n, ep in enumerate(episodes):
-        states, actions = ep["states"], ep["actions"]
+        states, actions = ep["states"], np.asarray(ep["actions"], dtype=np.float32)
+        if label_lead > 0 and actions.ndim == 2 and len(actions):
+            actions = lag_lead(actions, 1.0 / fps, label_lead).astype(np.float32)
         if fpl:
             if "weights" not in ep:
                 raise ValueError(f"episode {n} has no 'weights' (needed with fpl=True)")

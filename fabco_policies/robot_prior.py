@@ -146,3 +146,22 @@ def lag_inverted_twist(poses: np.ndarray, dt: float, time_constant: float) -> np
         commands[t] = command
         velocity = command + (velocity - command) * a
     return commands
+
+
+def lag_lead(velocities: np.ndarray, dt: float, time_constant: float) -> np.ndarray:
+    """The commands (T, A) that make a first-order-lag robot move at ``velocities`` (T, A).
+
+    Inverts ``dv/dt = (c - v) / time_constant`` with a forward difference,
+
+        c_t = v_t + time_constant (v_{t+1} - v_t) / dt,
+
+    the robot holding its last velocity after the end (``v_T = v_{T-1}``). For labels that
+    follow the demonstrated motion without the robot's lag (``docs/labels.md``: the IDM's
+    labels trail the commands that reproduce a demonstration by about the lag); units are
+    those of ``velocities`` (m/s, rad/s), ``dt`` and ``time_constant`` in s.
+    """
+    velocities = np.asarray(velocities, dtype=float)
+    if velocities.ndim != 2 or not dt > 0 or not time_constant >= 0:
+        raise ValueError("velocities must be (T, A), dt > 0 and time_constant >= 0")
+    change = np.diff(velocities, axis=0, append=velocities[-1:])
+    return velocities + (time_constant / dt) * change

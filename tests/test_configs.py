@@ -68,7 +68,9 @@ def test_the_numbers_users_get_by_default() -> None:
         ["policy", "--dataset-root", "d", "--output-dir", "o"]
     )
     assert (policy.fpl, policy.epochs, policy.seed, policy.episodes) == (True, 150, 0, "all")
-    assert policy.history == 0
+    assert policy.history == 3
+    pose_only = ["policy", "--dataset-root", "d", "--output-dir", "o", "--history", "0"]
+    assert train_cli.build_parser().parse_args(pose_only).history == 0
     no_fpl = ["policy", "--dataset-root", "d", "--output-dir", "o", "--no-fpl"]
     assert train_cli.build_parser().parse_args(no_fpl).fpl is False
     evaluation = eval_cli.build_parser().parse_args(

@@ -19,7 +19,7 @@ from fabco_pipelines.recording import label_demonstration
 from fabco_policies.dynamics_training import RobotEpisode, train_dynamics
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.policy_training import train_policy
-from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, lag_inverted_twist
+from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, lag_inverted_twist, lag_lead
 
 PEG, CIRCLE = "fabco/PegInsertion-v0", "fabco/CircleTracing-v0"
 LIMITS = RobotLimits()
@@ -63,6 +63,25 @@ def test_true_labels_reproduce_the_demonstration_on_the_robot() -> None:
         # lag + servo) is close, not exact.
         assert np.abs(np.array(path) - clean[:, :3]).max() < 1e-3
     env.close()
+
+
+def test_leading_velocity_labels_by_the_lag_makes_the_robot_follow_them() -> None:
+    """Labels that follow the demonstrated motion (here its exact velocity) replayed open loop
+    trail the demonstration by the robot's lag; led by the lag they stay on it."""
+    env = make_robot_env(PEG)
+    clean = clean_family(PEG, "lift-cross-descend", 1)[0]
+    velocity = np.zeros_like(clean)
+    velocity[:-1, :3] = np.diff(clean[:, :3], axis=0) / DT
+    errors = []
+    for labels in (velocity, lag_lead(velocity, DT, LIMITS.lag + SERVO_TIME_CONSTANT)):
+        obs, _ = env.reset(options={"initial_pose": clean[0]})
+        path = [obs[:3]]
+        for action in labels[:-1]:
+            obs, *_ = env.step(action.astype(np.float32))
+            path.append(obs[:3])
+        errors.append(np.abs(np.array(path) - clean[:, :3]).max())
+    env.close()
+    assert errors[1] < 0.3 * errors[0], errors
 
 
 def test_robot_data_record_the_executed_twist() -> None:

@@ -10,11 +10,13 @@ import torch
 
 from fabco_policies.policy import ChunkingPolicy, history_features, window_features
 from fabco_policies.policy_training import make_chunks, plot_loss_curve, train_policy
+from fabco_policies.robot_prior import lag_lead
 
 torch.set_num_threads(1)
 
-SMALL = {"hidden": 32, "batch_size": 64, "progress": False, "history": 0}
-"""Small, pose-only policies (the direction of travel has its own tests below)."""
+SMALL = {"hidden": 32, "batch_size": 64, "progress": False, "history": 0, "label_lead": 0.0}
+"""Small, pose-only policies (the direction of travel has its own tests below) trained on
+the synthetic actions as they are (the label lead has its own test)."""
 
 
 def _linear_episodes(n: int = 4, T: int = 40, seed: int = 0) -> list[dict[str, np.ndarray]]:
@@ -242,6 +244,18 @@ def test_select_action_sees_the_same_direction_as_training() -> None:
         ChunkingPolicy(history=-1)
     with pytest.raises(ValueError, match="direction_noise"):
         train_policy([{"states": poses, "actions": poses}], direction_noise=-1.0, **SMALL)
+
+
+def test_the_trainer_leads_the_labels_by_the_robots_lag_by_default() -> None:
+    episodes = _linear_episodes(n=2, T=20)
+    policy, _ = train_policy(episodes, epochs=1, **{**SMALL, "label_lead": None})
+    led = np.concatenate([lag_lead(ep["actions"], 0.05, 0.06) for ep in episodes])
+    np.testing.assert_allclose(policy.action_mean.numpy(), led.mean(axis=0), rtol=1e-4, atol=1e-5)
+    plain, _ = train_policy(episodes, epochs=1, **SMALL)
+    raw = np.concatenate([ep["actions"] for ep in episodes])
+    np.testing.assert_allclose(plain.action_mean.numpy(), raw.mean(axis=0), rtol=1e-4, atol=1e-5)
+    with pytest.raises(ValueError, match="label_lead"):
+        train_policy(episodes, epochs=1, **{**SMALL, "label_lead": -0.1})
 
 
 def test_the_direction_of_travel_tells_opposite_demonstrations_apart() -> None:
