@@ -42,19 +42,30 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from demo_families import FAMILIES, clean_family, family  # noqa: E402
 
+from fabco_demonstrators.scripted import scripted_demonstrations  # noqa: E402
+from fabco_envs.tasks import task_spec  # noqa: E402
 from fabco_pipelines.recording import label_demonstration  # noqa: E402
 from fabco_pipelines.workflows import robot_episodes  # noqa: E402
 from fabco_policies.dynamics import DynamicsModels  # noqa: E402
 from fabco_policies.dynamics_training import train_dynamics  # noqa: E402
 from fabco_policies.evaluation import evaluate_policy  # noqa: E402
 from fabco_policies.policy_training import PolicyTrainingConfig, train_policy  # noqa: E402
-from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, lag_inverted_twist  # noqa: E402
+from fabco_policies.robot_prior import (  # noqa: E402
+    SERVO_TIME_CONSTANT,
+    lag_inverted_twist,
+    lag_lead,
+)
 
 PEG, CIRCLE = "fabco/PegInsertion-v0", "fabco/CircleTracing-v0"
 LABEL_SEED = 100
 """Seed of the held-out demonstrations the label figures are measured on."""
 TRAIN_SEED = 0
 """Seed of the demonstrations policies are trained on."""
+SANITY_DEMOS = {PEG: 30, CIRCLE: 8}
+SANITY_ROLLOUTS = {PEG: 10, CIRCLE: 5}
+SANITY_ROLLOUT_SEED = 1000
+"""The sanity check's demonstrations, rollouts and first rollout seed
+(``benchmarks/fpl_ablation.py --sanity``)."""
 ROLLOUT_SEED = 5000
 """First rollout seed (the env's start noise); training never uses seeds from here on."""
 VARIANTS = {
@@ -187,7 +198,8 @@ def _off_axis_mm(path: np.ndarray) -> float:
 
 def train_and_evaluate(
     env_id: str, demos: list[np.ndarray], actions: list[np.ndarray], weights, rollouts: int,
-    limits, epochs: int | None, seed: int = 0, **train: object,
+    limits, epochs: int | None, seed: int = 0, rollout_seed: int = ROLLOUT_SEED,
+    **train: object,
 ) -> dict:  # fmt: skip
     episodes = [
         {"states": d, "actions": a, **({"weights": w} if w is not None else {})}
@@ -199,7 +211,7 @@ def train_and_evaluate(
         robot_limits=limits.to_dict(), **kwargs, **train,
     )  # fmt: skip
     info = evaluate_policy(
-        policy, env_id, rollouts, seed=ROLLOUT_SEED, reference_paths=[d[:, :3] for d in demos]
+        policy, env_id, rollouts, seed=rollout_seed, reference_paths=[d[:, :3] for d in demos]
     )
     agg = info["aggregated"]
     row = {
@@ -212,6 +224,10 @@ def train_and_evaluate(
     }
     if env_id == PEG:
         row["off_axis_mm"] = [_off_axis_mm(p) for p in info["paths"]]
+    else:
+        row["max_radius_mm"] = [
+            float(np.linalg.norm(p[:, :2], axis=1).max() * 1000) for p in info["paths"]
+        ]
     return row
 
 
@@ -251,6 +267,105 @@ def cmd_ablation(args: argparse.Namespace) -> None:
     tag = "_".join(named) + ("" if args.models_only else "_reference")
     out = args.output_dir / f"ablation_{env_id.split('/')[1]}_{args.family}_{tag}.json"
     out.write_text(json.dumps(rows, indent=2))
+
+
+def _scripted(env_id: str, n: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The sanity check's scripted demonstrations 0..n-1 (seed 0) and their noise-free twins."""
+    spec = task_spec(env_id)
+    clean = [spec.scripted_poses(np.random.default_rng((0, i)), spec.fps) for i in range(n)]
+    return scripted_demonstrations(env_id, n, 0, spec.fps), clean
+
+
+def _frames_late(labels: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    """Mean |label - truth| (m/s) over the moving frames, and the summed
+    ``|label_t - truth_{t-s}|`` for each shift s of -2 ... 2 frames by 0.1 (the minimum at
+    s > 0: the labels trail the truth by s frames)."""
+    t = np.arange(len(truth))
+    moving = np.linalg.norm(truth[:, :3], axis=1) > 0.02
+    moving[:3] = moving[-3:] = False
+    costs = []
+    for s in np.linspace(-2.0, 2.0, 41):
+        shifted = np.column_stack([np.interp(t - s, t, truth[:, i]) for i in range(3)])
+        costs.append(np.abs(labels[:, :3] - shifted)[moving].sum())
+    return np.abs(labels[:, :3] - truth[:, :3])[moving].mean(), costs
+
+
+def cmd_lag(args: argparse.Namespace) -> None:
+    rows = {}
+    shifts = np.linspace(-2.0, 2.0, 41)
+    for env_id, path in ((PEG, args.peg_models), (CIRCLE, args.circle_models)):
+        models = _models(path)
+        limits, dt = models.robot_limits, models.dt
+        lead = limits.lag + SERVO_TIME_CONSTANT
+        sources = {"scripted": _scripted(env_id, SANITY_DEMOS[env_id])}
+        for name in FAMILIES[env_id]:
+            sources[name] = (
+                family(env_id, name, args.demos, LABEL_SEED),
+                clean_family(env_id, name, args.demos, LABEL_SEED),
+            )
+        for name, (demos, clean) in sources.items():
+            for led in (False, True):
+                errors, costs = [], np.zeros(len(shifts))
+                for noisy, c in zip(demos, clean, strict=True):
+                    labels = models.feasibility(noisy).actions
+                    if led:
+                        labels = lag_lead(labels, dt, lead)
+                    error, cost = _frames_late(labels, true_labels(c, limits, dt))
+                    errors.append(error)
+                    costs += cost
+                key = f"{env_id} {name}" + (" led" if led else "")
+                rows[key] = {
+                    "per_frame_error_mm_s": float(1000 * np.mean(errors)),
+                    "frames_late": float(shifts[np.argmin(costs)]),
+                }
+                print(
+                    f"{env_id:24s} {name:20s} IDM labels{' led by the lag' if led else '':15s}"
+                    f" per-frame error {rows[key]['per_frame_error_mm_s']:5.1f} mm/s,"
+                    f" {rows[key]['frames_late']:+.1f} frames late",
+                    flush=True,
+                )
+    args.output_dir.mkdir(parents=True, exist_ok=True)
+    (args.output_dir / "lag.json").write_text(json.dumps(rows, indent=2))
+
+
+def cmd_scripted(args: argparse.Namespace) -> None:
+    rows = {}
+    for env_id, path in ((PEG, args.peg_models), (CIRCLE, args.circle_models)):
+        if path is None:
+            continue
+        models = _models(path)
+        limits, dt = models.robot_limits, models.dt
+        demos, clean = _scripted(env_id, SANITY_DEMOS[env_id])
+        labels = [label_demonstration(models, d) for d in demos]
+        sources = {
+            "IDM": ([lab.actions for lab in labels], [lab.weight for lab in labels], 0.0),
+            "IDM led by the lag": (
+                [lab.actions for lab in labels],
+                [lab.weight for lab in labels],
+                None,
+            ),
+            "true twist": ([true_labels(c, limits, dt) for c in clean], [None] * len(demos), 0.0),
+        }
+        for name in args.labels:
+            actions, weights, lead = sources[name]
+            row = train_and_evaluate(
+                env_id, demos, actions, weights, SANITY_ROLLOUTS[env_id], limits, args.epochs,
+                rollout_seed=SANITY_ROLLOUT_SEED, history=args.history, label_lead=lead,
+            )  # fmt: skip
+            rows[f"{env_id} {name}"] = row
+            off, radius = row.get("off_axis_mm"), row.get("max_radius_mm")
+            print(
+                f"{env_id:24s} {name:20s} history {args.history}:"
+                f" success {row['successes']}/{row['rollouts']}"
+                + (f"  off-axis {np.mean(off):4.2f} mm" if off else "")
+                + (f"  max radius {np.mean(radius):5.1f} mm" if radius else "")
+                + f"  Hausdorff {row['mean_hausdorff_mm']:6.1f} mm  failures {row['failures']}",
+                flush=True,
+            )
+    args.output_dir.mkdir(parents=True, exist_ok=True)
+    (args.output_dir / f"scripted_history{args.history}.json").write_text(
+        json.dumps(rows, indent=2)
+    )
 
 
 def cmd_families(args: argparse.Namespace) -> None:
@@ -304,6 +419,18 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--demos", type=int, default=20)
     p.add_argument("--rollouts", type=int, default=10)
     p.add_argument("--epochs", type=int)
+    p = sub.add_parser("lag", help="how late the IDM labels are, with and without the lead")
+    p.add_argument("--peg-models", required=True)
+    p.add_argument("--circle-models", required=True)
+    p.add_argument("--demos", type=int, default=10, help="per family")
+    p = sub.add_parser(
+        "scripted", help="the sanity check's scripted demonstrations, labelled several ways"
+    )
+    p.add_argument("--peg-models")
+    p.add_argument("--circle-models")
+    p.add_argument("--labels", nargs="+", default=["IDM", "IDM led by the lag", "true twist"])
+    p.add_argument("--history", type=int, default=PolicyTrainingConfig.history)
+    p.add_argument("--epochs", type=int)
     p = sub.add_parser("families", help="per-family success with one set of models per task")
     p.add_argument("--peg-models")
     p.add_argument("--circle-models")
@@ -334,6 +461,8 @@ def main(argv: list[str] | None = None) -> None:
         "drift": cmd_drift,
         "ablation": cmd_ablation,
         "families": cmd_families,
+        "lag": cmd_lag,
+        "scripted": cmd_scripted,
     }[args.command](args)
 
 

@@ -138,14 +138,16 @@ def test_the_papers_idm_stays_selectable() -> None:
     assert labels.actions.shape[1] == 6 and np.isfinite(labels.f_t).all()
 
 
-def _policy_success(models, env_id: str, name: str, n: int, rollouts: int, history: int = 0) -> int:
+def _policy_success(models, env_id: str, name: str, n: int, rollouts: int) -> int:
+    """Successes of the default policy (trainer defaults: FPL, direction of travel, label
+    lead) trained on n demonstrations of a family, over ``rollouts`` unseen start seeds."""
     demos = family(env_id, name, n, seed=0)
     labels = [label_demonstration(models, d) for d in demos]
     episodes = [
         {"states": d, "actions": lab.actions, "weights": lab.weight}
         for d, lab in zip(demos, labels, strict=True)
     ]
-    policy, _ = train_policy(episodes, seed=0, progress=False, task=env_id, history=history)
+    policy, _ = train_policy(episodes, seed=0, progress=False, task=env_id)
     info = evaluate_policy(
         policy, env_id, rollouts, seed=5000, reference_paths=[d[:, :3] for d in demos]
     )
@@ -175,7 +177,6 @@ def test_peg_policies_insert_from_every_family(peg_dynamics, name) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(FAMILIES[CIRCLE]))
 def test_circle_policies_trace_from_every_family(circle_dynamics, name) -> None:
-    # ease mixes both directions of tracing: a policy that sees its direction of travel
-    # tells them apart (docs/labels.md); the pose alone blends them and stalls.
-    history = 3 if name == "ease" else 0
-    assert _policy_success(circle_dynamics[0].models, CIRCLE, name, 8, 10, history) >= 9
+    # ease mixes both directions of tracing: the default policy sees its direction of
+    # travel and tells them apart (docs/labels.md); the pose alone blends them and stalls.
+    assert _policy_success(circle_dynamics[0].models, CIRCLE, name, 8, 10) >= 9
