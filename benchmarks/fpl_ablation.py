@@ -11,6 +11,7 @@ demonstrations only (30 peg / 8 circle), the policy must succeed.
 
     python benchmarks/fpl_ablation.py                      # both tasks, seeds 0 1 (~10 min)
     python benchmarks/fpl_ablation.py --sanity --seeds 0
+    python benchmarks/fpl_ablation.py --sanity --seeds 0 --history 0 --label-lead 0  # former
     python benchmarks/fpl_ablation.py --sanity --seeds 0 --tasks peg_arm circle_arm --rollouts 10
 
 The v1 (arm) tasks are ``peg_arm`` and ``circle_arm`` (the same demonstration counts).
@@ -70,11 +71,13 @@ def _record(env_id: str, root: Path, dynamics: Path, scripted: int, subjects, pe
 
 
 def _run(
-    root: Path, out: Path, env_id: str, rollouts: int, fpl: bool, seed: int, history: int
-) -> dict:
+    root: Path, out: Path, env_id: str, rollouts: int, fpl: bool, seed: int, history: int,
+    label_lead: float | None,
+) -> dict:  # fmt: skip
     run = train_policy_from_dataset(
-        root, out / "policy", fpl=fpl, seed=seed, history=history, progress=False
-    )
+        root, out / "policy", fpl=fpl, seed=seed, history=history, label_lead=label_lead,
+        progress=False,
+    )  # fmt: skip
     info = evaluate_policy(
         run.policy,
         env_id,
@@ -122,8 +125,18 @@ def main(argv: list[str] | None = None) -> None:
         default=PolicyTrainingConfig.history,
         help="the policy's direction-of-travel window (0: the pose alone)",
     )
+    parser.add_argument(
+        "--label-lead",
+        type=float,
+        default=PolicyTrainingConfig.label_lead,
+        help="lag (s) inverted on the labels (0: as they are; default: the trainer's)",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
+    default = args.history == PolicyTrainingConfig.history and args.label_lead is None
+    tag = "" if default else f"_h{args.history}" + (
+        "" if args.label_lead is None else f"_lead{args.label_lead:g}"
+    )  # fmt: skip
     start = time.perf_counter()
     rows = []
     for name in args.tasks:
@@ -145,13 +158,13 @@ def main(argv: list[str] | None = None) -> None:
         for seed in args.seeds:
             for fpl in conditions:
                 label = "fpl" if fpl else "no_fpl"
-                tag = "" if args.history == PolicyTrainingConfig.history else f"_h{args.history}"
                 out = args.output_dir / f"{root.name}_{label}_seed{seed}{tag}"
                 rollouts = args.rollouts or task["rollouts"]
                 row = {
                     "task": name,
                     "history": args.history,
-                    **_run(root, out, env_id, rollouts, fpl, seed, args.history),
+                    "label_lead": args.label_lead,
+                    **_run(root, out, env_id, rollouts, fpl, seed, args.history, args.label_lead),
                 }
                 rows.append(row)
                 print(
@@ -173,8 +186,7 @@ def main(argv: list[str] | None = None) -> None:
                     f"  (seeds {[r['seed'] for r in mine]})"
                 )
     summary = {"sanity": args.sanity, "rows": rows, "wall_s": time.perf_counter() - start}
-    suffix = "" if args.history == PolicyTrainingConfig.history else f"_h{args.history}"
-    name = ("sanity" if args.sanity else "summary") + suffix + ".json"
+    name = ("sanity" if args.sanity else "summary") + tag + ".json"
     (args.output_dir / name).write_text(json.dumps(summary, indent=2))
     print(f"wall time {summary['wall_s']:.0f} s; results in {args.output_dir}")
 

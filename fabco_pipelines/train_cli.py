@@ -90,6 +90,7 @@ def _policy(args: argparse.Namespace) -> None:
         seed=args.seed,
         epochs=args.epochs,
         history=args.history,
+        label_lead=args.label_lead,
     )
     r = run.report
     print(f"policy for {r['task']} -> {run.output_dir}")
@@ -164,7 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
         default="all",
         help="all, first-half (of each session) or a comma-separated list of episode indices",
     )
-    add_config_arguments(policy, PolicyTrainingConfig, only=("fpl", "epochs", "seed", "history"))
+    add_config_arguments(
+        policy, PolicyTrainingConfig, only=("fpl", "epochs", "seed", "history", "label_lead")
+    )
     policy.set_defaults(run=_policy)
     return parser
 

@@ -280,6 +280,7 @@ def train_policy_from_dataset(
     epochs: int | None = PolicyTrainingConfig.epochs,
     corrective_noise: tuple[float, float] | None = PolicyTrainingConfig.corrective_noise,
     history: int = PolicyTrainingConfig.history,
+    label_lead: float | None = PolicyTrainingConfig.label_lead,
     progress: bool = True,
 ) -> PolicyRun:
     """Train a policy on a labelled demonstration dataset and save it to ``output_dir``.
@@ -319,6 +320,7 @@ def train_policy_from_dataset(
         robot_limits=sidecar.get("robot_limits"),
         corrective_noise=corrective_noise,
         history=history,
+        label_lead=label_lead,
         **kwargs,
     )
     output_dir.mkdir(parents=True, exist_ok=True)
@@ -331,6 +333,7 @@ def train_policy_from_dataset(
         "seed": seed,
         "corrective_noise": None if corrective_noise is None else list(corrective_noise),
         "history": history,
+        "label_lead": label_lead,
         "episodes": episodes if isinstance(episodes, str) else sorted(episodes),
         "episode_indices": [int(e["episode_index"]) for e in data],
         "steps": int(weights.size),
