@@ -155,8 +155,9 @@ def _policy_success(models, env_id: str, name: str, n: int, rollouts: int) -> in
 
 
 SMALL_MODEL_SHORTFALL = (
-    "known shortfall: 8 / 10 in CI with the tests' small dynamics models (100 references, 40 "
-    "epochs); 10 / 10 with benchmarks/labels.py's models (docs/labels.md)"
+    "known shortfall of the former pose-only default: 8 / 10 with the tests' small dynamics "
+    "models (100 references, 40 epochs); not re-measured with the current default, which "
+    "reaches 10 / 10 with train.py dynamics' models (docs/labels.md)"
 )
 
 
