@@ -154,7 +154,8 @@ def main(argv: list[str] | None = None) -> None:
         rows.append(row)
         print(json.dumps(row), flush=True)
 
-    # train.py policy, with its epochs set to take args.steps optimiser steps.
+    # train.py policy, with its epochs set to take args.steps optimiser steps, and the
+    # plugin's input and labels (the pose alone, the labels as they are).
     n_samples = sum(
         int((make_chunks(e["states"], e["actions"], e["weights"], 8)[2].sum(1) > 0).sum())
         for e in data
@@ -164,7 +165,7 @@ def main(argv: list[str] | None = None) -> None:
     policy, history = train_policy(
         data, fpl=True, epochs=epochs, batch_size=args.batch_size, seed=args.seed,
         progress=False, task=sidecar.get("task"), fps=float(sidecar.get("fps", 20.0)),
-        robot_limits=sidecar.get("robot_limits"),
+        robot_limits=sidecar.get("robot_limits"), history=0, label_lead=0.0,
     )  # fmt: skip
     train_s = time.perf_counter() - t0
     steps = epochs * math.ceil(n_samples / args.batch_size)

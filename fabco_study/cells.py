@@ -47,7 +47,11 @@ from fabco_pipelines.workflows import (
     train_policy_from_dataset,
 )
 from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.policy_training import CORRECTIVE_NOISE, NoFeasibleStepsError
+from fabco_policies.policy_training import (
+    CORRECTIVE_NOISE,
+    NoFeasibleStepsError,
+    PolicyTrainingConfig,
+)
 from fabco_study.config import TASKS, StudyConfig
 
 STAGES = ("dynamics", "sessions", "policies", "evaluations")
@@ -265,6 +269,8 @@ def _policy(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
             seed=config.seed,
             epochs=config.policy_epochs,
             corrective_noise=None if config.paper_faithful else CORRECTIVE_NOISE,
+            history=0 if config.paper_faithful else PolicyTrainingConfig.history,
+            label_lead=0.0 if config.paper_faithful else PolicyTrainingConfig.label_lead,
             progress=False,
         )
     except NoFeasibleStepsError as err:

@@ -71,8 +71,10 @@ class StudyConfig:
             population the simulated subjects are drawn from (seed 0: the population of the
             committed study; each other seed, another 15 people from the same distributions).
         paper_faithful: the paper's own choices where the toolkit's defaults differ: no
-            corrective augmentation in policy training, and the paper's estimator (mean over
-            components, one sigma_f) for the feedback and the labels.
+            corrective augmentation in policy training, the pose alone as the policy's input
+            and the IDM labels as they are (no direction of travel, no label lead), and the
+            paper's estimator (mean over components, one sigma_f) for the feedback and the
+            labels.
         rollout_start_noise: :data:`ROLLOUT_START_NOISE`.
         design: :data:`DESIGNS`; the within design adds, per subject, the two other
             feedback conditions after the assigned one (:func:`condition_order`), done by the
@@ -98,7 +100,10 @@ class StudyConfig:
     )
     paper_faithful: bool = field(
         default=False,
-        metadata={"help": "the paper's choices: no corrective augmentation, the paper's estimator"},
+        metadata={
+            "help": "the paper's choices: no corrective augmentation, the pose alone, the "
+            "labels as they are, the paper's estimator"
+        },
     )
     rollout_start_noise: float = field(
         default=ROLLOUT_START_NOISE,
