@@ -159,6 +159,7 @@ def test_a_paper_faithful_study_uses_the_papers_estimator_and_no_augmentation(tm
         (tmp_path / "cells" / "policies" / "peg" / "subject00-fabco.json").read_text()
     )
     assert policy["training"]["corrective_noise"] is None
+    assert (policy["training"]["history"], policy["training"]["label_lead"]) == (0, 0.0)
     text = write_report(config, tmp_path).read_text()
     assert "**paper-faithful**" in text
 
