@@ -381,8 +381,9 @@ def cmd_families(args: argparse.Namespace) -> None:
             labels = [label_demonstration(models, d) for d in demos]
             row = train_and_evaluate(
                 env_id, demos, [lab.actions for lab in labels], [lab.weight for lab in labels],
-                args.rollouts, models.robot_limits, args.epochs, history=args.history,
-                label_lead=args.label_lead, **TRAINER_VARIANTS[args.variant],
+                args.rollouts, models.robot_limits, args.epochs, seed=args.seed,
+                history=args.history, label_lead=args.label_lead,
+                **TRAINER_VARIANTS[args.variant],
             )  # fmt: skip
             rows[f"{env_id} {name}"] = row
             off = row.get("off_axis_mm")
@@ -397,7 +398,9 @@ def cmd_families(args: argparse.Namespace) -> None:
         "" if args.history == PolicyTrainingConfig.history else f"_history{args.history}"
     ) + ("" if args.label_lead is None else f"_lead{args.label_lead:g}") + (
         "" if args.demo_seed == TRAIN_SEED else f"_demoseed{args.demo_seed}"
-    ) + ("" if args.variant == "default" else f"_{args.variant}") + ".json"  # fmt: skip
+    ) + ("" if args.seed == 0 else f"_seed{args.seed}") + (
+        "" if args.variant == "default" else f"_{args.variant}"
+    ) + ".json"  # fmt: skip
     (args.output_dir / name).write_text(json.dumps(rows, indent=2))
 
 
@@ -450,6 +453,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument(
         "--demo-seed", type=int, default=TRAIN_SEED, help="seed of the training demonstrations"
     )
+    p.add_argument("--seed", type=int, default=0, help="seeds the policy's training")
     args = parser.parse_args(argv)
     if args.command == "variants":
         args.output_dir = (
