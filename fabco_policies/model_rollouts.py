@@ -143,7 +143,9 @@ def predict_paths(
     previous, command = start.copy(), np.zeros((n, 2, 3))
     for t in range(steps):
         pose = poses[:, t]
-        action = np.clip(ensembler.update(policy.predict_chunk(pose)), -bound, bound)
+        # A policy with a direction of travel sees the poses before (at rest before the start).
+        past = poses[:, np.maximum(np.arange(t - policy.history, t), 0)] if policy.history else None
+        action = np.clip(ensembler.update(policy.predict_chunk(pose, past)), -bound, bound)
         actions[:, t] = action
         if executed:
             target = clip_norm(action.reshape(n, 2, 3), speed)

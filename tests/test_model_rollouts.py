@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from fabco_envs.peg_insertion import PegInsertionEnv
 from fabco_envs.start_poses import check_start_poses, sample_start_poses
 from fabco_envs.tasks import task_spec
 from fabco_policies.dynamics import DynamicsModels
@@ -45,6 +46,20 @@ def constant_step_models(task: str, step: np.ndarray) -> DynamicsModels:
 def random_policy(task: str, seed: int = 0) -> ChunkingPolicy:
     torch.manual_seed(seed)
     return ChunkingPolicy(k=4, hidden=16, task=task).eval()
+
+
+def test_a_policy_with_a_direction_of_travel_sees_its_predicted_motion() -> None:
+    """The batched model rollout gives a direction-of-travel policy the poses it predicted
+    before each step, as select_action does on the robot."""
+    torch.manual_seed(0)
+    policy = ChunkingPolicy(k=4, hidden=16, task=PEG, history=3).eval()
+    models = constant_step_models(PEG, np.array([-0.004, 0.0, 0.003, 0.0, 0.0, 0.0]))
+    start = PegInsertionEnv.initial_pose + np.array([[0.0] * 6, [0.01, 0.0, 0.02, 0, 0, 0]])
+    poses, actions = predict_paths(policy, models, start, 10)
+    for path, executed in zip(poses, actions, strict=True):
+        policy.reset()
+        one_by_one = [policy.select_action(p.astype(np.float32)) for p in path[:-1]]
+        np.testing.assert_allclose(executed, one_by_one, rtol=1e-4, atol=1e-5)
 
 
 def test_batch_ensembler_matches_one_ensembler_per_row() -> None:
