@@ -154,23 +154,8 @@ def _policy_success(models, env_id: str, name: str, n: int, rollouts: int) -> in
     return sum(e["success"] for e in info["per_episode"])
 
 
-SMALL_MODEL_SHORTFALL = (
-    "known shortfall of the former pose-only default: 8 / 10 with the tests' small dynamics "
-    "models (100 references, 40 epochs); not re-measured with the current default, which "
-    "reaches 10 / 10 with train.py dynamics' models (docs/labels.md)"
-)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(reason=SMALL_MODEL_SHORTFALL))
-        if n == "lift-cross-descend"
-        else n
-        for n in FAMILIES[PEG]
-    ],
-)
+@pytest.mark.parametrize("name", list(FAMILIES[PEG]))
 def test_peg_policies_insert_from_every_family(peg_dynamics, name) -> None:
     assert _policy_success(peg_dynamics[0].models, PEG, name, 20, 10) >= 9
 
