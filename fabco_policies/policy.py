@@ -19,7 +19,9 @@ either way) give the pose alone two opposite actions, which a unimodal regressor
 direction of travel tells them apart once the robot moves. It carries no speed on purpose:
 given the recent velocity, a policy learns to copy it (a robot that slows down is taken to be
 where the demonstrations stop), and the pose no longer sets where the motion ends.
-``history = 0`` is the paper's input, the pose alone.
+``history = 0`` is the paper's input, the pose alone (this class's default, so policies saved
+without a history load as they were); the trainer's default is 3
+(:data:`fabco_policies.policy_training.HISTORY`).
 """
 
 from __future__ import annotations
