@@ -19,7 +19,7 @@ from fabco_pipelines.recording import label_demonstration
 from fabco_policies.dynamics_training import RobotEpisode, train_dynamics
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.policy_training import train_policy
-from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, lag_inverted_twist
+from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, lag_inverted_twist, lag_lead
 
 PEG, CIRCLE = "fabco/PegInsertion-v0", "fabco/CircleTracing-v0"
 LIMITS = RobotLimits()
@@ -63,6 +63,25 @@ def test_true_labels_reproduce_the_demonstration_on_the_robot() -> None:
         # lag + servo) is close, not exact.
         assert np.abs(np.array(path) - clean[:, :3]).max() < 1e-3
     env.close()
+
+
+def test_leading_velocity_labels_by_the_lag_makes_the_robot_follow_them() -> None:
+    """Labels that follow the demonstrated motion (here its exact velocity) replayed open loop
+    trail the demonstration by the robot's lag; led by the lag they stay on it."""
+    env = make_robot_env(PEG)
+    clean = clean_family(PEG, "lift-cross-descend", 1)[0]
+    velocity = np.zeros_like(clean)
+    velocity[:-1, :3] = np.diff(clean[:, :3], axis=0) / DT
+    errors = []
+    for labels in (velocity, lag_lead(velocity, DT, LIMITS.lag + SERVO_TIME_CONSTANT)):
+        obs, _ = env.reset(options={"initial_pose": clean[0]})
+        path = [obs[:3]]
+        for action in labels[:-1]:
+            obs, *_ = env.step(action.astype(np.float32))
+            path.append(obs[:3])
+        errors.append(np.abs(np.array(path) - clean[:, :3]).max())
+    env.close()
+    assert errors[1] < 0.3 * errors[0], errors
 
 
 def test_robot_data_record_the_executed_twist() -> None:
@@ -119,36 +138,24 @@ def test_the_papers_idm_stays_selectable() -> None:
     assert labels.actions.shape[1] == 6 and np.isfinite(labels.f_t).all()
 
 
-def _policy_success(models, env_id: str, name: str, n: int, rollouts: int, history: int = 0) -> int:
+def _policy_success(models, env_id: str, name: str, n: int, rollouts: int) -> int:
+    """Successes of the default policy (trainer defaults: FPL, direction of travel, label
+    lead) trained on n demonstrations of a family, over ``rollouts`` unseen start seeds."""
     demos = family(env_id, name, n, seed=0)
     labels = [label_demonstration(models, d) for d in demos]
     episodes = [
         {"states": d, "actions": lab.actions, "weights": lab.weight}
         for d, lab in zip(demos, labels, strict=True)
     ]
-    policy, _ = train_policy(episodes, seed=0, progress=False, task=env_id, history=history)
+    policy, _ = train_policy(episodes, seed=0, progress=False, task=env_id)
     info = evaluate_policy(
         policy, env_id, rollouts, seed=5000, reference_paths=[d[:, :3] for d in demos]
     )
     return sum(e["success"] for e in info["per_episode"])
 
 
-SMALL_MODEL_SHORTFALL = (
-    "known shortfall: 8 / 10 in CI with the tests' small dynamics models (100 references, 40 "
-    "epochs); 10 / 10 with benchmarks/labels.py's models (docs/labels.md)"
-)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(reason=SMALL_MODEL_SHORTFALL))
-        if n == "lift-cross-descend"
-        else n
-        for n in FAMILIES[PEG]
-    ],
-)
+@pytest.mark.parametrize("name", list(FAMILIES[PEG]))
 def test_peg_policies_insert_from_every_family(peg_dynamics, name) -> None:
     assert _policy_success(peg_dynamics[0].models, PEG, name, 20, 10) >= 9
 
@@ -156,7 +163,6 @@ def test_peg_policies_insert_from_every_family(peg_dynamics, name) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(FAMILIES[CIRCLE]))
 def test_circle_policies_trace_from_every_family(circle_dynamics, name) -> None:
-    # ease mixes both directions of tracing: a policy that sees its direction of travel
-    # tells them apart (docs/labels.md); the pose alone blends them and stalls.
-    history = 3 if name == "ease" else 0
-    assert _policy_success(circle_dynamics[0].models, CIRCLE, name, 8, 10, history) >= 9
+    # ease mixes both directions of tracing: the default policy sees its direction of
+    # travel and tells them apart (docs/labels.md); the pose alone blends them and stalls.
+    assert _policy_success(circle_dynamics[0].models, CIRCLE, name, 8, 10) >= 9
