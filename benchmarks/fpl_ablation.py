@@ -11,7 +11,7 @@ demonstrations only (30 peg / 8 circle), the policy must succeed.
 
     python benchmarks/fpl_ablation.py                      # both tasks, seeds 0 1 (~10 min)
     python benchmarks/fpl_ablation.py --sanity --seeds 0
-    python benchmarks/fpl_ablation.py --sanity --seeds 0 --history 0 --label-lead 0  # former
+    python benchmarks/fpl_ablation.py --sanity --seeds 0 --history 3 --label-lead 0.06  # option
     python benchmarks/fpl_ablation.py --sanity --seeds 0 --tasks peg_arm circle_arm --rollouts 10
 
 The v1 (arm) tasks are ``peg_arm`` and ``circle_arm`` (the same demonstration counts).
@@ -129,13 +129,14 @@ def main(argv: list[str] | None = None) -> None:
         "--label-lead",
         type=float,
         default=PolicyTrainingConfig.label_lead,
-        help="lag (s) inverted on the labels (0: as they are; default: the trainer's)",
+        help="lag (s) inverted on the labels (default 0: as they are; 0.06: the robot's lag)",
     )
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    default = args.history == PolicyTrainingConfig.history and args.label_lead is None
+    same_lead = args.label_lead == PolicyTrainingConfig.label_lead
+    default = args.history == PolicyTrainingConfig.history and same_lead
     tag = "" if default else f"_h{args.history}" + (
-        "" if args.label_lead is None else f"_lead{args.label_lead:g}"
+        "" if same_lead else f"_lead{args.label_lead:g}"
     )  # fmt: skip
     start = time.perf_counter()
     rows = []

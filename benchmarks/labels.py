@@ -17,9 +17,9 @@ constant = command lag + servo); replayed open loop on the robot env it stays wi
         --models fixed=outputs/labels/models/motion3-executed-noise \\
         paper=outputs/labels/models/paper former=outputs/labels/models/delta-commanded
     # per-family success (both tasks) with the default labels, FPL and the default trainer
+    # (the pose alone); add --history 3 --label-lead 0.06 for the direction-of-travel option
     python benchmarks/labels.py families --peg-models DIR --circle-models DIR
-    # what the corrective augmentation and the normalisation floor buy (and --history 0: the
-    # pose-only policy)
+    # what the corrective augmentation and the normalisation floor buy
     python benchmarks/labels.py families --peg-models DIR --variant no-corrective
 
 The figures and the exact commands behind them are in ``docs/labels.md``.
@@ -394,9 +394,10 @@ def cmd_families(args: argparse.Namespace) -> None:
                 flush=True,
             )
     args.output_dir.mkdir(parents=True, exist_ok=True)
+    same_lead = args.label_lead == PolicyTrainingConfig.label_lead
     name = "families" + (
         "" if args.history == PolicyTrainingConfig.history else f"_history{args.history}"
-    ) + ("" if args.label_lead is None else f"_lead{args.label_lead:g}") + (
+    ) + ("" if same_lead else f"_lead{args.label_lead:g}") + (
         "" if args.demo_seed == TRAIN_SEED else f"_demoseed{args.demo_seed}"
     ) + ("" if args.seed == 0 else f"_seed{args.seed}") + (
         "" if args.variant == "default" else f"_{args.variant}"
@@ -448,7 +449,7 @@ def main(argv: list[str] | None = None) -> None:
     )  # fmt: skip
     p.add_argument(
         "--label-lead", type=float, default=PolicyTrainingConfig.label_lead,
-        help="lag (s) inverted on the IDM labels (0: as they are; default: the trainer's)",
+        help="lag (s) inverted on the IDM labels (default 0: as they are; 0.06: the robot's lag)",
     )  # fmt: skip
     p.add_argument(
         "--demo-seed", type=int, default=TRAIN_SEED, help="seed of the training demonstrations"

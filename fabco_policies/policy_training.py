@@ -59,9 +59,14 @@ CORRECTION_GAIN = 2.0
 """Default correction of the augmentation (1/s): velocity per unit pose error."""
 DIRECTION_NOISE = 0.3
 """Default std of the noise on the direction of travel's components (a unit vector)."""
-HISTORY = 3
-"""Default direction-of-travel window of a trained policy (control steps; 0: the pose alone).
-:class:`ChunkingPolicy`'s own default stays 0, so policies saved without one load as they were."""
+HISTORY = 0
+"""Default direction-of-travel window of a trained policy (control steps; 0: the pose alone,
+the paper's input). :data:`DIRECTION_HISTORY` with the label lead is the option for
+demonstrations that pass the same pose both ways (``docs/labels.md``: it reaches every
+demonstration family and the scripted sanity check, but fails the study's simulated subjects'
+circle demonstrations at the quick study's budget, so it is not the default)."""
+DIRECTION_HISTORY = 3
+"""The direction-of-travel window of the option (``train.py policy --history 3``)."""
 
 
 def _policy_default(name: str) -> Any:
@@ -117,10 +122,10 @@ class PolicyTrainingConfig:
         },
     )
     label_lead: float | None = field(
-        default=None,
+        default=0.0,
         metadata={
             "help": "time constant (s) of the lag inverted on the labels (0: labels used as "
-            "they are; default: the robot's command lag + servo time constant)"
+            "they are; None in Python: the robot's command lag + servo time constant)"
         },
     )
 

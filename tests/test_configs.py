@@ -68,9 +68,9 @@ def test_the_numbers_users_get_by_default() -> None:
         ["policy", "--dataset-root", "d", "--output-dir", "o"]
     )
     assert (policy.fpl, policy.epochs, policy.seed, policy.episodes) == (True, 150, 0, "all")
-    assert policy.history == 3
-    pose_only = ["policy", "--dataset-root", "d", "--output-dir", "o", "--history", "0"]
-    assert train_cli.build_parser().parse_args(pose_only).history == 0
+    assert (policy.history, policy.label_lead) == (0, 0.0)  # the pose alone, labels as they are
+    direction = ["policy", "--dataset-root", "d", "--output-dir", "o", "--history", "3"]
+    assert train_cli.build_parser().parse_args(direction + ["--label-lead", "0.06"]).history == 3
     no_fpl = ["policy", "--dataset-root", "d", "--output-dir", "o", "--no-fpl"]
     assert train_cli.build_parser().parse_args(no_fpl).fpl is False
     evaluation = eval_cli.build_parser().parse_args(

@@ -18,7 +18,7 @@ from fabco_envs.robot_data import make_robot_env, robot_data_episodes
 from fabco_pipelines.recording import label_demonstration
 from fabco_policies.dynamics_training import RobotEpisode, train_dynamics
 from fabco_policies.evaluation import evaluate_policy
-from fabco_policies.policy_training import train_policy
+from fabco_policies.policy_training import DIRECTION_HISTORY, train_policy
 from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, lag_inverted_twist, lag_lead
 
 PEG, CIRCLE = "fabco/PegInsertion-v0", "fabco/CircleTracing-v0"
@@ -139,15 +139,23 @@ def test_the_papers_idm_stays_selectable() -> None:
 
 
 def _policy_success(models, env_id: str, name: str, n: int, rollouts: int) -> int:
-    """Successes of the default policy (trainer defaults: FPL, direction of travel, label
-    lead) trained on n demonstrations of a family, over ``rollouts`` unseen start seeds."""
+    """Successes of the direction-of-travel option (FPL, ``history=3``, labels led by the
+    robot's lag) trained on n demonstrations of a family, over ``rollouts`` unseen start
+    seeds."""
     demos = family(env_id, name, n, seed=0)
     labels = [label_demonstration(models, d) for d in demos]
     episodes = [
         {"states": d, "actions": lab.actions, "weights": lab.weight}
         for d, lab in zip(demos, labels, strict=True)
     ]
-    policy, _ = train_policy(episodes, seed=0, progress=False, task=env_id)
+    policy, _ = train_policy(
+        episodes,
+        seed=0,
+        progress=False,
+        task=env_id,
+        history=DIRECTION_HISTORY,
+        label_lead=None,
+    )
     info = evaluate_policy(
         policy, env_id, rollouts, seed=5000, reference_paths=[d[:, :3] for d in demos]
     )
@@ -163,6 +171,6 @@ def test_peg_policies_insert_from_every_family(peg_dynamics, name) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(FAMILIES[CIRCLE]))
 def test_circle_policies_trace_from_every_family(circle_dynamics, name) -> None:
-    # ease mixes both directions of tracing: the default policy sees its direction of
-    # travel and tells them apart (docs/labels.md); the pose alone blends them and stalls.
+    # ease mixes both directions of tracing: the direction of travel tells them apart
+    # (docs/labels.md); the pose alone blends them and stalls.
     assert _policy_success(circle_dynamics[0].models, CIRCLE, name, 8, 10) >= 9

@@ -246,7 +246,7 @@ def test_select_action_sees_the_same_direction_as_training() -> None:
         train_policy([{"states": poses, "actions": poses}], direction_noise=-1.0, **SMALL)
 
 
-def test_the_trainer_leads_the_labels_by_the_robots_lag_by_default() -> None:
+def test_the_trainer_leads_the_labels_by_the_robots_lag_when_asked() -> None:
     episodes = _linear_episodes(n=2, T=20)
     policy, _ = train_policy(episodes, epochs=1, **{**SMALL, "label_lead": None})
     led = np.concatenate([lag_lead(ep["actions"], 0.05, 0.06) for ep in episodes])

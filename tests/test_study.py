@@ -121,9 +121,10 @@ def test_cells_run_as_ray_tasks(tmp_path):
 
 
 @pytest.mark.slow
-def test_duplicating_every_rollout_changes_no_statistic(tiny_study):
+def test_duplicating_every_rollout_changes_no_statistic(tiny_study, tmp_path):
     """The statistics are per subject: a policy's rollouts counted twice change nothing."""
-    root, _, _ = tiny_study
+    root = tmp_path / "study"
+    shutil.copytree(tiny_study[0], root)  # the shared study stays as it ran
     before = collect_results(TINY, root)
     for path in (root / "cells" / "evaluations").rglob("*.json"):
         data = json.loads(path.read_text())
