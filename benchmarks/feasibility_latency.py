@@ -74,17 +74,22 @@ def online_latency(models: DynamicsModels, n: int) -> tuple[float, float, float,
     return tuple(float(np.percentile(x, q) * 1e3) for x in (times, cpu) for q in (50, 99))
 
 
+def _best_seconds(run, repeats: int) -> float:
+    """Shortest wall time (s) of ``repeats`` calls of ``run()``."""
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        run()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
 def batch_throughput(models: DynamicsModels, frames: int, repeats: int = 3) -> float:
     """Best frames/s of ``feasibility`` over a sequence of ``frames`` poses."""
     torch.set_num_threads(2)
     poses = _poses(frames)
     models.feasibility(poses[:1000])
-    best = np.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        models.feasibility(poses)
-        best = min(best, time.perf_counter() - start)
-    return frames / best
+    return frames / _best_seconds(lambda: models.feasibility(poses), repeats)
 
 
 def dataset_throughput(models: DynamicsModels, demos: int, repeats: int = 3) -> tuple[float, int]:
@@ -94,12 +99,7 @@ def dataset_throughput(models: DynamicsModels, demos: int, repeats: int = 3) -> 
     dataset = scripted_demonstrations(models.task, demos, seed=0, fps=models.fps)
     frames = sum(len(d) for d in dataset)
     models.feasibility_many(dataset[:10])
-    best = np.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        models.feasibility_many(dataset)
-        best = min(best, time.perf_counter() - start)
-    return frames / best, frames
+    return frames / _best_seconds(lambda: models.feasibility_many(dataset), repeats), frames
 
 
 def main() -> None:

@@ -314,12 +314,16 @@ class DynamicsModels(
         """The arm's kinematic model (``estimator="kinematic"``), else None."""
         return self._kinematics
 
-    def arm_penalty(self, poses: np.ndarray) -> np.ndarray:
-        """The arm's terms of ``-ln f_{t,d}`` (T, 6) for the steps of a pose sequence (T, 6)
-        (:meth:`fabco_policies.kinematic_feasibility.ArmKinematics.penalty`)."""
+    def arm_penalty(self, sequences: Sequence[np.ndarray]) -> np.ndarray:
+        """The arm's terms of ``-ln f_{t,d}`` for the steps of pose sequences (T_i, 6), all
+        followed by the IK at once, end to end (sum T_i, 6)
+        (:meth:`fabco_policies.kinematic_feasibility.ArmKinematics.penalty_many`)."""
         if self._kinematics is None:
             raise ValueError(f"estimator {self.estimator!r} has no arm model")
-        return self._kinematics.penalty(poses, self.dt, self.sigma_limit, DEFAULT_SIGMA_REACH_ARM)
+        k = self._kinematics
+        return k.penalty_many(
+            sequences, k.follow_many(sequences), self.dt, self.sigma_limit, DEFAULT_SIGMA_REACH_ARM
+        )
 
     def _save_pretrained(self, save_directory: Any) -> None:
         # sigma_f is calibrated after construction: config.json is written from ``config``
@@ -505,13 +509,7 @@ class DynamicsModels(
         elif self.estimator == "kinematic":
             if arm_penalty is None:
                 lone = list(np.stack([poses_prev, poses, poses_next], axis=1))
-                arm_penalty = self._kinematics.penalty_many(
-                    lone,
-                    self._kinematics.follow_many(lone),
-                    self.dt,
-                    self.sigma_limit,
-                    DEFAULT_SIGMA_REACH_ARM,
-                )[1::3]
+                arm_penalty = self.arm_penalty(lone)[1::3]
             scaled += arm_penalty
         f_td = np.exp(-scaled)
         predicted = poses + delta
@@ -540,13 +538,7 @@ class DynamicsModels(
         if self._kinematics is not None and full:
             for poses in full:
                 self._kinematics.check_reach(poses)
-            penalties = self._kinematics.penalty_many(
-                full,
-                self._kinematics.follow_many(full),
-                self.dt,
-                self.sigma_limit,
-                DEFAULT_SIGMA_REACH_ARM,
-            )
+            penalties = self.arm_penalty(full)
         results: list[Feasibility] = []
         if full:
             parts = [self._sequence_transitions(p) for p in full]

@@ -119,7 +119,6 @@ START_ITERATIONS = 200
 _EYE6 = np.eye(6)
 _IK_REGULARISER = IK_DAMPING**2 * np.eye(6)
 _CONVERGED = np.repeat(IK_CONVERGED, 3)
-_CONVERGED = np.repeat(IK_CONVERGED, 3)
 MUJOCO_BATCH = 8
 """From this many configurations on, forward kinematics come from the numpy chain (one pass
 for the batch) rather than MuJoCo's (one call per configuration, cheaper for a few)."""
@@ -673,6 +672,19 @@ class ArmKinematics:
         """:func:`kinematic_penalty` (T, 6) of ``poses`` (T, 6), following them unless
         ``trace`` is given."""
         trace = self.follow(poses) if trace is None else trace
+        return self._penalty(poses, trace, dt, sigma_limit, sigma_reach)
+
+    def _penalty(
+        self,
+        poses: np.ndarray,
+        trace: KinematicTrace,
+        dt: float,
+        sigma_limit: tuple[float, float],
+        sigma_reach: tuple[float, float],
+        **options: np.ndarray,
+    ) -> np.ndarray:
+        """:func:`kinematic_penalty` with this arm's limits (``options``: its ``rotations``,
+        ``first``)."""
         return kinematic_penalty(
             poses,
             trace,
@@ -683,6 +695,7 @@ class ArmKinematics:
             dt,
             sigma_limit,
             sigma_reach,
+            **options,
         )
 
     def penalty_many(
@@ -700,17 +713,8 @@ class ArmKinematics:
         first[np.cumsum([0, *lengths[:-1]])] = True
         fields = ("q", "residual", "jacobian")
         joined = KinematicTrace(*(np.concatenate([getattr(t, f) for t in traces]) for f in fields))
-        return kinematic_penalty(
-            np.concatenate(sequences),
-            joined,
-            self.joint_range,
-            self.max_velocity,
-            self.max_accel,
-            self.limits.joint_margin,
-            dt,
-            sigma_limit,
-            sigma_reach,
-            first=first,
+        return self._penalty(
+            np.concatenate(sequences), joined, dt, sigma_limit, sigma_reach, first=first
         )
 
 
@@ -784,14 +788,9 @@ class ArmFollower:
             np.array([r.residual for r in window]),
             np.array([r.jacobian for r in window]),
         )
-        k = self.kinematics
-        return kinematic_penalty(
+        return self.kinematics._penalty(
             np.array([r.pose for r in window]),
             trace,
-            k.joint_range,
-            k.max_velocity,
-            k.max_accel,
-            k.limits.joint_margin,
             self.dt,
             self.sigma_limit,
             self.sigma_reach,

@@ -170,8 +170,8 @@ def collect_populations(results: dict[int, dict[str, Any]]) -> dict[str, Any]:
 
 
 def _verdicts(results: dict[int, dict[str, Any]]) -> list[dict[str, Any]]:
-    """Each claim's verdict per seed and across seeds (reproduced only if every seed
-    reproduces it, not reproduced only if none shows its direction, else partly)."""
+    """Each claim's verdict per seed and across seeds (:func:`combine_verdicts`: the verdict
+    every seed gives, else partly)."""
     rows: dict[tuple[str, str, str], dict[str, Any]] = {}
     for seed, r in sorted(results.items()):
         for v in r["verdicts"]:
@@ -181,11 +181,7 @@ def _verdicts(results: dict[int, dict[str, Any]]) -> list[dict[str, Any]]:
             )
             row.setdefault("per_seed", {})[str(seed)] = v["verdict"]
     for row in rows.values():
-        seen = list(row["per_seed"].values())
-        if all(v == "not simulated" for v in seen):
-            row["verdict"] = "not simulated"
-        else:
-            row["verdict"] = combine_verdicts(seen)
+        row["verdict"] = combine_verdicts(list(row["per_seed"].values()))
     return list(rows.values())
 
 

@@ -34,14 +34,13 @@ def _directional(difference: float | None, p: float | None, alpha: float, sign: 
 
 
 def combine_verdicts(verdicts: list[str]) -> str:
-    """One verdict from several (arms of a claim, or seeds): reproduced if all are, not
-    reproduced if all are, partly otherwise; not measured if any is."""
+    """One verdict from several (arms of a claim, or seeds): not measured if any is, the
+    verdict they share if all agree (reproduced, not reproduced, not simulated), else
+    partly."""
     if not verdicts or "not measured" in verdicts:
         return "not measured"
-    if all(v == "reproduced" for v in verdicts):
-        return "reproduced"
-    if all(v == "not reproduced" for v in verdicts):
-        return "not reproduced"
+    if len(set(verdicts)) == 1:
+        return verdicts[0]
     return "partly"
 
 
