@@ -142,6 +142,10 @@ def clip_norm(vectors: np.ndarray, limit: float | np.ndarray) -> np.ndarray:
     """
     vectors = np.asarray(vectors, dtype=np.float64)
     squares = np.square(vectors)
+    # Fast path: the plain sum is within n ulps of the exact one, so vectors this far inside
+    # the limit are left unchanged by the exact computation below too (the common case).
+    if np.all(np.sqrt(squares.sum(axis=-1, keepdims=True)) * (1.0 + 1e-12) <= limit):
+        return vectors.copy()
     total, compensation = squares[..., :1], 0.0
     for i in range(1, vectors.shape[-1]):
         x = squares[..., i : i + 1]
@@ -226,7 +230,10 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
     if isinstance(angle, float) and math.isfinite(angle):
         wrapped = math.remainder(angle, 2.0 * math.pi)
         return math.pi if wrapped == -math.pi else wrapped
+    x = np.asarray(angle, dtype=np.float64)
+    if x.size and np.abs(x).max() < np.pi:
+        return x.copy()  # already in range (the common case): no work
     # fmod is exact; the shifts by 2 pi below are exact too (Sterbenz lemma).
-    x = np.fmod(np.asarray(angle, dtype=np.float64), 2.0 * np.pi)
+    x = np.fmod(x, 2.0 * np.pi)
     x = np.where(x > np.pi, x - 2.0 * np.pi, x)
     return np.where(x <= -np.pi, x + 2.0 * np.pi, x)

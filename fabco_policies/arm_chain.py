@@ -30,11 +30,23 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-
 # ----------------------------------------------------------------------------- rotations
+MUJOCO_ROTATIONS = 8
+"""Below this many rotations, :func:`euler_matrices` and :func:`rotation_vectors` loop over
+MuJoCo's C functions (a few microseconds each; numpy's per-call cost dominates there: the
+online estimator's one pose at a time)."""
+
+
 def euler_matrices(euler: np.ndarray) -> np.ndarray:
     """Rotation matrices (T, 3, 3) of extrinsic xyz Euler angles (T, 3) (rad):
-    ``R = Rz(yaw) Ry(pitch) Rx(roll)``, the pose convention of :mod:`fabco_envs.arm`."""
+    ``R = Rz(yaw) Ry(pitch) Rx(roll)``, the pose convention of :mod:`fabco_envs.arm`
+    (MuJoCo's ``mju_euler2Quat`` "XYZ" + ``mju_quat2Mat`` below :data:`MUJOCO_ROTATIONS`)."""
+    if len(euler) < MUJOCO_ROTATIONS:
+        out, quat = np.empty((len(euler), 3, 3)), np.empty(4)
+        for i, angles in enumerate(np.asarray(euler, dtype=np.float64)):
+            mujoco.mju_euler2Quat(quat, angles, "XYZ")
+            mujoco.mju_quat2Mat(out[i].reshape(9), quat)
+        return out
     c, s = np.cos(euler), np.sin(euler)
     cr, cp, cy = c[:, 0], c[:, 1], c[:, 2]
     sr, sp, sy = s[:, 0], s[:, 1], s[:, 2]
@@ -98,8 +110,16 @@ def rotation_vectors(matrices: np.ndarray) -> np.ndarray:
     ``1 + tr R = 2 (1 + cos(theta))``: ``theta = 2 atan2(|d|, 1 + tr R)`` and the vector
     ``theta d / |d|`` (the half-angle form, exact at 0). Near pi, where ``d`` vanishes, the
     quaternion of :func:`matrix_quaternions` gives the axis (``2 atan2(|v|, w) v / |v|``, w >= 0).
+    Below :data:`MUJOCO_ROTATIONS` matrices, MuJoCo's ``mju_mat2Quat`` + ``mju_quat2Vel``
+    (the same numbers to ~1e-15).
     """
     m = matrices
+    if len(m) < MUJOCO_ROTATIONS:
+        out, quat = np.empty((len(m), 3)), np.empty(4)
+        for i, matrix in enumerate(np.asarray(m, dtype=np.float64)):
+            mujoco.mju_mat2Quat(quat, matrix.reshape(9))
+            mujoco.mju_quat2Vel(out[i], quat, 1.0)
+        return out
     d = (m - np.swapaxes(m, 1, 2))[:, _SKEW_ROWS, _SKEW_COLUMNS]
     cos_part = 1.0 + np.einsum("tii->t", m)
     size = np.sqrt(np.einsum("ti,ti->t", d, d))

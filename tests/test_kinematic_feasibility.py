@@ -20,7 +20,7 @@ from fabco_envs.robot_data import make_robot_env, robot_data_episodes
 from fabco_envs.tasks import task_spec
 from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy
 from fabco_policies.active_robot_data import active_robot_data, disagreement, reference_poses
-from fabco_policies.arm_chain import KinematicChain
+from fabco_policies.arm_chain import MUJOCO_ROTATIONS, KinematicChain
 from fabco_policies.arm_evaluation import (
     arm_evaluation_sets,
     controller_joint_rates,
@@ -67,6 +67,23 @@ def test_euler_matrices_are_extrinsic_xyz(euler: np.ndarray) -> None:
 def test_rotation_vectors_invert_the_exponential(vectors: np.ndarray) -> None:
     matrices = Rotation.from_rotvec(vectors).as_matrix()
     np.testing.assert_allclose(rotation_vectors(matrices), vectors, atol=1e-9)
+
+
+@given(arrays(np.float64, (MUJOCO_ROTATIONS + 4, 3), elements=finite))
+def test_few_and_many_rotations_give_the_same_numbers(euler: np.ndarray) -> None:
+    # Few rotations go through MuJoCo's C functions, many through numpy: one result.
+    euler[0] = [np.pi - 1e-9, 0.0, 0.0]  # a half turn, where the axis comes from the quaternion
+    euler[1] = 0.0
+    many = euler_matrices(euler)
+    few = np.concatenate([euler_matrices(euler[i : i + 2]) for i in range(0, len(euler), 2)])
+    np.testing.assert_allclose(few, many, atol=1e-15)
+    vectors = rotation_vectors(many)
+    few_vectors = np.concatenate(
+        [rotation_vectors(many[i : i + 3]) for i in range(0, len(many), 3)]
+    )
+    np.testing.assert_allclose(few_vectors, vectors, atol=1e-14)
+    np.testing.assert_allclose(np.linalg.norm(vectors[0]), np.pi - 1e-9, atol=1e-12)
+    assert np.array_equal(vectors[1], np.zeros(3))
 
 
 @given(

@@ -166,6 +166,11 @@ def test_clip_norm_caps_each_vector_and_keeps_short_ones() -> None:
         rtol=1e-12,
     )
     assert np.array_equal(clip_norm(np.zeros((1, 3)), 1.0), np.zeros((1, 3)))
+    inside = vectors[short]
+    kept = clip_norm(inside, limits[short])  # every vector inside: returned as it is, a copy
+    assert np.array_equal(kept, inside) and not np.shares_memory(kept, inside)
+    on_limit = vectors[:1] / np.linalg.norm(vectors[:1])
+    assert np.linalg.norm(clip_norm(on_limit * (1 + 1e-13), 1.0)) <= 1.0
 
 
 def test_euler_rates_invert_the_rate_matrix_one_pose_or_many() -> None:
