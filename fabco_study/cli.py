@@ -105,7 +105,7 @@ def _run(args: argparse.Namespace) -> None:
     if not decidable:
         print(
             f"this sample cannot decide the paper's claims (smallest subject-level p {floor:.2g});"
-            " the committed full study is results/study/report.md"
+            " the committed full studies are in results/study/README.md"
         )
     print(f"report: {report}")
     print(f"results: {report.parent / 'results.json'}")

@@ -700,7 +700,7 @@ def write_report(config: StudyConfig, root: str | Path) -> Path:
         lines += [
             f"**This sample cannot decide the paper's claims**: with its subjects per arm the "
             f"smallest subject-level p it can reach is {floor:.2g} (≥ {ALPHA}). The committed "
-            "full study is `results/study/report.md`.",
+            "full studies are in `results/study/README.md`.",
             "",
         ]
     lines += [
