@@ -805,7 +805,9 @@ def write_report(config: StudyConfig, root: str | Path) -> Path:
         "per subject and session.",
         "- Verdicts (`fabco_study.verdicts`): reproduced = the paper's direction and, where "
         "the paper reports significance, p < 0.05 at subject level; partly = the direction "
-        "only; not reproduced = the opposite direction.",
+        "only; not reproduced = the opposite direction. The paper's one claim of no "
+        "difference (FPL with the full data) is reproduced whenever p >= 0.05, which a small "
+        "sample gives whatever the difference: read it with the paired difference beside it.",
         "",
     ]
     (out / "results.json").write_text(json.dumps(results, indent=2))
