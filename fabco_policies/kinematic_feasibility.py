@@ -207,7 +207,7 @@ def velocity_scale(rates: np.ndarray, caps: np.ndarray, slack: float = ARM_SLACK
 
 def _previous(values: np.ndarray, first: np.ndarray | None) -> np.ndarray:
     """``values`` shifted one row down, zero (at rest) before each sequence's first row."""
-    before = np.vstack([np.zeros((1, values.shape[1])), values[:-1]])
+    before = np.concatenate([np.zeros((1, values.shape[1])), values[:-1]])
     if first is not None:
         before[first] = 0.0
     return before
@@ -268,9 +268,12 @@ def kinematic_penalty(
     ``rotations`` (T, 3, 3): the poses' rotation matrices, if known; ``first`` (T,) bool:
     several sequences (and their traces) end to end, each starting where True."""
     poses = np.asarray(poses, dtype=float)
-    last = sequence_ends(first, len(poses))[1]
-    nxt = np.vstack([poses[1:], poses[-1:]])
-    nxt[last] = poses[last]
+    # Each pose's next one (and its residual); the last of each sequence is its own next.
+    nxt = np.concatenate([poses[1:], poses[-1:]])
+    residual_next = np.concatenate([trace.residual[1:], trace.residual[-1:]])
+    if first is not None:
+        last = sequence_ends(first, len(poses))[1]
+        nxt[last], residual_next[last] = poses[last], trace.residual[last]
     steps = pose_difference(nxt, poses)
     rates = joint_rates(trace.jacobian, pose_twists(poses, dt, rotations, first))
     caps = joint_speed_caps(trace.q, rates, joint_range, max_velocity, margin, dt)
@@ -280,8 +283,6 @@ def kinematic_penalty(
         acceleration_scale(rates, max_accel, dt, slack, first),
         first,
     )
-    residual_next = np.vstack([trace.residual[1:], trace.residual[-1:]])
-    residual_next[last] = trace.residual[last]
     return unmade / np.repeat(sigma_limit, 3) + reach_excess_pose(residual_next) / np.repeat(
         sigma_reach, 3
     )
