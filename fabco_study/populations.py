@@ -235,7 +235,10 @@ def write_population_report(config: StudyConfig, seeds: Sequence[int], root: str
     summary = collect_populations(results) | {"config": config.to_dict() | {"seed": None}}
     out = root / REPORT_DIR
     out.mkdir(parents=True, exist_ok=True)
-    lines = [f"# FABCO study in simulation: {len(seeds)} populations", ""]
+    lines = [
+        f"# FABCO study in simulation: {len(seeds)} population{'s' if len(seeds) > 1 else ''}",
+        "",
+    ]
     decidable, floor = headline_decidable(config)
     if not decidable:
         lines += [
