@@ -51,12 +51,17 @@ with ``e`` the IDM -> FDM error and ``v`` the Cartesian rate-limit excess of the
 estimator (the controller's rate limiter is part of the arm), sigma_limit = 2 mm / 10 mrad
 and sigma_reach = 2 mm / 10 mrad per step. The IDM still labels the actions.
 
+The arm is redundant, so the configuration that follows a pose sequence depends on where it
+starts: the first pose is placed exactly as the env's reset places the arm (mink's QP from
+the env's home posture, :mod:`fabco_policies.arm_placement`), and from there the damped
+least-norm steps stay with the simulated arm's (median 0.001 rad, at most 0.03 / 0.1 rad on
+20 held-out peg / circle robot episodes; ``docs/arm_feasibility.md``).
+
 What the model does not know: the controller's collision avoidance (links against the table
-and the obstacles) is not part of the IK here, and the IK follows one configuration (the
-warm-started one, as the controller does); another branch of the redundant arm may reach a
-pose this one does not, and the redundancy is resolved by least-norm steps, not by the
-controller's posture pull, so the followed configuration drifts from the simulated arm's
-(0.1-0.3 rad in joints 1 and 3 on one checked episode; ``docs/arm_feasibility.md``).
+and the obstacles) and its joint-velocity constraints are not part of the IK here (the
+velocities are scored, not enforced), and the IK follows one configuration (the warm-started
+one, as the controller does); another branch of the redundant arm may reach a pose this one
+does not.
 """
 
 from __future__ import annotations
@@ -89,6 +94,7 @@ from fabco_policies.arm_chain import (
     matrix_eulers,
     rotation_vectors,
 )
+from fabco_policies.arm_placement import place
 from fabco_policies.feasibility import POSE_DIM, pose_difference
 
 FRANKA_MAX_JOINT_ACCEL = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
@@ -115,7 +121,7 @@ FOLLOW_ITERATIONS = 4
 """IK iterations per pose along a sequence (warm-started from the previous pose's solution;
 Newton steps converge in one or two for steps the arm can make)."""
 START_ITERATIONS = 200
-"""IK iterations for the first pose (from the home posture, as the env's reset)."""
+"""IK iterations of :meth:`ArmKinematics.solve` (any configuration that reaches the pose)."""
 _EYE6 = np.eye(6)
 _IK_REGULARISER = IK_DAMPING**2 * np.eye(6)
 _CONVERGED = np.repeat(IK_CONVERGED, 3)
@@ -398,11 +404,13 @@ class ArmKinematics:
         self._jac = np.zeros((6, self.model.nv))
         low, high = env_class.workspace_low, env_class.workspace_high
         centre = np.concatenate([(np.asarray(low) + np.asarray(high)) / 2, np.zeros(3)])
-        # The env's home posture, solved as the env solves it (mink, from Franka's posture).
-        controller = ArmController(
+        # The env's home posture, solved as the env solves it (mink, from Franka's posture),
+        # and the env's placement from there (its posture pull is to that home).
+        self._placer = ArmController(
             self.model, dataclasses.replace(self.limits, collision_avoidance=False), (), 0.05
         )
-        self.home, _ = controller.solve_pose(self.data, centre, np.array(HOME_CONFIGURATION))
+        self.home, _ = self._placer.solve_pose(self.data, centre, np.array(HOME_CONFIGURATION))
+        self._placer.set_posture(self.home)
         self.shoulder, self.longest_reach = self._reach_sphere()
         self._last = self.forward_kinematics(self.home[None])
 
@@ -484,9 +492,9 @@ class ArmKinematics:
         forward kinematics; ``reached``: the forward kinematics of ``q``, if known.
 
         ``redistribute``: a joint at its range's end drops out of the next solve and the
-        others take over (any configuration that reaches the pose: placing the arm, as the
-        env's reset does). Otherwise each step is scaled down until no joint passes its range
-        (as the arm's controller scales a command whose motion would pass a joint limit): the
+        others take over (any configuration that reaches the pose, :meth:`solve`). Otherwise
+        each step is scaled down until no joint passes its range (as the arm's controller
+        scales a command whose motion would pass a joint limit): the
         tool stops short along the step and the shortfall stays in the residual.
         """
         q = np.array(q, dtype=float)
@@ -579,9 +587,8 @@ class ArmKinematics:
         """Follow each pose sequence (T_i, 6) of ``sequences`` with warm-started IK, all at
         once: at each time step one batched IK update for every sequence still running.
 
-        A sequence's first pose is reached from its ``starts`` entry (7,), or placed from the
-        home posture when that is None (:data:`START_ITERATIONS`, joints at a range's end
-        handing over to the others, as the env's reset places the arm); each next one from
+        A sequence's first pose is reached from its ``starts`` entry (7,), or placed as the
+        env's reset places the arm when that is None (:meth:`place`); each next one from
         the previous solution (:data:`FOLLOW_ITERATIONS`) as the controller moves: a step that
         would take a joint past its range is scaled down, the tool stops short. Each trace is
         what following its sequence alone gives.
@@ -638,21 +645,37 @@ class ArmKinematics:
             )
         return traces
 
+    def place(self, poses: np.ndarray, rotation: np.ndarray) -> tuple[np.ndarray, ChainPose]:
+        """Configurations (B, 7) placing the tool at ``poses`` (B, 6) (rotation matrices
+        ``rotation`` (B, 3, 3)) as the env's reset places the arm
+        (:func:`fabco_policies.arm_placement.place`), and their forward kinematics."""
+        q = place(
+            self.forward_kinematics,
+            poses[:, :3],
+            rotation,
+            self.home,
+            self._low,
+            self._high,
+            lambda row: self._placer.solve_pose(self.data, poses[row], self.home)[0],
+        )
+        return q, self.forward_kinematics(q)
+
     def _first_poses(
         self, target: np.ndarray, rotation: np.ndarray, q: np.ndarray, placed: np.ndarray
     ) -> tuple[np.ndarray, ChainPose]:
         """The first poses (n, 6): placed (rows ``placed``) or reached from ``q``."""
         out_q = np.empty_like(q)
         parts = []
-        for rows, iterations, redistribute in (
-            (np.flatnonzero(placed), START_ITERATIONS, True),
-            (np.flatnonzero(~placed), FOLLOW_ITERATIONS, False),
-        ):
-            if rows.size:
-                out_q[rows], now = self._iterate(
-                    target[rows, :3], rotation[rows], q[rows], iterations, redistribute
-                )
-                parts.append((rows, now))
+        rows = np.flatnonzero(placed)
+        if rows.size:
+            out_q[rows], now = self.place(target[rows], rotation[rows])
+            parts.append((rows, now))
+        rows = np.flatnonzero(~placed)
+        if rows.size:
+            out_q[rows], now = self._iterate(
+                target[rows, :3], rotation[rows], q[rows], FOLLOW_ITERATIONS, redistribute=False
+            )
+            parts.append((rows, now))
         position, rot, jac = (
             np.empty((len(q), 3)),
             np.empty((len(q), 3, 3)),
@@ -763,9 +786,7 @@ class ArmFollower:
                 reached=self._reached,
             )
         else:
-            q, self._reached = k._iterate(
-                pose[None, :3], rotation, k.home[None], START_ITERATIONS, redistribute=True
-            )
+            q, self._reached = k.place(pose[None], rotation)
         reached = self._reached
         tool = np.concatenate([reached.position[0], matrix_eulers(reached.rotation)[0]])
         row = _FollowedPose(

@@ -270,10 +270,10 @@ def test_batched_following_holds_at_joint_limits_and_past_reach(
     assert np.linalg.norm(together[2].residual[:, :3], axis=1).max() > 0.1
     # Much further out (0.6 m: the arm stretched straight, at its singularity) the damped
     # Gauss-Newton steps amplify rounding and the two need not agree; both leave every pose
-    # far from reached (f ~ 0).
+    # far from reached (f ~ 0: 50 mm is 25 sigma_reach).
     far = episode + [0.0, -0.6, 0.0, 0.0, 0.0, 0.0]
     for trace in (kinematics.follow(far), kinematics.follow_many([far] * MUJOCO_BATCH)[0]):
-        assert np.linalg.norm(trace.residual[:, :3], axis=1).min() > 0.1
+        assert np.linalg.norm(trace.residual[:, :3], axis=1).min() > 0.05
 
 
 def test_the_estimator_is_for_arm_tasks_only() -> None:
