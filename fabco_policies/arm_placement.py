@@ -81,21 +81,12 @@ def so3_left_jacobian_inverse(omega: np.ndarray) -> np.ndarray:
 
 def se3_log(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
     """``log T`` (B, 6) ``[v; omega]`` of transforms with rotations (B, 3, 3) and
-    translations (B, 3): ``omega = log R``, ``v = V(omega)^-1 t`` with
-    ``V^-1 = I - [w]/2 + (1 - theta cos(theta/2) / (2 sin(theta/2))) / theta^2 [w]^2``."""
+    translations (B, 3): ``omega = log R``, ``v = V(omega)^-1 t``, where SE(3)'s ``V`` is
+    SO(3)'s left Jacobian (mink's ``V^-1`` coefficient ``(1 - theta/2 cot(theta/2)) /
+    theta^2`` is :func:`so3_left_jacobian_inverse`'s ``beta``)."""
     omega = rotation_vectors(rotation)
-    theta2 = np.einsum("bi,bi->b", omega, omega)
-    theta = np.sqrt(theta2)
-    small = theta < _SMALL
-    safe = np.where(small, 1.0, theta)
-    coefficient = np.where(
-        small,
-        1.0 / 12.0,
-        (1.0 - 0.5 * safe * np.cos(0.5 * safe) / np.sin(0.5 * safe)) / np.where(small, 1.0, theta2),
-    )
-    w = skew(omega)
-    v_inverse = np.eye(3) - 0.5 * w + coefficient[:, None, None] * (w @ w)
-    return np.concatenate([np.einsum("bij,bj->bi", v_inverse, translation), omega], axis=1)
+    v = np.einsum("bij,bj->bi", so3_left_jacobian_inverse(omega), translation)
+    return np.concatenate([v, omega], axis=1)
 
 
 def se3_left_jacobian_inverse(tangent: np.ndarray) -> np.ndarray:
