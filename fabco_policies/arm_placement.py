@@ -128,8 +128,8 @@ def box_qp(
     once (H (B, n, n) positive definite, the rest (B, n)), by active sets: the variables at a
     bound are fixed there, the others solved for; the free variable furthest past a bound
     joins, else the fixed one whose multiplier has the most wrong sign leaves, until neither
-    happens (then the optimality conditions hold). Returns x (B, n)
-    and which rows converged (B,) bool (within :data:`BOX_QP_ROUNDS`)."""
+    happens (then the optimality conditions hold). Returns x (B, n) and which rows converged
+    (B,) bool (within :data:`BOX_QP_ROUNDS`)."""
     count, n = gradient.shape
     at_lower, at_upper = np.zeros((count, n), bool), np.zeros((count, n), bool)
     eye = np.eye(n, dtype=bool)
@@ -170,7 +170,7 @@ def placement_step(
     rotation: np.ndarray,
     q: np.ndarray,
     home: np.ndarray,
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
     """The QP of mink's placement step, ``min 1/2 dq^T H dq + g^T dq``: ``H`` (B, 7, 7) and
     ``g`` (B, 7) (module docstring) at configurations ``q`` (B, 7) whose forward kinematics
     are ``reached``, towards the tool poses ``position`` (B, 3), ``rotation`` (B, 3, 3),
@@ -193,7 +193,6 @@ def place(
     low: np.ndarray,
     high: np.ndarray,
     exact: Callable[[int], np.ndarray],
-    iterations: int = PLACEMENT_ITERATIONS,
 ) -> np.ndarray:
     """Configurations (B, 7) placing the tool at ``position`` (B, 3), ``rotation`` (B, 3, 3)
     from ``home`` (7,) as ``ArmController.solve_pose`` does, within the joint range
@@ -212,7 +211,7 @@ def place(
     out = np.empty_like(q)
     rows = np.arange(count)
     reached = forward(q)
-    for _ in range(iterations):
+    for _ in range(PLACEMENT_ITERATIONS):
         if not rows.size:
             break
         hessian, gradient = placement_step(reached, position[rows], rotation[rows], q, home)

@@ -494,8 +494,8 @@ class ArmKinematics:
         ``redistribute``: a joint at its range's end drops out of the next solve and the
         others take over (any configuration that reaches the pose, :meth:`solve`). Otherwise
         each step is scaled down until no joint passes its range (as the arm's controller
-        scales a command whose motion would pass a joint limit): the
-        tool stops short along the step and the shortfall stays in the residual.
+        scales a command whose motion would pass a joint limit): the tool stops short along
+        the step and the shortfall stays in the residual.
         """
         q = np.array(q, dtype=float)
         now = self.forward_kinematics(q) if reached is None else reached
