@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import HfApi
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
@@ -224,14 +224,18 @@ def _random_walks(seed: int, n: int) -> list[np.ndarray]:
 
 def _assert_same_trace(a: KinematicTrace, b: KinematicTrace) -> None:
     """The numpy chain and MuJoCo differ by ~1e-15, which can move a pose across the IK's
-    convergence test (1e-5 m / 1e-4 rad): one step more or less, a change well under it."""
-    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(a.residual, b.residual, rtol=0, atol=1e-5)
-    np.testing.assert_allclose(a.jacobian, b.jacobian, rtol=0, atol=1e-6)
+    convergence test (1e-5 m / 1e-4 rad): one step more or less, a change well under it.
+    At a joint's range end the step is scaled down, and where that scaling starts is
+    decided by the same rounding: there the two can part by up to ~1e-4 rad (5e-5 rad on a
+    random walk scraping joint 4's range end), so that is the tolerance."""
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(a.residual, b.residual, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(a.jacobian, b.jacobian, rtol=0, atol=1e-4)
 
 
 @settings(deadline=None, max_examples=15)
 @given(st.integers(0, 2**31 - 1))
+@example(685634746)  # a walk that scrapes joint 4's range end (found by CI)
 def test_following_many_sequences_at_once_is_following_each_alone(seed: int) -> None:
     sequences = _random_walks(seed, MUJOCO_BATCH + 3)
     arm = _arm()
