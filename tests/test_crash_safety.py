@@ -21,7 +21,7 @@ import pytest
 from lerobot.datasets import LeRobotDataset
 
 from fabco_datasets.episodes import load_episodes
-from fabco_datasets.robot_data import record_robot_data
+from fabco_datasets.robot_data import COMMIT_EVERY, record_robot_data
 from fabco_datasets.schema import SIDECAR_PATH
 from fabco_datasets.validation import validate_dataset
 from fabco_datasets.writer import STAGING_DIR, FabcoDatasetWriter
@@ -56,14 +56,16 @@ def _data_hashes(root: Path) -> dict[str, str]:
 def test_sigkill_during_recording_keeps_episodes_and_resumes(tmp_path: Path) -> None:
     root = tmp_path / "robot"
     code = (
-        "from fabco_datasets.robot_data import record_robot_data\n"
+        "from fabco_datasets.robot_data import COMMIT_EVERY, record_robot_data\n"
         f"record_robot_data({CIRCLE_TRACING_ID!r}, {str(root)!r}, episodes=200, seed=3,"
         f" repo_id={REPO_ID!r}, progress=False)\n"
     )
     process = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, env=ENV)
     try:
         deadline = time.monotonic() + START_TIMEOUT_S
-        while _sidecar_episodes(root) < 2:
+        # Killed once a first batch is committed (robot data commits COMMIT_EVERY episodes
+        # at a time), at whatever step of a later one the recording then is.
+        while not (root / "meta/info.json").is_file() or _info_episodes(root) < 1:
             assert process.poll() is None, "the recording ended before it was killed"
             assert time.monotonic() < deadline, "the recording did not start"
             time.sleep(0.02)
@@ -73,8 +75,9 @@ def test_sigkill_during_recording_keeps_episodes_and_resumes(tmp_path: Path) -> 
         process.kill()
 
     committed = _info_episodes(root)
-    # the sidecar is committed just before info.json: at most one entry ahead
-    assert committed <= _sidecar_episodes(root) <= committed + 1
+    # The sidecar is committed just before info.json: at most one batch ahead (its extra
+    # entries are dropped when a writer next opens the dataset).
+    assert committed <= _sidecar_episodes(root) <= committed + COMMIT_EVERY
     assert committed >= 1
     dataset = LeRobotDataset(REPO_ID, root=root)
     assert dataset.meta.total_episodes == committed
