@@ -133,8 +133,6 @@ def box_qp(
     count, n = gradient.shape
     at_lower, at_upper = np.zeros((count, n), bool), np.zeros((count, n), bool)
     eye = np.eye(n, dtype=bool)
-    converged = np.zeros(count, bool)
-    x = np.zeros((count, n))
     rows = np.arange(count)
     for _ in range(BOX_QP_ROUNDS):
         fixed = at_lower | at_upper

@@ -87,6 +87,7 @@ from fabco_envs.arm import (
     franka_assets_dir,
 )
 from fabco_envs.tasks import task_spec
+from fabco_policies import arm_placement
 from fabco_policies.arm_chain import (
     ChainPose,
     KinematicChain,
@@ -94,7 +95,6 @@ from fabco_policies.arm_chain import (
     matrix_eulers,
     rotation_vectors,
 )
-from fabco_policies.arm_placement import place
 from fabco_policies.feasibility import POSE_DIM, pose_difference
 
 FRANKA_MAX_JOINT_ACCEL = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
@@ -649,7 +649,7 @@ class ArmKinematics:
         """Configurations (B, 7) placing the tool at ``poses`` (B, 6) (rotation matrices
         ``rotation`` (B, 3, 3)) as the env's reset places the arm
         (:func:`fabco_policies.arm_placement.place`), and their forward kinematics."""
-        q = place(
+        q = arm_placement.place(
             self.forward_kinematics,
             poses[:, :3],
             rotation,

@@ -90,7 +90,7 @@ def test_batched_placement_is_the_envs(arm: tuple[str, ArmKinematics]) -> None:
     assert len(poses) >= MINK_BELOW  # the numpy path
     q, reached = kinematics.place(poses, euler_matrices(poses[:, 3:]))
     minks = [kinematics._placer.solve_pose(kinematics.data, p, kinematics.home)[0] for p in poses]
-    # Where the QP's joint-limit rows are active, its solver's tolerance shows (~1e-5 rad).
+    # ~1e-10 rad measured; the margin leaves room for daqp's tolerance where limits bind.
     np.testing.assert_allclose(q, minks, atol=1e-4)
     np.testing.assert_allclose(reached.position, kinematics.forward_kinematics(q).position)
 
@@ -103,8 +103,8 @@ def test_the_follower_starts_where_the_envs_reset_puts_the_arm(
     try:
         for index, episode in enumerate(robot_data_episodes(task, 3, seed=7)):
             env.reset(seed=index, options={"initial_pose": episode.poses[0]})
-            arm = env.unwrapped.joint_positions.copy()
+            joints = env.unwrapped.joint_positions.copy()
             placed = kinematics.follow(episode.poses[:1]).q[0]
-            np.testing.assert_allclose(placed, arm, atol=1e-3)
+            np.testing.assert_allclose(placed, joints, atol=1e-3)
     finally:
         env.close()

@@ -56,7 +56,7 @@ def _data_hashes(root: Path) -> dict[str, str]:
 def test_sigkill_during_recording_keeps_episodes_and_resumes(tmp_path: Path) -> None:
     root = tmp_path / "robot"
     code = (
-        "from fabco_datasets.robot_data import COMMIT_EVERY, record_robot_data\n"
+        "from fabco_datasets.robot_data import record_robot_data\n"
         f"record_robot_data({CIRCLE_TRACING_ID!r}, {str(root)!r}, episodes=200, seed=3,"
         f" repo_id={REPO_ID!r}, progress=False)\n"
     )
