@@ -19,7 +19,13 @@ Control (:class:`ArmController`), once per control step of ``dt``:
 3. the joint velocities are slowed, if need be, until the tool's actual motion over the
    step (the forward kinematics, not the IK's first-order twist) keeps the Cartesian speed
    caps (:meth:`ArmController.chord_scale`);
-4. joint servos (an integrated-velocity position servo plus a velocity feed-forward per
+4. no joint's velocity changes faster than Franka's joint acceleration limit: the step's
+   joint velocities are blended with the last step's (:meth:`ArmController.limit_acceleration`;
+   the Cartesian acceleration caps of step 1 keep this from binding except where the arm's
+   configuration changes fast for a small tool motion, near a singularity), and the blend
+   is slowed again by step 3 if its chord breaks a speed cap (the caps come first: that can
+   leave a joint's acceleration a few per cent over its limit);
+5. joint servos (an integrated-velocity position servo plus a velocity feed-forward per
    joint, with Franka's torque limits on the joint) execute those velocities for ``dt``. The
    servo's setpoint restarts from the measured joints every control step, so a contact that
    stops the arm never lets the setpoint run ahead by more than one step's motion.
@@ -43,6 +49,8 @@ TOOL_SITE = "panda/tool"
 
 FRANKA_MAX_JOINT_VELOCITY = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
 """Franka's published joint velocity limits (rad/s), joints 1-7."""
+FRANKA_MAX_JOINT_ACCELERATION = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
+"""Franka's published joint acceleration limits (rad/s^2), joints 1-7."""
 FRANKA_MAX_JOINT_TORQUE = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 """Franka's published joint torque limits (N m), joints 1-7 (also the model's forcerange)."""
 HOME_CONFIGURATION = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, -math.pi / 4)
@@ -97,6 +105,14 @@ def franka_spec() -> mujoco.MjSpec:
     return spec
 
 
+_JOINT_VECTORS = (
+    "max_joint_velocity",
+    "max_joint_acceleration",
+    "max_joint_torque",
+    "servo_stiffness",
+)
+
+
 @dataclass(frozen=True)
 class ArmLimits:
     """Joint-space limits of the arm and what the controller does when one binds.
@@ -106,6 +122,9 @@ class ArmLimits:
 
     Attributes:
         max_joint_velocity: per-joint speed limits (7,), rad/s (Franka's published ones).
+        max_joint_acceleration: per-joint acceleration limits (7,), rad/s^2 (Franka's
+            published ones); the controller changes each joint's velocity by at most this
+            times ``dt`` per control step.
         max_joint_torque: per-joint torque limits of the servos (7,), N m.
         joint_range: per-joint position limits ``((lo, hi), ...)`` (7 pairs, rad); None reads
             them from the model (Franka's published limits in Gymnasium-Robotics' MJCF).
@@ -121,6 +140,7 @@ class ArmLimits:
     """
 
     max_joint_velocity: tuple[float, ...] = FRANKA_MAX_JOINT_VELOCITY
+    max_joint_acceleration: tuple[float, ...] = FRANKA_MAX_JOINT_ACCELERATION
     max_joint_torque: tuple[float, ...] = FRANKA_MAX_JOINT_TORQUE
     joint_range: tuple[tuple[float, float], ...] | None = None
     joint_margin: float = 0.01
@@ -130,7 +150,7 @@ class ArmLimits:
     servo_stiffness: tuple[float, ...] = (1e4, 1e4, 1e4, 1e4, 2500.0, 2500.0, 2500.0)
 
     def __post_init__(self) -> None:
-        for name in ("max_joint_velocity", "max_joint_torque", "servo_stiffness"):
+        for name in _JOINT_VECTORS:
             values = tuple(float(v) for v in getattr(self, name))
             if len(values) != 7 or not all(math.isfinite(v) and v > 0 for v in values):
                 raise ValueError(f"ArmLimits.{name} must be 7 positive numbers, got {values!r}")
@@ -157,7 +177,7 @@ class ArmLimits:
     def from_dict(cls, values: dict) -> ArmLimits:
         """Inverse of :meth:`to_dict`."""
         values = dict(values)
-        for name in ("max_joint_velocity", "max_joint_torque", "servo_stiffness"):
+        for name in _JOINT_VECTORS:
             if name in values:
                 values[name] = tuple(values[name])
         if values.get("joint_range") is not None:
@@ -302,6 +322,8 @@ class ArmController:
             else [model.jnt_range[model.joint(n).id] for n in ARM_JOINTS]
         )
         self.max_velocity = np.array(limits.max_joint_velocity)
+        self.max_acceleration = np.array(limits.max_joint_acceleration)
+        self.previous_velocity = np.zeros(model.nv)
         self.tool_id = model.site(TOOL_SITE).id
         self._scratch = mujoco.MjData(model)
         self.tool_task = mink.FrameTask(
@@ -342,7 +364,9 @@ class ArmController:
         self.posture_task.set_target(posture)
 
     def reset(self, data: mujoco.MjData) -> None:
-        """Start tracking from the tool's pose in ``data`` (after a reset or a placement)."""
+        """Start tracking from the tool's pose in ``data`` (after a reset or a placement), the
+        joints moving as ``data.qvel`` says (the acceleration limit starts from there)."""
+        self.previous_velocity = data.qvel.copy()
         self.desired_position = data.site_xpos[self.tool_id].copy()
         self.desired_rotation = data.site_xmat[self.tool_id].reshape(3, 3).copy()
 
@@ -391,8 +415,7 @@ class ArmController:
             error = float(np.linalg.norm(achieved - scale * command))
             if error <= 0.02 * scale * reference + 1e-3:
                 return velocity, scale
-            share = float(np.dot(achieved, command)) / max(reference**2, 1e-18)
-            scale = min(scale, max(0.0, share))
+            scale = min(scale, self.command_share(velocity, twist, speed_caps))
             if iteration == 0:
                 # The joint limits scale exactly: the unconstrained motion, slowed until no
                 # joint moves faster than its speed limit or than the position limit lets
@@ -407,6 +430,17 @@ class ArmController:
                 scale = min(scale, float(ratio.min()))
             velocity = self.joint_velocities(scale * twist)
         return self.joint_velocities(np.zeros(6)), 0.0
+
+    def command_share(
+        self, velocity: np.ndarray, twist: np.ndarray, speed_caps: tuple[float, float]
+    ) -> float:
+        """The share (>= 0) of the commanded ``twist`` (6,) that joint velocities (nv,) make
+        along its direction: the projection of the tool twist they produce on the command,
+        linear and angular parts weighted by their speed caps (m/s, rad/s)."""
+        weights = np.repeat(1.0 / np.asarray(speed_caps), 3)
+        command = twist * weights
+        achieved = self.tool_twist(velocity) * weights
+        return max(0.0, float(np.dot(achieved, command)) / max(float(command @ command), 1e-18))
 
     def chord_scale(
         self, velocity: np.ndarray, speed_caps: tuple[float, float], iterations: int = 3
@@ -439,6 +473,33 @@ class ArmController:
                 break
             factor /= excess
         return factor
+
+    def limit_acceleration(self, velocity: np.ndarray) -> tuple[np.ndarray, float]:
+        """Joint velocities (nv,) no joint reaches faster than its acceleration limit from the
+        last step's, and the share ``alpha`` in [0, 1] of the change that was kept.
+
+        ``v = v_prev + alpha (velocity - v_prev)`` with the largest ``alpha`` for which no
+        joint's velocity changes by more than ``max_joint_acceleration * dt``: one factor for
+        all joints, so the tool's twist ``J v`` is a blend of the last step's and this one's
+        rather than a new direction (per-joint clipping would send the tool anywhere). The
+        position limits come first: a joint still slows down as it nears its range's end
+        (at the rate mink's ``ConfigurationLimit`` allows), at any deceleration. ``v_prev``
+        is :attr:`previous_velocity`, which the env sets to what it executes.
+        """
+        previous = self.previous_velocity
+        change = (velocity - previous)[self.dof_adr]
+        allowed = self.max_acceleration * self.dt
+        alpha = float(min(1.0, (allowed / np.maximum(np.abs(change), 1e-12)).min()))
+        out = velocity.copy()
+        if alpha < 1.0:
+            joint = previous[self.dof_adr] + alpha * change
+            q = self.configuration.q[self.qpos_adr]
+            margin = self.limits.joint_margin
+            low, high = (self.joint_range + [margin, -margin]).T
+            room = np.maximum(np.where(joint > 0, high - q, q - low), 0.0)
+            cap = np.minimum(self.max_velocity, LIMIT_GAIN * room / self.dt)
+            out[self.dof_adr] = np.clip(joint, -cap, cap)
+        return out, alpha
 
     def tool_twist(self, velocity: np.ndarray) -> np.ndarray:
         """The tool twist (6,) (world frame) that joint velocities (nv,) produce now."""
@@ -473,16 +534,23 @@ class ArmController:
             limits=self.qp_limits if with_limits else [],
         )
 
-    def violated_limit(self, qpos: np.ndarray, velocity: np.ndarray) -> str | None:
-        """The first joint limit a joint velocity (nv,) breaks over one ``dt``, or None.
+    def violated_limit(
+        self, qpos: np.ndarray, velocity: np.ndarray, previous: np.ndarray
+    ) -> str | None:
+        """The first joint limit a joint velocity (nv,) breaks over one ``dt``, after the
+        last step's ``previous`` (nv,), or None.
 
-        Names are ``"joint_velocity:<joint>"``, ``"joint_position:<joint>"`` and
-        ``"collision"``.
+        Names are ``"joint_velocity:<joint>"``, ``"joint_acceleration:<joint>"``,
+        ``"joint_position:<joint>"`` and ``"collision"``.
         """
         v = velocity[self.dof_adr]
         over = np.flatnonzero(np.abs(v) > self.max_velocity)
         if over.size:
             return f"joint_velocity:{_short(self.joint_names[over[0]])}"
+        change = np.abs(v - previous[self.dof_adr])
+        jump = np.flatnonzero(change > self.max_acceleration * self.dt)
+        if jump.size:
+            return f"joint_acceleration:{_short(self.joint_names[jump[0]])}"
         q_next = qpos[self.qpos_adr] + v * self.dt
         margin = self.limits.joint_margin
         outside = np.flatnonzero(

@@ -12,9 +12,9 @@ limits, slows near singularities and keeps its links off the table and the obsta
 - ``robot_fault``: ``""``, or with ``ArmLimits(on_limit="abort")`` the limit that ended the
   episode: ``cartesian_linear_velocity``, ``cartesian_angular_velocity``,
   ``cartesian_linear_acceleration``, ``cartesian_angular_acceleration`` (the command broke
-  :class:`fabco_envs.RobotLimits`), ``joint_velocity:jointN``, ``joint_position:jointN``,
-  ``collision`` (the IK needed to break that joint-space limit) or ``joint_torque:jointN``
-  (a servo saturated, e.g. pushing against a contact);
+  :class:`fabco_envs.RobotLimits`), ``joint_velocity:jointN``, ``joint_acceleration:jointN``,
+  ``joint_position:jointN``, ``collision`` (the IK needed to break that joint-space limit)
+  or ``joint_torque:jointN`` (a servo saturated, e.g. pushing against a contact);
 - ``joint_limit_margin`` (rad): the smallest distance of a joint to its range's ends, and
   ``joint_nearest_limit``, that joint's name (``joint1`` .. ``joint7``);
 - ``jacobian_min_singular_value``: the smallest singular value of the tool's (6, 7)
@@ -200,6 +200,8 @@ class ArmTaskMixin:
     # ----------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         self._fault = ""
+        # What the IK needed for the last command, without the limits (abort mode's checks).
+        self._free = np.zeros(self.model.nv)
         return super().reset(seed=seed, options=options)
 
     def _robot_step(self, twist: np.ndarray) -> None:
@@ -216,7 +218,8 @@ class ArmTaskMixin:
                 executed = _cap_norms(twist + feedback, caps)
                 velocity = controller.joint_velocities(executed)
                 free = controller.joint_velocities(executed, with_limits=False)
-                self._fault = controller.violated_limit(data.qpos, free) or ""
+                self._fault = controller.violated_limit(data.qpos, free, self._free) or ""
+                self._free = free
             if self._fault:
                 velocity[:] = 0.0
                 twist = np.zeros(6)
@@ -230,10 +233,17 @@ class ArmTaskMixin:
             # The tool's actual motion over the step, not only the IK's twist, keeps the caps.
             slow = controller.chord_scale(velocity, caps)
             velocity, scale = slow * velocity, slow * scale
+            velocity, kept = controller.limit_acceleration(velocity)
+            if kept < 1.0:
+                # The joints could not change their velocities that fast: the blend keeps the
+                # speed caps too, and the command goes on from the share of it the blend makes.
+                velocity = controller.chord_scale(velocity, caps) * velocity
+                scale = min(scale, controller.command_share(velocity, self._command, caps))
             controller.advance(scale * (self._command - feedback))
             # The rate limiter continues from what was executed: a command held back by a
             # limit ramps up again from there instead of jumping back to full speed.
             self._command = scale * self._command
+        controller.previous_velocity = velocity
         joint_velocity = velocity[self._dof_adr]
         # The servo setpoint restarts at the measured joints: its lead stays within one step.
         data.act[self._act_adr] = data.qpos[self._qpos_adr]

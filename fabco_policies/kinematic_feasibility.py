@@ -30,7 +30,8 @@ rotation, world frame):
 
       s^a_t = min(1, min_i  amax_i dt (1 + slack) / |qdot_{t,i} - qdot_{t-1,i}|)
 
-  with Franka's published joint acceleration limits ``amax`` (:data:`FRANKA_MAX_JOINT_ACCEL`).
+  with the arm's joint acceleration limits ``amax`` (Franka's published ones,
+  :attr:`fabco_envs.arm.ArmLimits.max_joint_acceleration`, which the env's controller holds).
 - **reach** (:func:`reach_excess_pose`): ``rho_{t,d} = max(0, |p_{t+1,d} - FK(q_{t+1})_d| -
   tol_d)``: how far the next pose lies from the closest pose the IK reaches (joint ranges
   enforced, so a motion that needs a joint past its limit, or an orientation the arm cannot
@@ -97,8 +98,6 @@ from fabco_policies.arm_chain import (
 )
 from fabco_policies.feasibility import POSE_DIM, pose_difference
 
-FRANKA_MAX_JOINT_ACCEL = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
-"""Franka's published joint acceleration limits (rad/s^2), joints 1-7."""
 ARM_SLACK = 0.2
 """Relative margin on the arm's speed and acceleration limits (Cartesian and joint): the v1
 arm's joint servos overshoot the Cartesian speed limit by up to 18 % in its own robot data
@@ -398,7 +397,7 @@ class ArmKinematics:
             else [self.model.jnt_range[self.model.joint(n).id] for n in ARM_JOINTS]
         )
         self.max_velocity = np.array(self.limits.max_joint_velocity)
-        self.max_accel = np.array(FRANKA_MAX_JOINT_ACCEL)
+        self.max_accel = np.array(self.limits.max_joint_acceleration)
         margin = self.limits.joint_margin
         self._low, self._high = self.joint_range[:, 0] + margin, self.joint_range[:, 1] - margin
         self._jac = np.zeros((6, self.model.nv))

@@ -188,6 +188,28 @@ def test_a_motion_through_a_singularity_stays_finite_and_within_limits() -> None
     assert np.all(np.isfinite(env.data.qacc))
 
 
+def _largest_joint_acceleration(env, actions, initial_pose) -> float:
+    """Largest |delta qdot| / (amax dt) over the steps of a rollout, the joint velocities
+    measured from the joint positions at the control rate (after the first step)."""
+    env.reset(seed=0, options={"initial_pose": initial_pose})
+    q = [env.joint_positions]
+    for action in actions:
+        env.step(np.asarray(action, np.float32))
+        q.append(env.joint_positions)
+    velocity = np.diff(np.array(q), axis=0) / DT
+    limit = np.array(ArmLimits().max_joint_acceleration)
+    return float((np.abs(np.diff(velocity, axis=0)) / DT / limit).max())
+
+
+def test_joints_never_accelerate_past_their_limits_near_a_singularity() -> None:
+    # Towards the stretched-out arm at full speed, the joints would change speed at three
+    # times Franka's limits for the same tool motion; the controller holds them to it.
+    actions, start = np.tile([0, -1.0, 0.3, 0, 0, 0], (120, 1)), [0, 0, 0.1, 0, 0, 0]
+    assert _largest_joint_acceleration(_make(CIRCLE), actions, start) <= 1.02
+    unlimited = ArmLimits(max_joint_acceleration=(1e4,) * 7)
+    assert _largest_joint_acceleration(_make(CIRCLE, arm_limits=unlimited), actions, start) > 2
+
+
 def test_reach_is_not_a_box_the_tool_stops_at_the_arm_reach() -> None:
     env = _make(CIRCLE)
     poses, _ = _rollout(env, np.tile([0, -1.0, 0.3, 0, 0, 0], (120, 1)), [0, 0, 0.1, 0, 0, 0])
@@ -231,6 +253,15 @@ def test_abort_at_a_joint_limit_names_the_joint() -> None:
     assert terminated
     assert info["robot_fault"].startswith(("joint_position:joint", "joint_velocity:joint"))
     assert info["is_success"] is False
+
+
+def test_abort_on_a_joint_acceleration_names_the_joint() -> None:
+    # A slow arm: the Cartesian ramp is within its limits, the joints' is not.
+    slow = ArmLimits(on_limit="abort", max_joint_acceleration=(0.2,) * 7)
+    env = _make(CIRCLE, arm_limits=slow)
+    env.reset(seed=0)
+    _, _, terminated, _, info = env.step(np.array([0.02, 0, 0, 0, 0, 0], np.float32))
+    assert terminated and info["robot_fault"].startswith("joint_acceleration:joint")
 
 
 def test_scale_mode_never_faults() -> None:
@@ -360,6 +391,7 @@ def test_wrong_action_shape_is_refused() -> None:
         ({"on_limit": "stop"}, "on_limit"),
         ({"max_joint_velocity": (1.0,) * 6}, "max_joint_velocity"),
         ({"max_joint_torque": (87.0,) * 6 + (-1.0,)}, "max_joint_torque"),
+        ({"max_joint_acceleration": (15.0,) * 6 + (np.nan,)}, "max_joint_acceleration"),
         ({"joint_range": ((1.0, -1.0),) * 7}, "joint_range"),
         ({"joint_margin": -0.1}, "joint_margin"),
     ],

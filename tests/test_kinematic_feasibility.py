@@ -222,15 +222,21 @@ def _random_walks(seed: int, n: int) -> list[np.ndarray]:
     return walks
 
 
-def _assert_same_trace(a: KinematicTrace, b: KinematicTrace) -> None:
+def _assert_same_trace(arm: ArmKinematics, a: KinematicTrace, b: KinematicTrace) -> None:
     """The numpy chain and MuJoCo differ by ~1e-15, which can move a pose across the IK's
-    convergence test (1e-5 m / 1e-4 rad): one step more or less, a change well under it.
-    At a joint's range end the step is scaled down, and where that scaling starts is
-    decided by the same rounding: there the two can part by up to ~1e-4 rad (5e-5 rad on a
-    random walk scraping joint 4's range end), so that is the tolerance."""
-    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-4)
-    np.testing.assert_allclose(a.residual, b.residual, rtol=0, atol=1e-4)
-    np.testing.assert_allclose(a.jacobian, b.jacobian, rtol=0, atol=1e-4)
+    convergence test (1e-5 m / 1e-4 rad): one step more or less, a change well under it, so
+    1e-4 is the tolerance. At a joint's range end the step is scaled down, and where that
+    scaling starts is decided by the same rounding, after which the two part by an amount
+    that depends on the machine's floating-point kernels (5e-5 rad on one machine, 2.5e-4 on
+    another, on a random walk scraping joint 4's range end): a trace that comes within
+    1 mrad of a range end is held to 1e-3 rad, a tenth of the 10 mrad the scores' sigmas see."""
+    low = arm.joint_range[:, 0] + arm.limits.joint_margin
+    high = arm.joint_range[:, 1] - arm.limits.joint_margin
+    at_end = any(np.any((t.q <= low + 1e-3) | (t.q >= high - 1e-3)) for t in (a, b))
+    tolerance = 1e-3 if at_end else 1e-4
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=tolerance)
+    np.testing.assert_allclose(a.residual, b.residual, rtol=0, atol=tolerance)
+    np.testing.assert_allclose(a.jacobian, b.jacobian, rtol=0, atol=tolerance)
 
 
 @settings(deadline=None, max_examples=15)
@@ -241,7 +247,7 @@ def test_following_many_sequences_at_once_is_following_each_alone(seed: int) -> 
     arm = _arm()
     together = arm.follow_many(sequences)
     for poses, trace in zip(sequences, together, strict=True):
-        _assert_same_trace(trace, arm.follow(poses))
+        _assert_same_trace(arm, trace, arm.follow(poses))
     # Scored end to end in one pass, each sequence's terms are its own.
     pairs = zip(sequences, together, strict=True)
     alone = [arm.penalty(p, 0.05, (0.002, 0.01), trace=t) for p, t in pairs]
@@ -264,7 +270,7 @@ def test_batched_following_holds_at_joint_limits_and_past_reach(
     starts = [None, kinematics.home, None, None, *[None] * MUJOCO_BATCH]
     together = kinematics.follow_many(sequences, starts)
     for poses, start, trace in zip(sequences, starts, together, strict=True):
-        _assert_same_trace(trace, kinematics.follow(poses, start))
+        _assert_same_trace(kinematics, trace, kinematics.follow(poses, start))
     # The cases the test is about: a joint held at its range's end, poses left unreached.
     low = kinematics.joint_range[:, 0] + kinematics.limits.joint_margin
     high = kinematics.joint_range[:, 1] - kinematics.limits.joint_margin
