@@ -9,7 +9,8 @@ arm_evaluation_sets`, and for each N dynamics models are trained (``--epochs``, 
 scored with three estimators sharing the same networks: ``paper`` (the paper's formula, one
 sigma_f), ``fabco`` (box and norm priors, the v0 default) and ``kinematic`` (the arm's
 model, the v1 default). Prints, per N and estimator, each set's median f_t, weight-0 and
-vibration shares and AUROC against the feasible set, and the FDM's held-out next-pose error.
+vibration shares and AUROC against the feasible set, and the FDM's held-out next-pose error;
+then the full table (docs/arm_feasibility.md) and the README's short one.
 ``--active-sizes`` adds the active robot-data option
 (:mod:`fabco_policies.active_robot_data`) at those sizes for the first task, after the
 passive runs. ``--output`` writes everything as JSON, ``--figure`` draws AUROC and FDM error
@@ -165,6 +166,43 @@ def markdown(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def summary_markdown(results: dict[str, Any]) -> str:
+    """The README's short table: per N and data mode, each estimator's lowest AUROC over the
+    infeasible sets, its share of feasible steps at weight 0, and the FDM's error, per task."""
+    tasks = list(results)
+    header = "| data | N | " + " | ".join(
+        f"{t}: lowest AUROC paper / fabco / kinematic | {t}: feasible weight 0, fabco / "
+        f"kinematic | {t}: FDM MAE (mm)"
+        for t in tasks
+    )
+    lines = [header + " |", "|" + "---|" * (2 + 3 * len(tasks))]
+    modes = sorted({m for t in tasks for m in results[t]}, key=["passive", "active"].index)
+    for mode in modes:
+        sizes = sorted({int(n) for t in tasks for n in results[t].get(mode, {})})
+        for size in sizes:
+            cells = []
+            for task in tasks:
+                result = results[task].get(mode, {}).get(str(size))
+                if result is None:
+                    cells += ["-", "-", "-"]
+                    continue
+                figures = result["estimators"]
+                lowest = [
+                    min(figures[e][s]["auroc"] for s in SHORT if "auroc" in figures[e][s])
+                    for e in ESTIMATORS
+                ]
+                zero = [
+                    1 - figures[e]["feasible"]["weight_one_share"] for e in ("fabco", "kinematic")
+                ]
+                cells += [
+                    " / ".join(f"{v:.3f}" for v in lowest),
+                    " / ".join(f"{v:.1%}" for v in zero),
+                    f"{np.mean(result['fdm_next_pose_mae_mm']):.2f}",
+                ]
+            lines.append(f"| {mode} | {size} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _write(path: Path | None, results: dict[str, Any]) -> None:
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -191,6 +229,8 @@ def main() -> None:
     if args.from_json:
         results = json.loads(args.from_json.read_text())
         print(markdown(results))
+        print()
+        print(summary_markdown(results))
         if args.figure:
             figure(results, args.figure)
         return
@@ -234,6 +274,8 @@ def main() -> None:
             print_table(task, size, result, label="active ")
             _write(args.output, results)
     print(markdown(results))
+    print()
+    print(summary_markdown(results))
     if args.figure:
         figure(results, args.figure)
 
