@@ -24,7 +24,8 @@ Control (:class:`ArmController`), once per control step of ``dt``:
    the Cartesian acceleration caps of step 1 keep this from binding except where the arm's
    configuration changes fast for a small tool motion, near a singularity), and the blend
    is slowed again by step 3 if its chord breaks a speed cap (the caps come first: that can
-   leave a joint's acceleration a few per cent over its limit);
+   leave a joint's acceleration over its limit, by 16 % on the one such step of 20 robot
+   episodes measured, ``benchmarks/arm_joint_accelerations.py``);
 5. joint servos (an integrated-velocity position servo plus a velocity feed-forward per
    joint, with Franka's torque limits on the joint) execute those velocities for ``dt``. The
    servo's setpoint restarts from the measured joints every control step, so a contact that
