@@ -686,6 +686,24 @@ def verdict_table(rows: list[dict[str, str]]) -> list[str]:
     return lines
 
 
+ESTIMATOR_NAMES = {
+    "fabco": "the box-prior estimator",
+    "kinematic": "the arm's kinematic estimator",
+    "paper": "the paper's estimator",
+}
+
+
+def _default_estimators(tasks: Sequence[str]) -> str:
+    """Which estimator each task's dynamics models use by default, in words."""
+    by_estimator: dict[str, list[str]] = {}
+    for task in tasks:
+        by_estimator.setdefault(task_spec(task).estimator, []).append(task)
+    return "; ".join(
+        f"{ESTIMATOR_NAMES.get(name, name)} ({', '.join(names)})"
+        for name, names in by_estimator.items()
+    )
+
+
 def write_report(config: StudyConfig, root: str | Path) -> Path:
     """Write ``results.json``, the figures and ``report.md`` under ``root/report``; return the
     path of ``report.md``."""
@@ -718,8 +736,8 @@ def write_report(config: StudyConfig, root: str | Path) -> Path:
             "estimator, mean over components with one sigma_f, for feedback and labels)."
             if config.paper_faithful
             else "the toolkit's defaults (policies trained with the corrective augmentation; "
-            "the box-prior estimator for feedback and labels); `--paper-faithful` runs the "
-            "paper's choices instead."
+            f"for feedback and labels, {_default_estimators(config.tasks)}); "
+            "`--paper-faithful` runs the paper's choices instead."
         ),
         "",
         "Simulated subjects: "

@@ -29,7 +29,7 @@ from fabco_policies.dynamics import DynamicsModels
 from fabco_study import cli as study_cli
 from fabco_study.cells import run_stages
 from fabco_study.config import StudyConfig
-from fabco_study.report import collect_results
+from fabco_study.report import collect_results, write_report
 
 PEG = fabco_envs.PEG_INSERTION_ARM_ID
 CIRCLE = fabco_envs.CIRCLE_TRACING_ARM_ID
@@ -175,6 +175,9 @@ def test_a_tiny_study_runs_on_the_arm(tmp_path: Path) -> None:
     assert peg["env_id"] == PEG
     assert peg["success"]["fabco-visuo-haptic"]["paper_pc_success"] == 90.0
     assert set(peg["per_subject"]) == {"0", "1", "2"}
+    # The report names the estimator the arm's sessions used, not v0's.
+    text = write_report(config, tmp_path).read_text()
+    assert "for feedback and labels, the arm's kinematic estimator (peg_arm)" in text
 
 
 def test_fabco_study_accepts_the_arm_tasks() -> None:

@@ -65,6 +65,7 @@ def test_tiny_study_runs_end_to_end(tiny_study):
     text = report.read_text()
     assert "permutation" in text and "90.0" in text and "76.0 / 32.0" in text
     assert "This sample cannot decide" in text.splitlines()[2]
+    assert "for feedback and labels, the box-prior estimator (peg)" in text
     assert "## Verdicts on the paper's claims" in text and "not simulated" in text
     results = json.loads((report.parent / "results.json").read_text())
     peg = results["tasks"]["peg"]
