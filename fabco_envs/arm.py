@@ -125,7 +125,8 @@ class ArmLimits:
         max_joint_velocity: per-joint speed limits (7,), rad/s (Franka's published ones).
         max_joint_acceleration: per-joint acceleration limits (7,), rad/s^2 (Franka's
             published ones); the controller changes each joint's velocity by at most this
-            times ``dt`` per control step.
+            times ``dt`` per control step, unless a Cartesian speed cap, which comes first,
+            slows the step further.
         max_joint_torque: per-joint torque limits of the servos (7,), N m.
         joint_range: per-joint position limits ``((lo, hi), ...)`` (7 pairs, rad); None reads
             them from the model (Franka's published limits in Gymnasium-Robotics' MJCF).
