@@ -6,8 +6,8 @@ acceleration limit (``ArmLimits.max_joint_acceleration``, Franka's published lim
 default) and with it lifted (1e4 rad/s^2 per joint), the same references and start poses.
 The joint velocities are measured from the joint positions at the control rate (at rest
 before the first step); printed per task and setting: the steps, how many change a joint's
-speed faster than Franka's limit (by more than 1 %: the
-servos follow the blended velocities within that), and the largest ``|delta qdot_i| / (amax_i dt)``.
+speed faster than Franka's limit (by more than 1 %: the servos follow the blended velocities
+within that), and the largest ``|delta qdot_i| / (amax_i dt)``.
 
     MUJOCO_GL=egl uv run python benchmarks/arm_joint_accelerations.py [--episodes 20]
 """
@@ -22,8 +22,7 @@ import numpy as np
 
 import fabco_envs  # noqa: F401  (registers the env ids)
 from fabco_envs.arm import ArmLimits
-from fabco_envs.robot_data import episode_rng, track_episode
-from fabco_envs.tasks import task_spec
+from fabco_envs.robot_data import episode_rng, make_robot_env, track_episode
 
 TASKS = ("fabco/PegInsertion-v1", "fabco/CircleTracing-v1")
 LIFTED = ArmLimits(max_joint_acceleration=(1e4,) * 7)
@@ -50,8 +49,7 @@ class JointRecorder(gym.Wrapper):
 def acceleration_ratios(task: str, arm_limits: ArmLimits, episodes: int) -> np.ndarray:
     """Per step of ``episodes`` held-out robot episodes of ``task``: the largest joint's
     ``|delta qdot| / (amax dt)`` against Franka's limits (concatenated over episodes)."""
-    kwargs = {"max_episode_steps": None, "reset_noise_scale": 0.0, "arm_limits": arm_limits}
-    env = JointRecorder(gym.make(task, **kwargs, **task_spec(task).robot_data_kwargs))
+    env = JointRecorder(make_robot_env(task, arm_limits=arm_limits))
     dt = env.unwrapped.dt
     franka = np.array(ArmLimits().max_joint_acceleration)
     ratios = []

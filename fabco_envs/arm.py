@@ -423,15 +423,18 @@ class ArmController:
                 # joint moves faster than its speed limit or than the position limit lets
                 # it approach its range's end (the rate mink's ConfigurationLimit allows).
                 free = self.joint_velocities(twist, with_limits=False)[self.dof_adr]
-                q = self.configuration.q[self.qpos_adr]
-                margin = self.limits.joint_margin
-                low, high = (self.joint_range + [margin, -margin]).T
-                room = np.where(free > 0, high - q, q - low)
-                allowed = np.minimum(self.max_velocity, LIMIT_GAIN * np.maximum(room, 0) / self.dt)
-                ratio = allowed / np.maximum(np.abs(free), 1e-12)
+                ratio = self.joint_speed_caps(free) / np.maximum(np.abs(free), 1e-12)
                 scale = min(scale, float(ratio.min()))
             velocity = self.joint_velocities(scale * twist)
         return self.joint_velocities(np.zeros(6)), 0.0
+
+    def joint_speed_caps(self, rates: np.ndarray) -> np.ndarray:
+        """:func:`joint_speed_caps` (7,) of arm joint velocities ``rates`` (7,) at the
+        configuration set by :meth:`update`."""
+        q = self.configuration.q[self.qpos_adr]
+        return joint_speed_caps(
+            q, rates, self.joint_range, self.max_velocity, self.limits.joint_margin, self.dt
+        )
 
     def command_share(
         self, velocity: np.ndarray, twist: np.ndarray, speed_caps: tuple[float, float]
@@ -495,11 +498,7 @@ class ArmController:
         out = velocity.copy()
         if alpha < 1.0:
             joint = previous[self.dof_adr] + alpha * change
-            q = self.configuration.q[self.qpos_adr]
-            margin = self.limits.joint_margin
-            low, high = (self.joint_range + [margin, -margin]).T
-            room = np.maximum(np.where(joint > 0, high - q, q - low), 0.0)
-            cap = np.minimum(self.max_velocity, LIMIT_GAIN * room / self.dt)
+            cap = self.joint_speed_caps(joint)
             out[self.dof_adr] = np.clip(joint, -cap, cap)
         return out, alpha
 
@@ -612,6 +611,23 @@ class ArmController:
 
 
 PEG_GEOMS = (ARM_PREFIX + "block", ARM_PREFIX + "peg")
+
+
+def joint_speed_caps(
+    q: np.ndarray,
+    rates: np.ndarray,
+    joint_range: np.ndarray,
+    max_velocity: np.ndarray,
+    margin: float,
+    dt: float,
+) -> np.ndarray:
+    """Per-joint speed caps (..., 7) (rad/s) at ``q`` (..., 7) for motion ``rates`` (..., 7):
+    the joint's speed limit, or towards a range end ``LIMIT_GAIN * room / dt`` if lower (the
+    rate mink's ``ConfigurationLimit`` allows the controller, with ``room`` the distance to
+    the range less ``margin``)."""
+    low, high = joint_range[:, 0] + margin, joint_range[:, 1] - margin
+    room = np.maximum(np.where(rates > 0, high - q, q - low), 0.0)
+    return np.minimum(max_velocity, LIMIT_GAIN * room / dt)
 
 
 def _rotation_vector(matrix: np.ndarray) -> np.ndarray:

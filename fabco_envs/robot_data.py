@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -66,13 +67,16 @@ def executed_twists(actions: np.ndarray, limits: RobotLimits, dt: float) -> np.n
     return executed
 
 
-def make_robot_env(env_id: str, robot_limits: RobotLimits | None = None) -> gym.Env:
-    """The task's robot env set up for recording robot data (no obstacles, no time limit)."""
+def make_robot_env(
+    env_id: str, robot_limits: RobotLimits | None = None, **env_kwargs: Any
+) -> gym.Env:
+    """The task's robot env set up for recording robot data (no obstacles, no time limit);
+    ``env_kwargs``: further env arguments (e.g. a v1 env's ``arm_limits``)."""
     kwargs: dict = {"max_episode_steps": None, "reset_noise_scale": 0.0}
     kwargs.update(task_spec(env_id).robot_data_kwargs)
     if robot_limits is not None:
         kwargs["robot_limits"] = robot_limits
-    return gym.make(env_id, **kwargs)
+    return gym.make(env_id, **kwargs, **env_kwargs)
 
 
 def track_episode(env: gym.Env, rng: np.random.Generator) -> RobotEpisode:

@@ -80,12 +80,12 @@ from fabco_envs import arm as arm_module
 from fabco_envs.arm import (
     ARM_JOINTS,
     HOME_CONFIGURATION,
-    LIMIT_GAIN,
     TOOL_SITE,
     ArmController,
     ArmLimits,
     attach_arm,
     franka_assets_dir,
+    joint_speed_caps,
 )
 from fabco_envs.tasks import task_spec
 from fabco_policies import arm_placement
@@ -185,22 +185,6 @@ def joint_rates(
     ``qdot = J^T (J J^T + mu^2 I)^-1 xi``."""
     jjt = jacobian @ np.swapaxes(jacobian, 1, 2) + damping**2 * _EYE6
     return np.einsum("tji,tj->ti", jacobian, np.linalg.solve(jjt, twists[..., None])[..., 0])
-
-
-def joint_speed_caps(
-    q: np.ndarray,
-    rates: np.ndarray,
-    joint_range: np.ndarray,
-    max_velocity: np.ndarray,
-    margin: float,
-    dt: float,
-) -> np.ndarray:
-    """Per-joint speed caps (T, 7) (rad/s) at ``q`` (T, 7) for motion ``rates`` (T, 7): the
-    joint's speed limit, or towards a range end ``LIMIT_GAIN * room / dt`` if lower (the
-    controller's position limit, with ``room`` the distance to the range less ``margin``)."""
-    low, high = joint_range[:, 0] + margin, joint_range[:, 1] - margin
-    room = np.maximum(np.where(rates > 0, high - q, q - low), 0.0)
-    return np.minimum(max_velocity, LIMIT_GAIN * room / dt)
 
 
 def velocity_scale(rates: np.ndarray, caps: np.ndarray, slack: float = ARM_SLACK) -> np.ndarray:
