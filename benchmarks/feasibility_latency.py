@@ -9,7 +9,8 @@
   once) (frames/s, torch using both cores). Target: >= 100k frames/s.
 
 Uses trained models if given (``--models DIR``, e.g. ``outputs/dynamics/peg``); the network
-sizes, not the weights, set the speed, so untrained default-size models of ``--task`` (with
+sizes, not the weights, set the speed, so untrained models of ``--task`` shaped as
+``train.py dynamics`` makes them (its IDM input and context; with
 its estimator: ``kinematic`` for the v1 arm, whose targets are p99 <= 1 ms and >= 50k
 frames/s on the dataset) are used otherwise. For the kinematic estimator the first pose of a
 demonstration (the arm placed by IK from its home posture) is timed on its own. The load
@@ -33,6 +34,7 @@ import fabco_envs  # noqa: F401  (registers the env ids)
 from fabco_demonstrators.scripted import scripted_demonstrations
 from fabco_envs.tasks import task_spec
 from fabco_policies.dynamics import DynamicsModels
+from fabco_policies.dynamics_training import DEFAULT_IDM_INPUT, DEFAULT_IDM_PAST, DEFAULT_IDM_TARGET
 from fabco_policies.online import OnlineFeasibility
 
 
@@ -43,6 +45,18 @@ def _poses(n: int, seed: int = 0) -> np.ndarray:
     poses[:, :3] = 0.1 * np.tanh(poses[:, :3]) + [0.0, 0.0, 0.1]
     poses[:, 3:] = 0.3 * np.tanh(poses[:, 3:])  # orientations the arm reaches, too
     return poses
+
+
+def untrained_models(task: str) -> DynamicsModels:
+    """Untrained models of ``task`` shaped as ``train.py dynamics`` makes them by default
+    (the IDM's input, context and target, the task's estimator)."""
+    return DynamicsModels(
+        task,
+        estimator=task_spec(task).estimator,
+        idm_input=DEFAULT_IDM_INPUT,
+        idm_past=DEFAULT_IDM_PAST,
+        idm_target=DEFAULT_IDM_TARGET,
+    ).eval()
 
 
 def first_pose_latency(models: DynamicsModels, n: int = 50) -> float:
@@ -113,7 +127,7 @@ def main() -> None:
     if args.models:
         models = DynamicsModels.from_pretrained(args.models)
     else:
-        models = DynamicsModels(args.task, estimator=task_spec(args.task).estimator).eval()
+        models = untrained_models(args.task)
     arm = models.kinematics is not None
     p50, p99, cpu50, cpu99 = online_latency(models, args.poses)
     rate = batch_throughput(models, args.frames)

@@ -16,16 +16,20 @@ after the last pose), with ``q_t`` the joint configuration the IK follows to ``p
 twist (``(p_{t+1} - p_t) / dt`` for the position, ``log(R_{t+1} R_t^T) / dt`` for the
 rotation, world frame):
 
-- **joint velocity** (:func:`joint_rates`, :func:`velocity_scale`):
-  ``qdot_t = J_t^T (J_t J_t^T + mu^2 I)^-1 xi_t``, the least-norm joint velocity the
-  controller's QP picks; the largest share of the step the joints allow is
+- **joint velocity** (:func:`joint_rates`, :func:`rate_bounds`, :func:`self_motion_scale`):
+  ``a_t = J_t^T (J_t J_t^T + mu^2 I)^-1 xi_t``, the least-norm joint velocity the
+  controller's QP picks while no limit binds; with ``n_t`` the arm's self-motion (the null
+  direction of ``J_t``, :func:`null_directions`), the largest share of the step the joints
+  allow is
 
-      s^v_t = min(1, min_i  vmax_{t,i} (1 + slack) / |qdot_{t,i}|)
+      s^v_t = max { s in [0, 1] : exists lambda, lo_t <= s a_t + lambda n_t <= hi_t }
 
-  where ``vmax_{t,i}`` is the joint's speed limit, lowered (for motion towards a range end)
-  to the controller's ``LIMIT_GAIN * room / dt`` (:data:`fabco_envs.arm.LIMIT_GAIN`). Near a
-  singularity ``qdot`` grows without bound and ``s^v`` falls to 0: this is the twist the arm
-  can reach at that configuration.
+  where ``hi`` / ``-lo`` are the joint's speed limit, lowered towards that end of its range
+  to the controller's ``LIMIT_GAIN * room / dt`` (:data:`fabco_envs.arm.LIMIT_GAIN`), grown
+  by ``slack``: where one joint's cap binds, the self-motion takes over as the controller's
+  QP lets it. The step's joint rates are ``qdot_t = a_t + (lambda* / s^v_t) n_t`` (``a_t``
+  wherever it fits). Near a singularity ``a`` grows without bound and ``s^v`` falls to 0:
+  this is the twist the arm can reach at that configuration.
 - **joint acceleration** (:func:`acceleration_scale`): with ``qdot_{-1} = 0``,
 
       s^a_t = min(1, min_i  amax_i dt (1 + slack) / |qdot_{t,i} - qdot_{t-1,i}|)
@@ -188,10 +192,94 @@ def joint_rates(
 
 
 def velocity_scale(rates: np.ndarray, caps: np.ndarray, slack: float = ARM_SLACK) -> np.ndarray:
-    """``s^v_t = min(1, min_i caps_i (1 + slack) / |rates_i|)`` (T,) for (T, 7) arrays: the
-    largest share of each step the joints can make in one period."""
+    """``min(1, min_i caps_i (1 + slack) / |rates_i|)`` (T,) for (T, 7) arrays: the largest
+    share of each step the joints can make in one period at these rates, without the arm's
+    self-motion (:func:`self_motion_scale` adds it)."""
     ratio = caps * (1.0 + slack) / np.maximum(np.abs(rates), 1e-12)
     return np.minimum(1.0, ratio.min(axis=1))
+
+
+def null_directions(jacobian: np.ndarray) -> np.ndarray:
+    """Unit vectors (T, 7) spanning the null space of full-rank Jacobians (T, 6, 7): the
+    arm's self-motion ``J n = 0``, from the signed 6x6 minors ``n_k = (-1)^k det J_{-k}``
+    (``J`` without column k); zero where ``J`` has lost rank (its minors all vanish)."""
+    columns = np.array([[c for c in range(7) if c != k] for k in range(7)])
+    minors = np.linalg.det(np.swapaxes(jacobian[:, :, columns], 1, 2))
+    signed = minors * np.where(np.arange(7) % 2, -1.0, 1.0)
+    norm = np.linalg.norm(signed, axis=1, keepdims=True)
+    scale = np.abs(jacobian).max(axis=(1, 2))[:, None] ** 6
+    return np.where(norm > 1e-12 * scale, signed / np.maximum(norm, 1e-300), 0.0)
+
+
+def self_motion_scale(
+    rates: np.ndarray,
+    jacobian: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The largest share of each step the joints allow when the arm's self-motion may take
+    over from a joint at its cap, and the joint rates of the whole step that reach it.
+
+    For least-norm rates ``a`` (T, 7) at Jacobians (T, 6, 7), their null directions ``n``
+    (:func:`null_directions`) and per-joint rate bounds ``lower <= 0 <= upper`` (T, 7):
+
+        s^v_t = max { s in [0, 1] : exists lambda, lower <= s a + lambda n <= upper }
+
+    a linear programme in (s, lambda): for each pair of joints (i, j) the lower end of
+    joint i's interval of lambda must stay below the upper end of joint j's, each a bound
+    ``s <= ...`` (``s = 0`` is always feasible). The rates returned are
+    ``a + (lambda* / s) n`` with ``lambda*`` the shift nearest 0 at ``s = s^v_t`` (the least
+    joint motion, since ``a`` is orthogonal to ``n``): ``a`` itself wherever it fits. With
+    ``n = 0`` this is ``min(1, min_i upper_i / a_i or lower_i / a_i)``, the share without
+    self-motion. Returns ``(s^v (T,), rates (T, 7))``.
+    """
+    scale = velocity_scale(rates, np.where(rates > 0, upper, -lower), slack=0.0)
+    rates = rates.copy()
+    rows = np.flatnonzero(scale < 1.0)
+    if not rows.size:
+        return scale, rates
+    a, n, lo, hi = rates[rows], null_directions(jacobian[rows]), lower[rows], upper[rows]
+    moving = np.abs(n) > 1e-9
+    safe = np.where(moving, n, 1.0)
+    # lambda in [p_i + c_i s, r_i + c_i s] for a joint the self-motion moves (c = -a / n).
+    c = -a / safe
+    p = np.where(n > 0, lo, hi) / safe
+    r = np.where(n > 0, hi, lo) / safe
+    # A joint the self-motion does not move bounds s by itself.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        alone = np.where(a > 0, hi / a, np.where(a < 0, lo / a, np.inf))
+    alone = np.where(moving, np.inf, alone).min(axis=1)
+    # Pairs (i, j): p_i + c_i s <= r_j + c_j s, so s <= (r_j - p_i) / (c_i - c_j) if c_i > c_j.
+    slope = c[:, :, None] - c[:, None, :]
+    room = r[:, None, :] - p[:, :, None]
+    pair = moving[:, :, None] & moving[:, None, :] & (slope > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = np.where(pair, np.maximum(room, 0.0) / np.where(pair, slope, 1.0), np.inf)
+    s = np.minimum(1.0, np.minimum(alone, bound.min(axis=(1, 2))))
+    low = np.where(moving, p + c * s[:, None], -np.inf).max(axis=1)
+    high = np.where(moving, r + c * s[:, None], np.inf).min(axis=1)
+    shift = np.clip(0.0, low, np.maximum(low, high))
+    scale[rows] = s
+    rates[rows] = a + np.where(s > 0, shift / np.maximum(s, 1e-300), 0.0)[:, None] * n
+    return scale, rates
+
+
+def rate_bounds(
+    q: np.ndarray,
+    joint_range: np.ndarray,
+    max_velocity: np.ndarray,
+    margin: float,
+    dt: float,
+    slack: float = ARM_SLACK,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint rate bounds ``(lower, upper)`` (T, 7) (rad/s) at configurations ``q``
+    (T, 7): :func:`fabco_envs.arm.joint_speed_caps` away from each end of the range, grown
+    by ``slack``."""
+    ones = np.ones_like(q)
+    grow = 1.0 + slack
+    upper = joint_speed_caps(q, ones, joint_range, max_velocity, margin, dt) * grow
+    lower = -joint_speed_caps(q, -ones, joint_range, max_velocity, margin, dt) * grow
+    return lower, upper
 
 
 def _previous(values: np.ndarray, first: np.ndarray | None) -> np.ndarray:
@@ -265,12 +353,10 @@ def kinematic_penalty(
         nxt[last], residual_next[last] = poses[last], trace.residual[last]
     steps = pose_difference(nxt, poses)
     rates = joint_rates(trace.jacobian, pose_twists(poses, dt, rotations, first))
-    caps = joint_speed_caps(trace.q, rates, joint_range, max_velocity, margin, dt)
+    lower, upper = rate_bounds(trace.q, joint_range, max_velocity, margin, dt, slack)
+    s_velocity, rates = self_motion_scale(rates, trace.jacobian, lower, upper)
     unmade = unmade_step(
-        steps,
-        velocity_scale(rates, caps, slack),
-        acceleration_scale(rates, max_accel, dt, slack, first),
-        first,
+        steps, s_velocity, acceleration_scale(rates, max_accel, dt, slack, first), first
     )
     return unmade / np.repeat(sigma_limit, 3) + reach_excess_pose(residual_next) / np.repeat(
         sigma_reach, 3

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import HfApi
-from hypothesis import example, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
 from fabco_envs.arm import ARM_JOINTS
@@ -41,8 +42,10 @@ from fabco_policies.kinematic_feasibility import (
     euler_matrices,
     joint_rates,
     joint_speed_caps,
+    null_directions,
     reach_excess_pose,
     rotation_vectors,
+    self_motion_scale,
     unmade_step,
     velocity_scale,
 )
@@ -111,6 +114,58 @@ def test_velocity_scale_is_the_largest_share_within_the_caps(rates: np.ndarray) 
     # No larger share fits: some joint sits at its cap where the scale is below 1.
     tight = scale < 1
     assert np.allclose(scaled[tight].max(axis=1), 2.0 * (1 + ARM_SLACK))
+
+
+@given(arrays(np.float64, (4, 6, 7), elements=finite))
+def test_null_directions_are_the_self_motion_of_a_full_rank_jacobian(jacobian: np.ndarray) -> None:
+    null = null_directions(jacobian)
+    singular = np.linalg.svd(jacobian, compute_uv=False)[:, -1]
+    for t in np.flatnonzero(singular > 1e-3):
+        np.testing.assert_allclose(np.linalg.norm(null[t]), 1.0)
+        np.testing.assert_allclose(jacobian[t] @ null[t], 0.0, atol=1e-9)
+    lost = jacobian.copy()
+    lost[:, 5] = lost[:, 4]  # two equal rows: no unique self-motion
+    assert np.all(null_directions(lost) == 0.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    arrays(np.float64, (6, 7), elements=st.floats(-1.0, 1.0, allow_nan=False)),
+    arrays(np.float64, (6,), elements=st.floats(-3.0, 3.0, allow_nan=False)),
+    arrays(np.float64, (7,), elements=st.floats(0.01, 2.0, allow_nan=False)),
+    arrays(np.float64, (7,), elements=st.floats(0.01, 2.0, allow_nan=False)),
+)
+@example(  # joint 7 at its range's end towards which the least-norm rates move it
+    np.eye(6, 7) + np.eye(6, 7, 1), np.full(6, 1.0), np.full(7, 2.0), np.r_[np.full(6, 2.0), 0.0]
+)
+def test_self_motion_scale_is_the_largest_share_any_joint_rates_allow(
+    jacobian: np.ndarray, twist: np.ndarray, below: np.ndarray, above: np.ndarray
+) -> None:
+    assume(np.linalg.svd(jacobian, compute_uv=False)[-1] > 0.05)
+    assume(np.abs(twist).max() > 1e-3)  # the LP solver's tolerances are absolute
+    rates = joint_rates(jacobian[None], twist[None])
+    lower, upper = -below[None], above[None]
+    scale, whole = self_motion_scale(rates, jacobian[None], lower, upper)
+    null = null_directions(jacobian[None])[0]
+    # The linear programme max s: lower <= s a + lambda n <= upper, 0 <= s <= 1.
+    columns = np.column_stack([rates[0], null])
+    best = linprog(
+        [-1.0, 0.0],
+        A_ub=np.vstack([columns, -columns]),
+        b_ub=np.concatenate([above, below]),
+        bounds=[(0.0, 1.0), (None, None)],
+    )
+    assert best.status == 0
+    assert scale[0] == pytest.approx(best.x[0], abs=1e-7)
+    # The rates reach that share within the bounds and make the same tool twist.
+    made = scale[0] * whole[0]
+    assert np.all(made <= above + 1e-7) and np.all(made >= -below - 1e-7)
+    np.testing.assert_allclose(jacobian @ whole[0], jacobian @ rates[0], atol=1e-7)
+    # Without self-motion (no null direction) it is the share of the least-norm rates.
+    plain = velocity_scale(rates, np.where(rates > 0, upper, -lower), slack=0.0)
+    assert scale[0] >= plain[0] - 1e-12
+    if plain[0] == 1.0:
+        np.testing.assert_array_equal(whole, rates)
 
 
 @given(arrays(np.float64, (8, 7), elements=st.floats(-5.0, 5.0, allow_nan=False)))
