@@ -246,14 +246,14 @@ def self_motion_scale(
     p = np.where(n > 0, lo, hi) / safe
     r = np.where(n > 0, hi, lo) / safe
     # A joint the self-motion does not move bounds s by itself.
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         alone = np.where(a > 0, hi / a, np.where(a < 0, lo / a, np.inf))
     alone = np.where(moving, np.inf, alone).min(axis=1)
     # Pairs (i, j): p_i + c_i s <= r_j + c_j s, so s <= (r_j - p_i) / (c_i - c_j) if c_i > c_j.
     slope = c[:, :, None] - c[:, None, :]
     room = r[:, None, :] - p[:, :, None]
     pair = moving[:, :, None] & moving[:, None, :] & (slope > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         bound = np.where(pair, np.maximum(room, 0.0) / np.where(pair, slope, 1.0), np.inf)
     s = np.minimum(1.0, np.minimum(alone, bound.min(axis=(1, 2))))
     low = np.where(moving, p + c * s[:, None], -np.inf).max(axis=1)

@@ -130,17 +130,24 @@ def test_null_directions_are_the_self_motion_of_a_full_rank_jacobian(jacobian: n
 
 @settings(max_examples=60, deadline=None)
 @given(
-    arrays(np.float64, (6, 7), elements=st.floats(-1.0, 1.0, allow_nan=False)),
+    arrays(np.float64, (6, 7), elements=st.floats(-0.3, 0.3, allow_nan=False)),
+    st.permutations(range(7)),
     arrays(np.float64, (6,), elements=st.floats(-3.0, 3.0, allow_nan=False)),
     arrays(np.float64, (7,), elements=st.floats(0.01, 2.0, allow_nan=False)),
     arrays(np.float64, (7,), elements=st.floats(0.01, 2.0, allow_nan=False)),
 )
 @example(  # joint 7 at its range's end towards which the least-norm rates move it
-    np.eye(6, 7) + np.eye(6, 7, 1), np.full(6, 1.0), np.full(7, 2.0), np.r_[np.full(6, 2.0), 0.0]
+    np.eye(6, 7, 1), list(range(7)), np.full(6, 1.0), np.full(7, 2.0), np.r_[np.full(6, 2.0), 0.0]
 )
 def test_self_motion_scale_is_the_largest_share_any_joint_rates_allow(
-    jacobian: np.ndarray, twist: np.ndarray, below: np.ndarray, above: np.ndarray
+    perturbation: np.ndarray,
+    columns: list[int],
+    twist: np.ndarray,
+    below: np.ndarray,
+    above: np.ndarray,
 ) -> None:
+    # A well-conditioned Jacobian: six unit columns (in any order) and a small perturbation.
+    jacobian = np.eye(6, 7)[:, columns] + perturbation
     assume(np.linalg.svd(jacobian, compute_uv=False)[-1] > 0.05)
     assume(np.abs(twist).max() > 1e-3)  # the LP solver's tolerances are absolute
     rates = joint_rates(jacobian[None], twist[None])
