@@ -621,17 +621,19 @@ class _NumpyNetworks:
             )
             for name in ("pose", "delta", "action")
         }
-
-    def _norm(self, name: str, x: np.ndarray) -> np.ndarray:
-        mean, std = self.stats[name]
-        return (x.astype(np.float32) - mean) / std
+        self._input_stats: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     def run(self, network: str, inputs: tuple[np.ndarray, ...]) -> np.ndarray:
         """As :meth:`DynamicsModels._run`, in numpy."""
         parts = self.models._inputs(network, *inputs)
-        h = numpy_forward(
-            self.layers[network],
-            np.concatenate([self._norm(n, x)[:, c] for n, x, c in parts], axis=1),
-        )
+        if network not in self._input_stats:
+            # The inputs' layout is fixed by the models' config: one mean and std for the
+            # whole input row, so it is normalised in one pass (the same float32 numbers).
+            self._input_stats[network] = tuple(
+                np.concatenate([self.stats[n][i][c] for n, _, c in parts]) for i in (0, 1)
+            )
+        mean, std = self._input_stats[network]
+        raw = np.concatenate([x[:, c] for _, x, c in parts], axis=1)
+        h = numpy_forward(self.layers[network], (raw.astype(np.float32) - mean) / std)
         mean, std = self.stats["action" if network == "idm" else "delta"]
         return (h * std + mean).astype(np.float64)
