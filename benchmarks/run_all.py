@@ -57,9 +57,9 @@ def main() -> None:
     models = (
         DynamicsModels.from_pretrained(args.models)
         if args.models
-        else DynamicsModels("fabco/PegInsertion-v0").eval()
+        else feasibility_latency.untrained_models("fabco/PegInsertion-v0")
     )
-    _, p99 = feasibility_latency.online_latency(models, 5000)
+    _, p99, _, _ = feasibility_latency.online_latency(models, 5000)
     rows.append(("online feasibility p99", f"{p99:.3f} ms", "<= 0.5 ms"))
     rate = feasibility_latency.batch_throughput(models, 200_000)
     rows.append(("batch labelling", f"{rate:,.0f} frames/s", ">= 100k"))
