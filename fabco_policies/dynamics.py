@@ -499,13 +499,14 @@ class DynamicsModels(
         (from a sequence followed by the IK, :meth:`arm_penalty`); None: each transition is
         followed on its own from the arm's home posture (slower, no warm start)."""
         actions = self.inverse(poses_prev, poses, poses_next, history)
-        delta = self.forward_delta(poses_prev, poses, actions)
+        delta_prev = pose_difference(poses, poses_prev)
+        delta = self._run("fdm", (poses, delta_prev, actions))  # forward_delta
         demonstrated = pose_difference(poses_next, poses)
         scaled = np.abs(pose_difference(demonstrated, delta)) / self._sigma_f
         if self.estimator in ("fabco", "kinematic"):
             allowed = project_onto_limits(
                 poses,
-                pose_difference(poses, poses_prev),
+                delta_prev,
                 demonstrated,
                 self.robot_limits,
                 self.dt,

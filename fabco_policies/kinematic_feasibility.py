@@ -353,8 +353,15 @@ def kinematic_penalty(
         nxt[last], residual_next[last] = poses[last], trace.residual[last]
     steps = pose_difference(nxt, poses)
     rates = joint_rates(trace.jacobian, pose_twists(poses, dt, rotations, first))
-    lower, upper = rate_bounds(trace.q, joint_range, max_velocity, margin, dt, slack)
-    s_velocity, rates = self_motion_scale(rates, trace.jacobian, lower, upper)
+    caps = joint_speed_caps(trace.q, rates, joint_range, max_velocity, margin, dt)
+    s_velocity = velocity_scale(rates, caps, slack)
+    # Where a cap binds, the arm's self-motion may take over (the same share elsewhere).
+    capped = np.flatnonzero(s_velocity < 1.0)
+    if capped.size:
+        bounds = rate_bounds(trace.q[capped], joint_range, max_velocity, margin, dt, slack)
+        s_velocity[capped], rates[capped] = self_motion_scale(
+            rates[capped], trace.jacobian[capped], *bounds
+        )
     unmade = unmade_step(
         steps, s_velocity, acceleration_scale(rates, max_accel, dt, slack, first), first
     )

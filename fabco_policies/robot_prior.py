@@ -43,8 +43,14 @@ def _to_world(euler: np.ndarray, d: np.ndarray) -> np.ndarray:
     )
 
 
-def _limit(predicted: np.ndarray, previous: np.ndarray, speed: float, accel: float) -> np.ndarray:
-    """Clip per-step displacements (T, 3): change vs ``previous`` <= accel, norm <= speed.
+def _limit(
+    predicted: np.ndarray,
+    previous: np.ndarray,
+    speed: float | np.ndarray,
+    accel: float | np.ndarray,
+) -> np.ndarray:
+    """Clip per-step displacements (..., 3): change vs ``previous`` <= accel, norm <= speed
+    (limits broadcast as in :func:`fabco_envs.robot.clip_norm`).
 
     The order differs from the robot's own :func:`fabco_envs.robot.limit_twist` on purpose:
     a demonstrated previous step may itself break the speed limit, so the speed cap comes
@@ -76,21 +82,17 @@ def project_onto_limits(
         The limited pose changes (T, 6).
     """
     grow = 1.0 + slack
-    out = np.empty_like(delta_pred)
-    out[:, :3] = _limit(
-        delta_pred[:, :3],
-        delta_prev[:, :3],
-        limits.max_linear_speed * dt * grow,
-        limits.max_linear_accel * dt * dt * grow,
-    )
     euler = poses[:, 3:]
-    rot = _limit(
-        _to_world(euler, delta_pred[:, 3:]),
-        _to_world(euler, delta_prev[:, 3:]),
-        limits.max_angular_speed * dt * grow,
-        limits.max_angular_accel * dt * dt * grow,
-    )
-    out[:, 3:] = angular_velocity_to_euler_rates(euler, rot)
+    # The linear and the angular part as the two rows of one (T, 2, 3) array, each clipped
+    # to its own limits in one pass.
+    pred = np.stack([delta_pred[:, :3], _to_world(euler, delta_pred[:, 3:])], axis=1)
+    prev = np.stack([delta_prev[:, :3], _to_world(euler, delta_prev[:, 3:])], axis=1)
+    speed = np.array([[limits.max_linear_speed], [limits.max_angular_speed]]) * dt * grow
+    accel = np.array([[limits.max_linear_accel], [limits.max_angular_accel]]) * dt * dt * grow
+    limited = _limit(pred, prev, speed, accel)
+    out = np.empty_like(delta_pred)
+    out[:, :3] = limited[:, 0]
+    out[:, 3:] = angular_velocity_to_euler_rates(euler, limited[:, 1])
     return out
 
 
