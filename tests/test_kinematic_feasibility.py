@@ -30,7 +30,7 @@ from fabco_policies.arm_evaluation import (
     past_reach_motion,
     reachable,
 )
-from fabco_policies.dynamics import DynamicsModels
+from fabco_policies.dynamics import DEFAULT_SIGMA_LIMIT, DynamicsModels
 from fabco_policies.dynamics_training import train_dynamics
 from fabco_policies.hub_models import load_model
 from fabco_policies.kinematic_feasibility import (
@@ -43,6 +43,7 @@ from fabco_policies.kinematic_feasibility import (
     joint_rates,
     joint_speed_caps,
     null_directions,
+    pose_twists,
     reach_excess_pose,
     rotation_vectors,
     self_motion_scale,
@@ -346,6 +347,23 @@ def test_batched_following_holds_at_joint_limits_and_past_reach(
     far = episode + [0.0, -0.6, 0.0, 0.0, 0.0, 0.0]
     for trace in (kinematics.follow(far), kinematics.follow_many([far] * MUJOCO_BATCH)[0]):
         assert np.linalg.norm(trace.residual[:, :3], axis=1).min() > 0.05
+
+
+def test_motion_the_arm_makes_near_a_range_end_keeps_its_arm_terms_small(
+    kinematics: ArmKinematics,
+) -> None:
+    # Robot episode 2 of seed 0 (the env's own arm executed it): joint 7 runs towards its
+    # range's end, so the least-norm rates alone hit the joint's shrinking speed cap.
+    poses = list(robot_data_episodes(PEG_V1, 3, seed=0))[2].poses
+    trace = kinematics.follow(poses)
+    rates = joint_rates(trace.jacobian, pose_twists(poses, 0.05))
+    limits = (kinematics.joint_range, kinematics.max_velocity, kinematics.limits.joint_margin)
+    caps = joint_speed_caps(trace.q, rates, *limits, 0.05)
+    assert velocity_scale(rates, caps).min() < 0.6
+    # With the self-motion taking over, no step but the final stop (which the arm never
+    # made) is pushed below weight 1 by the arm terms: exp(-0.357) = 0.7 = kappa.
+    penalty = kinematics.penalty(poses, 0.05, DEFAULT_SIGMA_LIMIT, trace=trace)
+    assert penalty[:-1].max() < -np.log(0.7)
 
 
 def test_the_estimator_is_for_arm_tasks_only() -> None:
