@@ -500,7 +500,7 @@ class DynamicsModels(
         followed on its own from the arm's home posture (slower, no warm start)."""
         actions = self.inverse(poses_prev, poses, poses_next, history)
         delta_prev = pose_difference(poses, poses_prev)
-        delta = self._run("fdm", (poses, delta_prev, actions))  # forward_delta
+        delta = self._run("fdm", (poses, delta_prev, actions))  # forward_delta, sharing delta_prev
         demonstrated = pose_difference(poses_next, poses)
         scaled = np.abs(pose_difference(demonstrated, delta)) / self._sigma_f
         if self.estimator in ("fabco", "kinematic"):

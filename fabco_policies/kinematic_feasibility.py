@@ -126,6 +126,9 @@ Newton steps converge in one or two for steps the arm can make)."""
 START_ITERATIONS = 200
 """IK iterations of :meth:`ArmKinematics.solve` (any configuration that reaches the pose)."""
 _EYE6 = np.eye(6)
+_MINOR_COLUMNS = np.array([[c for c in range(7) if c != k] for k in range(7)])
+"""Row k: the Jacobian's columns without column k (its 6x6 minors)."""
+_MINOR_SIGNS = np.where(np.arange(7) % 2, -1.0, 1.0)
 _IK_REGULARISER = IK_DAMPING**2 * np.eye(6)
 _CONVERGED = np.repeat(IK_CONVERGED, 3)
 MUJOCO_BATCH = 8
@@ -203,9 +206,8 @@ def null_directions(jacobian: np.ndarray) -> np.ndarray:
     """Unit vectors (T, 7) spanning the null space of full-rank Jacobians (T, 6, 7): the
     arm's self-motion ``J n = 0``, from the signed 6x6 minors ``n_k = (-1)^k det J_{-k}``
     (``J`` without column k); zero where ``J`` has lost rank (its minors all vanish)."""
-    columns = np.array([[c for c in range(7) if c != k] for k in range(7)])
-    minors = np.linalg.det(np.swapaxes(jacobian[:, :, columns], 1, 2))
-    signed = minors * np.where(np.arange(7) % 2, -1.0, 1.0)
+    minors = np.linalg.det(np.swapaxes(jacobian[:, :, _MINOR_COLUMNS], 1, 2))
+    signed = minors * _MINOR_SIGNS
     norm = np.linalg.norm(signed, axis=1, keepdims=True)
     scale = np.abs(jacobian).max(axis=(1, 2))[:, None] ** 6
     return np.where(norm > 1e-12 * scale, signed / np.maximum(norm, 1e-300), 0.0)
