@@ -208,11 +208,11 @@ def angular_velocity_to_euler_rates(euler: np.ndarray, omega: np.ndarray) -> np.
     It also maps a small rotation vector ``w dt`` to the Euler-angle change it causes.
     """
     euler, omega = np.asarray(euler, dtype=np.float64), np.asarray(omega, dtype=np.float64)
-    pitch, yaw = euler[..., 1], euler[..., 2]
+    c, s = np.cos(euler[..., 1:]), np.sin(euler[..., 1:])  # pitch and yaw together
+    cp, cy, sp, sy = c[..., 0], c[..., 1], s[..., 0], s[..., 1]
     wx, wy, wz = omega[..., 0], omega[..., 1], omega[..., 2]
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    roll_rate = (cy * wx + sy * wy) / np.cos(pitch)
-    return np.stack([roll_rate, cy * wy - sy * wx, wz + np.sin(pitch) * roll_rate], axis=-1)
+    roll_rate = (cy * wx + sy * wy) / cp
+    return np.stack([roll_rate, cy * wy - sy * wx, wz + sp * roll_rate], axis=-1)
 
 
 def euler_rates_to_angular_velocity(euler: np.ndarray, rates: np.ndarray) -> np.ndarray:

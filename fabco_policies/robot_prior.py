@@ -35,12 +35,12 @@ its soft joint limits and the table)."""
 
 
 def _to_world(euler: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """``E(euler) @ d`` row by row for (T, 3) arrays: Euler changes -> world rotation."""
-    pitch, yaw = euler[:, 1], euler[:, 2]
-    cp, sp, cy, sy = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
-    return np.column_stack(
-        [cy * cp * d[:, 0] - sy * d[:, 1], sy * cp * d[:, 0] + cy * d[:, 1], d[:, 2] - sp * d[:, 0]]
-    )
+    """``E(euler) @ d`` row by row: Euler changes ``d`` (..., T, 3) at the angles ``euler``
+    (T, 3) -> world rotations (..., T, 3)."""
+    c, s = np.cos(euler[:, 1:]), np.sin(euler[:, 1:])
+    cp, cy, sp, sy = c[:, 0], c[:, 1], s[:, 0], s[:, 1]
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    return np.stack([cy * cp * x - sy * y, sy * cp * x + cy * y, z - sp * x], axis=-1)
 
 
 def _limit(
@@ -81,15 +81,20 @@ def project_onto_limits(
     Returns:
         The limited pose changes (T, 6).
     """
-    grow = 1.0 + slack
     euler = poses[:, 3:]
-    # The linear and the angular part as the two rows of one (T, 2, 3) array, each clipped
-    # to its own limits in one pass.
-    pred = np.stack([delta_pred[:, :3], _to_world(euler, delta_pred[:, 3:])], axis=1)
-    prev = np.stack([delta_prev[:, :3], _to_world(euler, delta_prev[:, 3:])], axis=1)
-    speed = np.array([[limits.max_linear_speed], [limits.max_angular_speed]]) * dt * grow
-    accel = np.array([[limits.max_linear_accel], [limits.max_angular_accel]]) * dt * dt * grow
-    limited = _limit(pred, prev, speed, accel)
+    # Both steps (the one to project, then the previous) as (2, T, 2, 3): each step's linear
+    # part and its world-frame rotation as two rows, each clipped to its own limits in one pass.
+    steps = np.stack([delta_pred, delta_prev]).reshape(2, len(poses), 2, 3)
+    steps[:, :, 1] = _to_world(euler, steps[:, :, 1])
+    # Speed and acceleration caps (2, 2, 1) on a step's linear / angular part, per step.
+    rates = np.array(
+        [
+            [[limits.max_linear_speed], [limits.max_angular_speed]],
+            [[limits.max_linear_accel * dt], [limits.max_angular_accel * dt]],
+        ]
+    )
+    caps = rates * dt * (1.0 + slack)
+    limited = _limit(steps[0], steps[1], caps[0], caps[1])
     out = np.empty_like(delta_pred)
     out[:, :3] = limited[:, 0]
     out[:, 3:] = angular_velocity_to_euler_rates(euler, limited[:, 1])
