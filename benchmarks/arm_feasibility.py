@@ -19,6 +19,11 @@ against N.
     uv run python benchmarks/arm_feasibility.py --sizes 20 200 10 50 100 --epochs 40 \\
         --output results/arm_feasibility.json --figure docs/figures/arm_data_efficiency.png
     uv run python benchmarks/arm_feasibility.py --from-json results/arm_feasibility.json
+    # replicates: --seed 1 (robot data, training and the sets' draws) and the comparison
+    uv run python benchmarks/arm_feasibility.py --sizes 20 200 --seed 1 \\
+        --output results/arm_feasibility_seed1.json
+    uv run python benchmarks/arm_feasibility.py --from-json results/arm_feasibility.json \\
+        results/arm_feasibility_seed1.json results/arm_feasibility_seed2.json
 """
 
 from __future__ import annotations
@@ -203,6 +208,43 @@ def summary_markdown(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def replicate_markdown(runs: dict[str, dict[str, Any]], few: int = 20, many: int = 200) -> str:
+    """The issue's comparison per replicate (``runs``: name -> a saved ``--output``, e.g. one
+    per ``--seed``): kinematic with ``few`` passive references against fabco with ``many``,
+    per task: the feasible set's median f_t, weight-0 and vibration shares, and the lowest
+    AUROC over the infeasible sets."""
+    lines = [
+        f"| run | task | feasible median f_t: kinematic@{few} / fabco@{many} | weight 0 | "
+        f"vibration | lowest AUROC: kinematic@{few} / fabco@{many} |",
+        "|---|---|---|---|---|---|",
+    ]
+    for run, results in runs.items():
+        for task, modes in results.items():
+            passive = modes.get("passive", {})
+            if str(few) not in passive or str(many) not in passive:
+                continue
+            pair = [
+                passive[str(few)]["estimators"]["kinematic"],
+                passive[str(many)]["estimators"]["fabco"],
+            ]
+            feasible = [p["feasible"] for p in pair]
+            lowest = [min(p[s]["auroc"] for s in SHORT if "auroc" in p[s]) for p in pair]
+            lines.append(
+                f"| {run} | {task} | "
+                + " | ".join(
+                    " / ".join(fmt.format(v) for v in values)
+                    for fmt, values in (
+                        ("{:.3f}", [f["median_f"] for f in feasible]),
+                        ("{:.1%}", [1 - f["weight_one_share"] for f in feasible]),
+                        ("{:.1%}", [f["vibration_share"] for f in feasible]),
+                        ("{:.3f}", lowest),
+                    )
+                )
+                + " |"
+            )
+    return "\n".join(lines)
+
+
 def _write(path: Path | None, results: dict[str, Any]) -> None:
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -223,11 +265,19 @@ def main() -> None:
     parser.add_argument("--output", type=Path)
     parser.add_argument("--figure", type=Path)
     parser.add_argument(
-        "--from-json", type=Path, help="print the tables (and figure) of a saved --output"
+        "--from-json",
+        type=Path,
+        nargs="+",
+        help="print the tables (and figure) of a saved --output; of several (one per --seed, "
+        "say), the comparison of kinematic at 20 references with fabco at 200 in each",
     )
     args = parser.parse_args()
+    if args.from_json and len(args.from_json) > 1:
+        runs = {str(path): json.loads(path.read_text()) for path in args.from_json}
+        print(replicate_markdown(runs))
+        return
     if args.from_json:
-        results = json.loads(args.from_json.read_text())
+        results = json.loads(args.from_json[0].read_text())
         print(markdown(results))
         print()
         print(summary_markdown(results))

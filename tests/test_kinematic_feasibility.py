@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from demo_families import FAMILIES, family
 from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import HfApi
 from hypothesis import assume, example, given, settings
@@ -32,6 +33,7 @@ from fabco_policies.arm_evaluation import (
 )
 from fabco_policies.dynamics import DEFAULT_SIGMA_LIMIT, DynamicsModels
 from fabco_policies.dynamics_training import train_dynamics
+from fabco_policies.feasibility import haptic_pwm, step_weights
 from fabco_policies.hub_models import load_model
 from fabco_policies.kinematic_feasibility import (
     ARM_SLACK,
@@ -53,6 +55,7 @@ from fabco_policies.kinematic_feasibility import (
 from fabco_policies.online import OnlineFeasibility
 
 PEG_V1 = "fabco/PegInsertion-v1"
+PEG_V0 = "fabco/PegInsertion-v0"
 SMALL = {"episodes": 12, "epochs": 10}
 """Robot references and epochs of the tests' v1 models (the kinematic terms do not depend on
 them; the learned terms are only calibrated)."""
@@ -452,6 +455,22 @@ def test_kinematic_estimator_separates_every_arm_set(
     for name in ("overspeed_2x", "past_reach_50mm", "unreachable_orientation", "joint_limit"):
         assert figures[name]["auroc"] >= 0.9, (name, figures[name])
         assert figures[name]["median_f"] < 0.3, (name, figures[name])
+
+
+def test_feasible_demonstrations_of_unseen_shapes_score_feasible_on_the_arm(
+    arm_models: DynamicsModels, kinematics: ArmKinematics
+) -> None:
+    """Demonstrations of shapes the arm's estimator was never shown (the labels work's peg
+    families, with motion-capture noise): the arm's controller makes every step, and the
+    kinematic estimator lets none vibrate and gives weight 1 to >= 90 % of them."""
+    demos = [d for name in FAMILIES[PEG_V0] for d in family(PEG_V0, name, 2, seed=100)]
+    caps = kinematics.max_velocity[None]
+    for poses in demos:
+        rates = controller_joint_rates(PEG_V1, poses, 0.05)
+        assert np.all(velocity_scale(rates, np.repeat(caps, len(poses), axis=0)) == 1.0)
+    f_t = np.concatenate([r.f_t for r in arm_models.feasibility_many(demos)])
+    assert np.all(haptic_pwm(f_t) == 0.0), np.sort(f_t)[:5]
+    assert np.mean(step_weights(f_t)) >= 0.9
 
 
 def test_online_equals_offline_on_the_arm(arm_models: DynamicsModels, arm_sets: dict) -> None:
