@@ -35,7 +35,7 @@ from fabco_pipelines.recording import record_session
 from fabco_pipelines.workflows import reference_paths, train_policy_from_dataset
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.evaluation import evaluate_policy
-from fabco_policies.policy_training import PolicyTrainingConfig
+from fabco_policies.policy_training import LABEL_SOURCES, PolicyTrainingConfig
 
 TASKS = {"peg": {"feasible": 30, "rollouts": 10}, "circle": {"feasible": 8, "rollouts": 5}}
 TASKS |= {"peg_arm": TASKS["peg"], "circle_arm": TASKS["circle"]}
@@ -72,11 +72,11 @@ def _record(env_id: str, root: Path, dynamics: Path, scripted: int, subjects, pe
 
 def _run(
     root: Path, out: Path, env_id: str, rollouts: int, fpl: bool, seed: int, history: int,
-    label_lead: float | None,
+    label_lead: float | None, labels: str = PolicyTrainingConfig.labels,
 ) -> dict:  # fmt: skip
     run = train_policy_from_dataset(
         root, out / "policy", fpl=fpl, seed=seed, history=history, label_lead=label_lead,
-        progress=False,
+        labels=labels, progress=False,
     )  # fmt: skip
     info = evaluate_policy(
         run.policy,
@@ -131,13 +131,19 @@ def main(argv: list[str] | None = None) -> None:
         default=PolicyTrainingConfig.label_lead,
         help="lag (s) inverted on the labels (default 0: as they are; 0.06: the robot's lag)",
     )
+    parser.add_argument(
+        "--labels",
+        choices=LABEL_SOURCES,
+        default=PolicyTrainingConfig.labels,
+        help="what the policies learn: the IDM's labels or the retimed demonstrations' commands",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     same_lead = args.label_lead == PolicyTrainingConfig.label_lead
     default = args.history == PolicyTrainingConfig.history and same_lead
-    tag = "" if default else f"_h{args.history}" + (
+    tag = ("" if default else f"_h{args.history}" + (
         "" if same_lead else f"_lead{args.label_lead:g}"
-    )  # fmt: skip
+    )) + ("" if args.labels == PolicyTrainingConfig.labels else f"_{args.labels}")  # fmt: skip
     start = time.perf_counter()
     rows = []
     for name in args.tasks:
@@ -161,11 +167,16 @@ def main(argv: list[str] | None = None) -> None:
                 label = "fpl" if fpl else "no_fpl"
                 out = args.output_dir / f"{root.name}_{label}_seed{seed}{tag}"
                 rollouts = args.rollouts or task["rollouts"]
+                result = _run(
+                    root, out, env_id, rollouts, fpl, seed, args.history, args.label_lead,
+                    args.labels,
+                )  # fmt: skip
                 row = {
                     "task": name,
                     "history": args.history,
                     "label_lead": args.label_lead,
-                    **_run(root, out, env_id, rollouts, fpl, seed, args.history, args.label_lead),
+                    "labels": args.labels,
+                    **result,
                 }
                 rows.append(row)
                 print(

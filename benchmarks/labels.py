@@ -49,7 +49,11 @@ from fabco_pipelines.workflows import robot_episodes  # noqa: E402
 from fabco_policies.dynamics import DynamicsModels  # noqa: E402
 from fabco_policies.dynamics_training import train_dynamics  # noqa: E402
 from fabco_policies.evaluation import evaluate_policy  # noqa: E402
-from fabco_policies.policy_training import PolicyTrainingConfig, train_policy  # noqa: E402
+from fabco_policies.policy_training import (  # noqa: E402
+    LABEL_SOURCES,
+    PolicyTrainingConfig,
+    train_policy,
+)
 from fabco_policies.robot_prior import (  # noqa: E402
     SERVO_TIME_CONSTANT,
     lag_inverted_twist,
@@ -382,7 +386,7 @@ def cmd_families(args: argparse.Namespace) -> None:
             row = train_and_evaluate(
                 env_id, demos, [lab.actions for lab in labels], [lab.weight for lab in labels],
                 args.rollouts, models.robot_limits, args.epochs, seed=args.seed,
-                history=args.history, label_lead=args.label_lead,
+                history=args.history, label_lead=args.label_lead, labels=args.labels,
                 **TRAINER_VARIANTS[args.variant],
             )  # fmt: skip
             rows[f"{env_id} {name}"] = row
@@ -400,6 +404,8 @@ def cmd_families(args: argparse.Namespace) -> None:
     ) + ("" if same_lead else f"_lead{args.label_lead:g}") + (
         "" if args.demo_seed == TRAIN_SEED else f"_demoseed{args.demo_seed}"
     ) + ("" if args.seed == 0 else f"_seed{args.seed}") + (
+        "" if args.labels == PolicyTrainingConfig.labels else f"_{args.labels}"
+    ) + (
         "" if args.variant == "default" else f"_{args.variant}"
     ) + ".json"  # fmt: skip
     (args.output_dir / name).write_text(json.dumps(rows, indent=2))
@@ -455,6 +461,10 @@ def main(argv: list[str] | None = None) -> None:
         "--demo-seed", type=int, default=TRAIN_SEED, help="seed of the training demonstrations"
     )
     p.add_argument("--seed", type=int, default=0, help="seeds the policy's training")
+    p.add_argument(
+        "--labels", choices=LABEL_SOURCES, default=PolicyTrainingConfig.labels,
+        help="what the policy learns: the IDM's labels or the demonstrations' commands",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.command == "variants":
         args.output_dir = (

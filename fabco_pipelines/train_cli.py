@@ -91,6 +91,7 @@ def _policy(args: argparse.Namespace) -> None:
         epochs=args.epochs,
         history=args.history,
         label_lead=args.label_lead,
+        labels=args.labels,
     )
     r = run.report
     print(f"policy for {r['task']} -> {run.output_dir}")
@@ -166,7 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="all, first-half (of each session) or a comma-separated list of episode indices",
     )
     add_config_arguments(
-        policy, PolicyTrainingConfig, only=("fpl", "epochs", "seed", "history", "label_lead")
+        policy,
+        PolicyTrainingConfig,
+        only=("fpl", "epochs", "seed", "history", "label_lead", "labels"),
     )
     policy.set_defaults(run=_policy)
     return parser

@@ -281,6 +281,7 @@ def train_policy_from_dataset(
     corrective_noise: tuple[float, float] | None = PolicyTrainingConfig.corrective_noise,
     history: int = PolicyTrainingConfig.history,
     label_lead: float | None = PolicyTrainingConfig.label_lead,
+    labels: str = PolicyTrainingConfig.labels,
     progress: bool = True,
 ) -> PolicyRun:
     """Train a policy on a labelled demonstration dataset and save it to ``output_dir``.
@@ -321,6 +322,7 @@ def train_policy_from_dataset(
         corrective_noise=corrective_noise,
         history=history,
         label_lead=label_lead,
+        labels=labels,
         **kwargs,
     )
     output_dir.mkdir(parents=True, exist_ok=True)
@@ -334,6 +336,7 @@ def train_policy_from_dataset(
         "corrective_noise": None if corrective_noise is None else list(corrective_noise),
         "history": history,
         "label_lead": label_lead,
+        "labels": labels,
         "episodes": episodes if isinstance(episodes, str) else sorted(episodes),
         "episode_indices": [int(e["episode_index"]) for e in data],
         "steps": int(weights.size),

@@ -28,6 +28,15 @@ trainer turns them into commands with the lag's inverse
 (:func:`fabco_policies.robot_prior.lag_lead`) before chunking. Labels that already are
 commands (e.g. :func:`fabco_policies.robot_prior.lag_inverted_twist`) take ``label_lead=0``.
 
+Label source (``labels``): ``"idm"`` learns the dataset's actions, the IDM's labels (the
+paper's). ``"commands"`` learns, without a learned model, the commands that make the robot
+trace each demonstrated path at the speed it can reach
+(:func:`fabco_policies.robot_prior.demonstration_commands`: the positions smoothed, the path
+retimed so that no step is faster than the speed limits, the robot's lag inverted); the
+states are the retimed poses and each keeps the weight of the demonstrated step it comes
+from. A feasible demonstration is not retimed; a too-fast one keeps its path
+(``docs/labels.md``).
+
 """
 
 from __future__ import annotations
@@ -47,7 +56,7 @@ from tqdm.auto import tqdm
 from fabco_envs.robot import RobotLimits
 from fabco_policies.fpl_loss import corrective_perturbation, weighted_chunk_l1
 from fabco_policies.policy import ChunkingPolicy, history_features
-from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, lag_lead
+from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, demonstration_commands, lag_lead
 
 STD_FLOOR = 1e-3
 """Smallest normalisation std of components without a physical floor below."""
@@ -61,12 +70,16 @@ DIRECTION_NOISE = 0.3
 """Default std of the noise on the direction of travel's components (a unit vector)."""
 HISTORY = 0
 """Default direction-of-travel window of a trained policy (control steps; 0: the pose alone,
-the paper's input). :data:`DIRECTION_HISTORY` with the label lead is the option for
-demonstrations that pass the same pose both ways (``docs/labels.md``: it reaches every
-demonstration family and the scripted sanity check, but fails the study's simulated subjects'
-circle demonstrations at the quick study's budget, so it is not the default)."""
+the paper's input). :data:`DIRECTION_HISTORY` is for demonstrations that pass the same pose
+both ways (``docs/labels.md``). With the label lead it reaches every demonstration family and
+the scripted sanity check but fails the study's simulated subjects' circles; with
+``labels="commands"`` it passes all three, and stays an option until the study's and the
+ablations' figures are re-measured with it."""
 DIRECTION_HISTORY = 3
 """The direction-of-travel window of the option (``train.py policy --history 3``)."""
+LABEL_SOURCES = ("idm", "commands")
+"""What a policy learns (``labels``): the dataset's IDM actions, or the commands that trace
+each demonstration's path at the speed the robot reaches (module docstring)."""
 
 
 def _policy_default(name: str) -> Any:
@@ -119,6 +132,15 @@ class PolicyTrainingConfig:
         metadata={
             "help": "steps over which the policy sees the direction of travel (0: pose only)",
             "minimum": 0,
+        },
+    )
+    labels: str = field(
+        default="idm",
+        metadata={
+            "help": "the actions learnt: 'idm' (the dataset's action column) or 'commands' "
+            "(the commands that trace each demonstrated path at the speed the robot reaches, "
+            "from its poses and the robot's lag; no learned model)",
+            "choices": LABEL_SOURCES,
         },
     )
     label_lead: float | None = field(
@@ -205,6 +227,7 @@ def train_policy(
     history: int = PolicyTrainingConfig.history,
     direction_noise: float = PolicyTrainingConfig.direction_noise,
     label_lead: float | None = PolicyTrainingConfig.label_lead,
+    labels: str = PolicyTrainingConfig.labels,
     normalization_floor: bool = True,
 ) -> tuple[ChunkingPolicy, dict[str, Any]]:
     """Train a :class:`ChunkingPolicy` with the feasibility-weighted chunked L1 loss
@@ -236,6 +259,12 @@ def train_policy(
             (module docstring); None: ``robot_limits``' lag (the default limits' without
             them) plus :data:`~fabco_policies.robot_prior.SERVO_TIME_CONSTANT`; 0: the actions
             as they are.
+        labels: ``"idm"``: learn each episode's ``actions``; ``"commands"``: learn the
+            commands that trace its demonstrated path at the speed the robot reaches
+            (:func:`fabco_policies.robot_prior.demonstration_commands`, from ``states`` and
+            ``robot_limits`` at ``fps``; module docstring): the states become the path
+            retimed to the speed limits, each retimed step takes the weight of the step it
+            comes from, and ``actions`` are not needed (``label_lead`` must be 0).
         normalization_floor: floor the pose and twist std in physical units
             (:data:`POSE_STD_FLOOR`); False floors every std at :data:`STD_FLOOR` only (for
             measuring what the floor buys).
@@ -263,23 +292,31 @@ def train_policy(
         raise ValueError(f"history must be an integer >= 0, got {history!r}")
     if not direction_noise >= 0:
         raise ValueError(f"direction_noise must be >= 0, got {direction_noise!r}")
-    if label_lead is None:
+    if labels not in LABEL_SOURCES:
+        raise ValueError(f"labels must be one of {LABEL_SOURCES}, got {labels!r}")
+    if label_lead is None or labels == "commands":
         limits = RobotLimits() if robot_limits is None else RobotLimits.from_dict(robot_limits)
-        label_lead = limits.lag + SERVO_TIME_CONSTANT
+    if label_lead is None:
+        label_lead = 0.0 if labels == "commands" else limits.lag + SERVO_TIME_CONSTANT
     if not label_lead >= 0:
         raise ValueError(f"label_lead must be >= 0, got {label_lead!r}")
+    if labels == "commands" and label_lead > 0:
+        raise ValueError("labels='commands' are commands already: label_lead must be 0")
     inputs, targets, masks, step_actions, step_w = [], [], [], [], []
     features = []
     for n, ep in enumerate(episodes):
-        states, actions = ep["states"], np.asarray(ep["actions"], dtype=np.float32)
+        if fpl and "weights" not in ep:
+            raise ValueError(f"episode {n} has no 'weights' (needed with fpl=True)")
+        states = ep["states"]
+        w = np.asarray(ep["weights"] if fpl else np.ones(len(states)), dtype=np.float32)
+        if labels == "commands":
+            states, actions, source = demonstration_commands(states, limits, 1.0 / fps)
+            actions = actions.astype(np.float32)
+            w = w[np.minimum(source.astype(int), len(w) - 1)]
+        else:
+            actions = np.asarray(ep["actions"], dtype=np.float32)
         if label_lead > 0 and actions.ndim == 2 and len(actions):
             actions = lag_lead(actions, 1.0 / fps, label_lead).astype(np.float32)
-        if fpl:
-            if "weights" not in ep:
-                raise ValueError(f"episode {n} has no 'weights' (needed with fpl=True)")
-            w = np.asarray(ep["weights"], dtype=np.float32)
-        else:
-            w = np.ones(len(states), dtype=np.float32)
         x, y, m = make_chunks(states, actions, w, k)
         features.append(history_features(x, history, fps))
         inputs.append(x)

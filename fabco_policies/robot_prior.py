@@ -24,8 +24,14 @@ numerical noise.
 from __future__ import annotations
 
 import numpy as np
+from scipy.signal import savgol_filter
 
-from fabco_envs.robot import RobotLimits, angular_velocity_to_euler_rates, clip_norm
+from fabco_envs.robot import (
+    RobotLimits,
+    angular_velocity_to_euler_rates,
+    clip_norm,
+    wrap_angle,
+)
 
 DEFAULT_SLACK = 0.05
 """Relative margin on the speed and acceleration limits."""
@@ -172,3 +178,80 @@ def lag_lead(velocities: np.ndarray, dt: float, time_constant: float) -> np.ndar
         raise ValueError("velocities must be (T, A), dt > 0 and time_constant >= 0")
     change = np.diff(velocities, axis=0, append=velocities[-1:])
     return velocities + (time_constant / dt) * change
+
+
+COMMAND_SMOOTHING = (9, 3)
+"""Savitzky-Golay window (frames) and polynomial order with which
+:func:`demonstration_commands` smooths the demonstrated positions: the lag's inverse
+amplifies motion-capture noise about 60 times (:func:`lag_inverted_twist`)."""
+
+
+def retime_to_limits(
+    poses: np.ndarray, limits: RobotLimits, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The demonstrated path (T, 6) retimed so that no step is faster than the speed limits.
+
+    Step k, ``p_k -> p_{k+1}``, moves at ``v_k = |x_{k+1} - x_k| / dt`` and, as a world-frame
+    rotation, ``w_k = |E(euler_k) (euler_{k+1} - euler_k)| / dt``; it is stretched to last
+    ``dt / s_k`` with
+
+        s_k = min(1, v_max / v_k, w_max / w_k),
+
+    and the path is sampled every ``dt`` along the stretched time axis (linear interpolation,
+    angles unwrapped first; the last pose is kept). Steps within the limits keep their
+    timing, so a feasible demonstration comes back unchanged; a too-fast one keeps its path
+    and runs at the limits where it was faster. Accelerations are not limited.
+
+    Args:
+        poses: (T, 6) m and rad at period ``dt`` (s).
+        limits: the robot's speed limits.
+        dt: step period (s).
+
+    Returns:
+        The retimed poses (T', 6), T' >= T, and each one's fractional index into ``poses``
+        (T',), e.g. to carry per-step values over.
+    """
+    poses = np.asarray(poses, dtype=float)
+    unwrapped = poses.copy()
+    unwrapped[:, 3:] = np.unwrap(poses[:, 3:], axis=0)
+    steps = np.diff(unwrapped, axis=0)
+    speed = np.linalg.norm(steps[:, :3], axis=1) / dt
+    turn = np.linalg.norm(_to_world(unwrapped[:-1, 3:], steps[:, 3:]), axis=1) / dt
+    with np.errstate(divide="ignore"):
+        share = np.minimum(
+            1.0,
+            np.minimum(limits.max_linear_speed / speed, limits.max_angular_speed / turn),
+        )
+    if np.all(share == 1.0):
+        return poses.copy(), np.arange(len(poses), dtype=float)
+    times = np.concatenate([[0.0], np.cumsum(dt / share)])
+    sampled = np.append(np.arange(0.0, times[-1], dt), times[-1])
+    source = np.interp(sampled, times, np.arange(len(poses), dtype=float))
+    retimed = np.column_stack([np.interp(sampled, times, unwrapped[:, i]) for i in range(6)])
+    retimed[:, 3:] = wrap_angle(retimed[:, 3:])
+    return retimed, source
+
+
+def demonstration_commands(
+    poses: np.ndarray, limits: RobotLimits, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Commands that make the robot trace a demonstrated path at the speed it can reach,
+    without a learned model (``docs/labels.md``).
+
+    The positions are smoothed (:data:`COMMAND_SMOOTHING`, where the demonstration is long
+    enough), the path is retimed to the speed limits (:func:`retime_to_limits`) and the
+    robot's lag is inverted on it (:func:`lag_inverted_twist`, time constant the command lag
+    plus :data:`SERVO_TIME_CONSTANT`). For a feasible demonstration these are the commands
+    that reproduce it; for a too-fast one, the commands that follow its path at the limits.
+
+    Returns:
+        The retimed poses (T', 6) the commands belong to (the policy's states), the commands
+        (T', 6) in m/s and rad/s (world-frame angular velocity), and each retimed pose's
+        fractional index into ``poses`` (T',).
+    """
+    smooth = np.array(poses, dtype=float)
+    window, order = COMMAND_SMOOTHING
+    if len(smooth) >= window:
+        smooth[:, :3] = savgol_filter(smooth[:, :3], window, order, axis=0, mode="nearest")
+    states, source = retime_to_limits(smooth, limits, dt)
+    return states, lag_inverted_twist(states, dt, limits.lag + SERVO_TIME_CONSTANT), source

@@ -19,7 +19,13 @@ from fabco_pipelines.recording import label_demonstration
 from fabco_policies.dynamics_training import RobotEpisode, train_dynamics
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.policy_training import DIRECTION_HISTORY, train_policy
-from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, lag_inverted_twist, lag_lead
+from fabco_policies.robot_prior import (
+    SERVO_TIME_CONSTANT,
+    demonstration_commands,
+    lag_inverted_twist,
+    lag_lead,
+    retime_to_limits,
+)
 
 PEG, CIRCLE = "fabco/PegInsertion-v0", "fabco/CircleTracing-v0"
 LIMITS = RobotLimits()
@@ -84,6 +90,62 @@ def test_leading_velocity_labels_by_the_lag_makes_the_robot_follow_them() -> Non
     assert errors[1] < 0.3 * errors[0], errors
 
 
+def test_retiming_keeps_feasible_demonstrations_and_the_path_of_fast_ones() -> None:
+    for clean in clean_family(PEG, "arc", 2) + clean_family(CIRCLE, "pace", 1):
+        same, source = retime_to_limits(clean, LIMITS, DT)
+        assert np.array_equal(same, clean)
+        assert np.array_equal(source, np.arange(len(clean)))
+        fast = clean[::3]  # three times as fast as demonstrated: past the speed limit
+        retimed, source = retime_to_limits(fast, LIMITS, DT)
+        speed = np.linalg.norm(np.diff(retimed[:, :3], axis=0), axis=1) / DT
+        assert speed.max() <= LIMITS.max_linear_speed * (1 + 1e-9)
+        assert speed.max() >= 0.99 * LIMITS.max_linear_speed  # as fast as the robot goes
+        assert np.array_equal(retimed[[0, -1]], fast[[0, -1]])
+        assert source[0] == 0 and source[-1] == len(fast) - 1 and np.all(np.diff(source) > 0)
+        # Every retimed pose lies on the demonstrated path, where its source index says.
+        index = np.arange(len(fast))
+        along = np.column_stack([np.interp(source, index, fast[:, i]) for i in range(3)])
+        assert np.allclose(retimed[:, :3], along, atol=1e-12)
+
+
+def test_retiming_caps_a_spin_across_the_angle_wrap() -> None:
+    yaw = np.linspace(2.5, 5.5, 11)  # 0.3 rad per step (6 rad/s), through +-pi
+    poses = np.zeros((11, 6))
+    poses[:, 0], poses[:, 5] = 0.05, np.angle(np.exp(1j * yaw))
+    retimed, _ = retime_to_limits(poses, LIMITS, DT)
+    turn = np.abs(np.diff(np.unwrap(retimed[:, 5]))) / DT
+    assert turn.max() <= LIMITS.max_angular_speed * (1 + 1e-9)
+    assert np.unwrap(retimed[:, 5])[-1] == pytest.approx(yaw[-1])  # the whole spin, slower
+    assert np.all(np.abs(retimed[:, 5]) <= np.pi)
+
+
+def test_command_labels_are_the_lag_inverse_of_the_smoothed_demonstration() -> None:
+    noisy = family(PEG, "lift-cross-descend", 1)[0]
+    states, commands, source = demonstration_commands(noisy, LIMITS, DT)
+    assert np.array_equal(source, np.arange(len(noisy)))  # feasible: not retimed
+    assert np.abs(states[:, :3] - noisy[:, :3]).max() < 1e-3  # smoothed, not moved
+    clean = clean_family(PEG, "lift-cross-descend", 1)[0]
+    moving = np.linalg.norm(_true(clean)[:, :3], axis=1) > 0.02
+    error = np.linalg.norm(commands[:, :3] - _true(clean)[:, :3], axis=1)[moving]
+    assert error.mean() < 0.1 * LIMITS.max_linear_speed
+
+
+def test_training_on_command_labels_retimes_states_and_keeps_the_weights() -> None:
+    clean = clean_family(CIRCLE, "pace", 1)[0][:120]
+    fast = clean[::2]
+    weights = np.r_[np.ones(30), np.zeros(len(fast) - 30)]
+    episode = {"states": fast, "weights": weights}
+    with pytest.raises(ValueError, match="label_lead must be 0"):
+        train_policy([episode], labels="commands", label_lead=0.06, epochs=1, progress=False)
+    with pytest.raises(ValueError, match="labels must be one of"):
+        train_policy([episode], labels="twist", epochs=1, progress=False)
+    _, log = train_policy([episode], labels="commands", epochs=1, progress=False, task=CIRCLE)
+    retimed, _, source = demonstration_commands(fast, LIMITS, DT)
+    assert len(retimed) > len(fast)
+    # The weighted steps are the retimed ones whose source step had weight 1.
+    assert log["n_weighted_steps"] == int(np.sum(source < 30))
+
+
 def test_robot_data_record_the_executed_twist() -> None:
     env = make_robot_env(CIRCLE)
     episode = next(robot_data_episodes(CIRCLE, 1, seed=4))
@@ -139,9 +201,9 @@ def test_the_papers_idm_stays_selectable() -> None:
 
 
 def _policy_success(models, env_id: str, name: str, n: int, rollouts: int) -> int:
-    """Successes of the direction-of-travel option (FPL, ``history=3``, labels led by the
-    robot's lag) trained on n demonstrations of a family, over ``rollouts`` unseen start
-    seeds."""
+    """Successes of the direction-of-travel option (FPL, ``history=3``, the demonstrations'
+    commands as labels) trained on n demonstrations of a family, over ``rollouts`` unseen
+    start seeds."""
     demos = family(env_id, name, n, seed=0)
     labels = [label_demonstration(models, d) for d in demos]
     episodes = [
@@ -154,7 +216,7 @@ def _policy_success(models, env_id: str, name: str, n: int, rollouts: int) -> in
         progress=False,
         task=env_id,
         history=DIRECTION_HISTORY,
-        label_lead=None,
+        labels="commands",
     )
     info = evaluate_policy(
         policy, env_id, rollouts, seed=5000, reference_paths=[d[:, :3] for d in demos]
@@ -174,3 +236,19 @@ def test_circle_policies_trace_from_every_family(circle_dynamics, name) -> None:
     # ease mixes both directions of tracing: the direction of travel tells them apart
     # (docs/labels.md); the pose alone blends them and stalls.
     assert _policy_success(circle_dynamics[0].models, CIRCLE, name, 8, 10) >= 9
+
+
+@pytest.mark.slow
+def test_circle_policies_trace_from_demonstrations_faster_than_the_robot() -> None:
+    """Every other frame of the wobble family: the path twice as fast as demonstrated, past
+    the robot's speed limit on most steps (as the study's subjects trace it without
+    feedback). Learnt without FPL, on the retimed demonstrations' commands, the policy still
+    traces the circle."""
+    demos = [d[::2] for d in family(CIRCLE, "wobble", 8, seed=0)]
+    episodes = [{"states": d} for d in demos]
+    policy, _ = train_policy(
+        episodes, fpl=False, seed=0, progress=False, task=CIRCLE,
+        history=DIRECTION_HISTORY, labels="commands",
+    )  # fmt: skip
+    info = evaluate_policy(policy, CIRCLE, 10, seed=5000, reference_paths=[d[:, :3] for d in demos])
+    assert sum(e["success"] for e in info["per_episode"]) >= 9

@@ -155,6 +155,8 @@ def test_train_then_eval_round_trip_through_the_clis(
             "5",
             "--history",
             "3",
+            "--labels",
+            "commands",
         ]
     )
     assert status == 0
@@ -166,6 +168,7 @@ def test_train_then_eval_round_trip_through_the_clis(
     assert training["seed"] == 5 and training["episode_indices"] == [0, 1, 4, 5]
     assert training["fpl"] is True and 0 < training["weight_one_share"] <= 1
     assert training["history"] == 3  # the policy sees its direction of travel
+    assert training["labels"] == "commands"  # the retimed demonstrations' commands
     config = json.loads((policy_dir / "config.json").read_text())
     assert config["fabco_class"] == "ChunkingPolicy" and config["history"] == 3
 
