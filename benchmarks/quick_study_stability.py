@@ -8,6 +8,9 @@ give the headline direction per task. The rule was fixed before any seed beyond 
 report across the seeds is ``OUTPUT_DIR/report/report.md``.
 
     python benchmarks/quick_study_stability.py --seeds 0 1 2 3 4
+    # the policies on the retimed demonstrations' commands, with the direction of travel
+    python benchmarks/quick_study_stability.py --seeds 0 1 2 3 4 --policy-history 3 \\
+        --policy-labels commands --output-dir outputs/quick_stability_commands
 """
 
 from __future__ import annotations
@@ -16,17 +19,29 @@ import argparse
 import json
 from pathlib import Path
 
+from fabco_policies.policy_training import LABEL_SOURCES
 from fabco_study.cli import main as study_main
+from fabco_study.config import StudyConfig
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--output-dir", type=Path, default=Path("outputs/quick_stability"))
+    parser.add_argument(
+        "--policy-history", type=int, default=StudyConfig.policy_history,
+        help="the policies' direction-of-travel window (fabco-study --policy-history)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--policy-labels", choices=LABEL_SOURCES, default=StudyConfig.policy_labels,
+        help="what the policies learn (fabco-study --policy-labels)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     seeds = ",".join(map(str, args.seeds))
+    policy = ["--policy-history", str(args.policy_history), "--policy-labels", args.policy_labels]
     code = study_main(
         ["--quick", "--seeds", seeds, "--output-dir", str(args.output_dir), "--no-progress"]
+        + policy
     )
     if code != 0:
         raise SystemExit(f"fabco-study --quick --seeds {seeds} exited {code}")

@@ -23,6 +23,7 @@ at any point resumes where it stopped. Cells of a stage run in parallel in a
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
@@ -269,8 +270,9 @@ def _policy(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
             seed=config.seed,
             epochs=config.policy_epochs,
             corrective_noise=None if config.paper_faithful else CORRECTIVE_NOISE,
-            history=0 if config.paper_faithful else PolicyTrainingConfig.history,
+            history=0 if config.paper_faithful else config.policy_history,
             label_lead=0.0 if config.paper_faithful else PolicyTrainingConfig.label_lead,
+            labels="idm" if config.paper_faithful else config.policy_labels,
             progress=False,
         )
     except NoFeasibleStepsError as err:
@@ -404,8 +406,12 @@ def check_study_folder(config: StudyConfig, root: Path) -> None:
     cells were computed with another budget (demonstrations, rollouts, epochs, seed)."""
     path = root / STUDY_FILE
     if path.is_file():
-        stored = json.loads(path.read_text())["budget"]
-        if stored != json.loads(json.dumps(config.budget())):
+        # A setting added after the folder was made held its default there.
+        defaults = {f.name: f.default for f in dataclasses.fields(StudyConfig)}
+        budget = json.loads(json.dumps(config.budget()))
+        saved = json.loads(path.read_text())["budget"]
+        stored = {k: defaults[k] for k in budget if k in defaults} | saved
+        if stored != budget:
             raise ValueError(
                 f"{root} holds a study with another budget {stored}; "
                 f"use a new --output-dir for {config.budget()}"

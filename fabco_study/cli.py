@@ -64,7 +64,14 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_arguments(
         parser,
         StudyConfig,
-        only=("paper_faithful", "design", "subject_model", "rollout_start_noise"),
+        only=(
+            "paper_faithful",
+            "design",
+            "subject_model",
+            "rollout_start_noise",
+            "policy_history",
+            "policy_labels",
+        ),
     )
     population = parser.add_mutually_exclusive_group()
     population.add_argument(
@@ -94,6 +101,8 @@ def _run(args: argparse.Namespace) -> None:
         design=args.design,
         rollout_start_noise=args.rollout_start_noise,
         subject_model=args.subject_model,
+        policy_history=args.policy_history,
+        policy_labels=args.policy_labels,
     )
     options = {"workers": args.workers, "executor": args.executor, "progress": not args.no_progress}
     if args.seeds is not None:

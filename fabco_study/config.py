@@ -16,6 +16,7 @@ import fabco_envs
 from fabco_demonstrators.simulated import DEFAULT_MODEL, SUBJECT_MODELS
 from fabco_envs.robot_data import RobotDataConfig
 from fabco_policies.dynamics_training import DynamicsTrainingConfig
+from fabco_policies.policy_training import LABEL_SOURCES, PolicyTrainingConfig
 
 TASKS = {spec.name: spec.env_id for spec in fabco_envs.TASKS.values()}
 """Short task names (the tasks' specs: CLI, folder names) -> env ids of the shipped tasks."""
@@ -72,7 +73,8 @@ class StudyConfig:
             committed study; each other seed, another 15 people from the same distributions).
         paper_faithful: the paper's own choices where the toolkit's defaults differ: no
             corrective augmentation in policy training, the pose alone as the policy's input
-            and the IDM labels as they are (no direction of travel, no label lead), and the
+            and the IDM labels as they are (no direction of travel, no label lead, not the
+            retimed demonstrations' commands), and the
             paper's estimator (mean over components, one sigma_f) for the feedback and the
             labels.
         rollout_start_noise: :data:`ROLLOUT_START_NOISE`.
@@ -103,6 +105,22 @@ class StudyConfig:
         metadata={
             "help": "the paper's choices: no corrective augmentation, the pose alone, the "
             "labels as they are, the paper's estimator"
+        },
+    )
+    policy_history: int = field(
+        default=PolicyTrainingConfig.history,
+        metadata={
+            "help": "the policies' direction-of-travel window (0: the pose alone; 3: the "
+            "direction of travel; --paper-faithful: 0)",
+            "minimum": 0,
+        },
+    )
+    policy_labels: str = field(
+        default=PolicyTrainingConfig.labels,
+        metadata={
+            "help": "what the policies learn: idm (the dataset's actions) or commands (the "
+            "demonstrations' commands, retimed to the robot's speed; --paper-faithful: idm)",
+            "choices": LABEL_SOURCES,
         },
     )
     rollout_start_noise: float = field(
@@ -153,6 +171,11 @@ class StudyConfig:
             raise ValueError(f"design must be one of {DESIGNS}, got {self.design!r}")
         if self.subject_model not in SUBJECT_MODELS:
             raise ValueError(f"subject_model must be one of {SUBJECT_MODELS}")
+        if self.policy_history < 0 or self.policy_labels not in LABEL_SOURCES:
+            raise ValueError(
+                f"policy_history must be >= 0 and policy_labels one of {LABEL_SOURCES}, got "
+                f"{self.policy_history!r}, {self.policy_labels!r}"
+            )
         if self.policy_epochs is not None and self.policy_epochs < 1:
             raise ValueError(f"policy_epochs must be >= 1, got {self.policy_epochs}")
 
