@@ -212,6 +212,8 @@ def retime_to_limits(
         (T',), e.g. to carry per-step values over.
     """
     poses = np.asarray(poses, dtype=float)
+    if poses.ndim != 2 or poses.shape[1] != 6 or not len(poses):
+        raise ValueError(f"poses: expected a pose sequence (T, 6) in m and rad, got {poses.shape}")
     unwrapped = poses.copy()
     unwrapped[:, 3:] = np.unwrap(poses[:, 3:], axis=0)
     steps = np.diff(unwrapped, axis=0)

@@ -139,6 +139,8 @@ def test_training_on_command_labels_retimes_states_and_keeps_the_weights() -> No
         train_policy([episode], labels="commands", label_lead=0.06, epochs=1, progress=False)
     with pytest.raises(ValueError, match="labels must be one of"):
         train_policy([episode], labels="twist", epochs=1, progress=False)
+    with pytest.raises(ValueError, match=r"expected a pose sequence \(T, 6\)"):
+        train_policy([{"states": fast[:, :3]}], labels="commands", fpl=False, progress=False)
     _, log = train_policy([episode], labels="commands", epochs=1, progress=False, task=CIRCLE)
     retimed, _, source = demonstration_commands(fast, LIMITS, DT)
     assert len(retimed) > len(fast)
