@@ -52,6 +52,11 @@ without feedback (subjects 1 and 2: 10 each for the peg, 4 each for the circle).
 def _dynamics(source: Path, out: Path) -> Path:
     """The dynamics models re-saved with the class tag (folders saved before it existed)."""
     if not (out / "config.json").is_file():
+        if not (source / "config.json").is_file():
+            raise SystemExit(
+                f"{source}: no dynamics models there (train.py dynamics --env ... --output-dir "
+                f"{source}, or leave the task out with --tasks)"
+            )
         DynamicsModels.from_pretrained(source).save_pretrained(out)
     return out
 
