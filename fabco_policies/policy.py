@@ -20,9 +20,9 @@ direction of travel tells them apart once the robot moves. It carries no speed o
 given the recent velocity, a policy learns to copy it (a robot that slows down is taken to be
 where the demonstrations stop), and the pose no longer sets where the motion ends.
 ``history = 0`` is the paper's input, the pose alone (this class's default, so policies saved
-without a history load as they were), and the trainer's default too
-(:data:`fabco_policies.policy_training.HISTORY`); ``train.py policy --history 3`` is the
-option (:data:`fabco_policies.policy_training.DIRECTION_HISTORY`).
+without a history load as they were); the trainer's default is three steps
+(:data:`fabco_policies.policy_training.HISTORY`; ``train.py policy --history 0`` for the
+pose alone).
 """
 
 from __future__ import annotations

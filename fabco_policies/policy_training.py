@@ -29,8 +29,8 @@ trainer turns them into commands with the lag's inverse
 commands (e.g. :func:`fabco_policies.robot_prior.lag_inverted_twist`) take ``label_lead=0``.
 
 Label source (``labels``): ``"idm"`` learns the dataset's actions, the IDM's labels (the
-paper's). ``"commands"`` learns, without a learned model, the commands that make the robot
-trace each demonstrated path at the speed it can reach
+paper's). ``"commands"`` (the default) learns, without a learned model, the commands that
+make the robot trace each demonstrated path at the speed it can reach
 (:func:`fabco_policies.robot_prior.demonstration_commands`: the positions smoothed, the path
 retimed so that no step is faster than the speed limits, the robot's lag inverted); the
 states are the retimed poses and each keeps the weight of the demonstrated step it comes
@@ -68,15 +68,14 @@ CORRECTION_GAIN = 2.0
 """Default correction of the augmentation (1/s): velocity per unit pose error."""
 DIRECTION_NOISE = 0.3
 """Default std of the noise on the direction of travel's components (a unit vector)."""
-HISTORY = 0
+HISTORY = 3
 """Default direction-of-travel window of a trained policy (control steps; 0: the pose alone,
-the paper's input). :data:`DIRECTION_HISTORY` is for demonstrations that pass the same pose
-both ways (``docs/labels.md``). With the label lead it reaches every demonstration family and
-the scripted sanity check but fails the study's simulated subjects' circles; with
-``labels="commands"`` it passes all three, and stays an option until the study's and the
-ablations' figures are re-measured with it."""
+the paper's input). The direction of travel tells apart demonstrations that pass the same
+pose both ways; with the default ``labels="commands"`` it passes every demonstration family,
+the scripted sanity check and the study's simulated subjects' circles (``docs/labels.md``;
+with the IDM's labels led by the lag it failed the last)."""
 DIRECTION_HISTORY = 3
-"""The direction-of-travel window of the option (``train.py policy --history 3``)."""
+"""The direction-of-travel window over three steps (the default, :data:`HISTORY`)."""
 LABEL_SOURCES = ("idm", "commands")
 """What a policy learns (``labels``): the dataset's IDM actions, or the commands that trace
 each demonstration's path at the speed the robot reaches (module docstring)."""
@@ -135,7 +134,7 @@ class PolicyTrainingConfig:
         },
     )
     labels: str = field(
-        default="idm",
+        default="commands",
         metadata={
             "help": "the actions learnt: 'idm' (the dataset's action column) or 'commands' "
             "(the commands that trace each demonstrated path at the speed the robot reaches, "

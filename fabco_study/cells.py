@@ -23,7 +23,6 @@ at any point resumes where it stopped. Cells of a stage run in parallel in a
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import time
@@ -73,6 +72,9 @@ LATER_VARIANTS = ("fabco",)
 DTW_POINTS = 200
 """Points each demonstration is resampled to (uniform in time) for the DTW variability."""
 STUDY_FILE = "study.json"
+LEGACY_BUDGET = {"policy_history": 0, "policy_labels": "idm"}
+"""What a study folder made before these settings existed used (the trainer's defaults then),
+for :func:`check_study_folder`."""
 EXECUTORS = ("process", "ray")
 
 
@@ -406,11 +408,9 @@ def check_study_folder(config: StudyConfig, root: Path) -> None:
     cells were computed with another budget (demonstrations, rollouts, epochs, seed)."""
     path = root / STUDY_FILE
     if path.is_file():
-        # A setting added after the folder was made held its default there.
-        defaults = {f.name: f.default for f in dataclasses.fields(StudyConfig)}
         budget = json.loads(json.dumps(config.budget()))
         saved = json.loads(path.read_text())["budget"]
-        stored = {k: defaults[k] for k in budget if k in defaults} | saved
+        stored = {k: v for k, v in LEGACY_BUDGET.items() if k in budget} | saved
         if stored != budget:
             raise ValueError(
                 f"{root} holds a study with another budget {stored}; "

@@ -68,9 +68,11 @@ def test_the_numbers_users_get_by_default() -> None:
         ["policy", "--dataset-root", "d", "--output-dir", "o"]
     )
     assert (policy.fpl, policy.epochs, policy.seed, policy.episodes) == (True, 150, 0, "all")
-    assert (policy.history, policy.label_lead) == (0, 0.0)  # the pose alone, labels as they are
-    direction = ["policy", "--dataset-root", "d", "--output-dir", "o", "--history", "3"]
-    assert train_cli.build_parser().parse_args(direction + ["--label-lead", "0.06"]).history == 3
+    # The direction of travel, on the demonstrations' commands retimed to the robot's speed.
+    assert (policy.history, policy.label_lead, policy.labels) == (3, 0.0, "commands")
+    former = ["policy", "--dataset-root", "d", "--output-dir", "o", "--history", "0"]
+    former = train_cli.build_parser().parse_args(former + ["--labels", "idm"])
+    assert (former.history, former.labels) == (0, "idm")  # the pose alone, the IDM's labels
     no_fpl = ["policy", "--dataset-root", "d", "--output-dir", "o", "--no-fpl"]
     assert train_cli.build_parser().parse_args(no_fpl).fpl is False
     evaluation = eval_cli.build_parser().parse_args(

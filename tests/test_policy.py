@@ -14,7 +14,14 @@ from fabco_policies.robot_prior import lag_lead
 
 torch.set_num_threads(1)
 
-SMALL = {"hidden": 32, "batch_size": 64, "progress": False, "history": 0, "label_lead": 0.0}
+SMALL = {
+    "hidden": 32,
+    "batch_size": 64,
+    "progress": False,
+    "history": 0,
+    "label_lead": 0.0,
+    "labels": "idm",  # the trainer's mechanics on the episodes' own actions
+}
 """Small, pose-only policies (the direction of travel has its own tests below) trained on
 the synthetic actions as they are (the label lead has its own test)."""
 

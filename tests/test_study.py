@@ -105,16 +105,18 @@ def test_a_second_run_recomputes_nothing(tiny_study):
         check_study_folder(StudyConfig(tasks=("peg",), subjects=3), root)
 
 
-def test_a_folder_from_before_a_setting_existed_holds_its_default(tmp_path) -> None:
-    config = StudyConfig.quick(tasks=("peg",))
-    check_study_folder(config, tmp_path)
+def test_a_folder_from_before_the_policy_settings_holds_what_it_used(tmp_path) -> None:
+    former = dataclasses.replace(
+        StudyConfig.quick(tasks=("peg",)), policy_history=0, policy_labels="idm"
+    )
+    check_study_folder(former, tmp_path)
     study = tmp_path / "study.json"
     saved = json.loads(study.read_text())
     del saved["budget"]["policy_labels"], saved["budget"]["policy_history"]
     study.write_text(json.dumps(saved))
-    check_study_folder(config, tmp_path)  # made before them: it used their defaults
+    check_study_folder(former, tmp_path)  # made before them: the pose alone, the IDM's labels
     with pytest.raises(ValueError, match="another budget"):
-        check_study_folder(dataclasses.replace(config, policy_labels="commands"), tmp_path)
+        check_study_folder(StudyConfig.quick(tasks=("peg",)), tmp_path)
 
 
 def test_ray_executor_without_ray_names_the_extra(tmp_path, capsys, monkeypatch):

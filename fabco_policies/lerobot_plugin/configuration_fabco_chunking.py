@@ -4,9 +4,10 @@ The policy is :class:`fabco_policies.policy.ChunkingPolicy` (a five-layer MLP, p
 trained with the FPL loss of :mod:`fabco_policies.fpl_loss` and run with FABCO's temporal
 ensembling; the defaults are ``train.py policy``'s (k = 8, width 256, Adam at 1e-3 with a cosine
 decay to 0, batch 256 via ``--batch_size=256``, the corrective augmentation on), on the pose
-alone and the dataset's labels as they are. ``train.py policy``'s option of the direction of
-travel with the labels led by the robot's lag (``--history 3 --label-lead 0.06``,
-:mod:`fabco_policies.policy_training`) is not in this plugin yet.
+alone and the dataset's labels as they are (``train.py policy --history 0 --labels idm``).
+``train.py policy``'s defaults, the direction of travel on the demonstrations' commands
+retimed to the robot's speed (:mod:`fabco_policies.policy_training`), are not in this
+plugin yet.
 """
 
 from __future__ import annotations
