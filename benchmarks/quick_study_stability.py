@@ -19,7 +19,7 @@ import argparse
 import json
 from pathlib import Path
 
-from fabco_policies.policy_training import LABEL_SOURCES
+from fabco_pipelines.cli_support import add_config_arguments
 from fabco_study.cli import main as study_main
 from fabco_study.config import StudyConfig
 
@@ -28,14 +28,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--output-dir", type=Path, default=Path("outputs/quick_stability"))
-    parser.add_argument(
-        "--policy-history", type=int, default=StudyConfig.policy_history,
-        help="the policies' direction-of-travel window (fabco-study --policy-history)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--policy-labels", choices=LABEL_SOURCES, default=StudyConfig.policy_labels,
-        help="what the policies learn (fabco-study --policy-labels)",
-    )  # fmt: skip
+    add_config_arguments(parser, StudyConfig, only=("policy_history", "policy_labels"))
     args = parser.parse_args(argv)
     seeds = ",".join(map(str, args.seeds))
     policy = ["--policy-history", str(args.policy_history), "--policy-labels", args.policy_labels]
