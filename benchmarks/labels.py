@@ -253,7 +253,7 @@ def cmd_ablation(args: argparse.Namespace) -> None:
         # The labels as they are, on the pose-only policy (as measured in docs/labels.md).
         row = train_and_evaluate(
             env_id, demos, actions, [None] * len(demos), args.rollouts, limits, args.epochs,
-            history=0, label_lead=0.0,
+            history=0, label_lead=0.0, labels="idm",
         )  # fmt: skip
         rows[name] = row
         off = row.get("off_axis_mm")
@@ -355,6 +355,7 @@ def cmd_scripted(args: argparse.Namespace) -> None:
             row = train_and_evaluate(
                 env_id, demos, actions, weights, SANITY_ROLLOUTS[env_id], limits, args.epochs,
                 rollout_seed=SANITY_ROLLOUT_SEED, history=args.history, label_lead=lead,
+                labels="idm",
             )  # fmt: skip
             rows[f"{env_id} {name}"] = row
             off, radius = row.get("off_axis_mm"), row.get("max_radius_mm")

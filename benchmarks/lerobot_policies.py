@@ -165,7 +165,7 @@ def main(argv: list[str] | None = None) -> None:
     policy, history = train_policy(
         data, fpl=True, epochs=epochs, batch_size=args.batch_size, seed=args.seed,
         progress=False, task=sidecar.get("task"), fps=float(sidecar.get("fps", 20.0)),
-        robot_limits=sidecar.get("robot_limits"), history=0, label_lead=0.0,
+        robot_limits=sidecar.get("robot_limits"), history=0, label_lead=0.0, labels="idm",
     )  # fmt: skip
     train_s = time.perf_counter() - t0
     steps = epochs * math.ceil(n_samples / args.batch_size)
