@@ -33,7 +33,7 @@ paper's). ``"commands"`` (the default) learns, without a learned model, the comm
 make the robot trace each demonstrated path at the speed it can reach
 (:func:`fabco_policies.robot_prior.demonstration_commands`: the positions smoothed, the path
 retimed so that no step is faster than the speed limits, the robot's lag inverted); the
-states are the retimed poses and each keeps the weight of the demonstrated step it comes
+states are the smoothed, retimed poses and each keeps the weight of the demonstrated step it comes
 from. A feasible demonstration is not retimed; a too-fast one keeps its path
 (``docs/labels.md``).
 
@@ -261,7 +261,7 @@ def train_policy(
         labels: ``"idm"``: learn each episode's ``actions``; ``"commands"``: learn the
             commands that trace its demonstrated path at the speed the robot reaches
             (:func:`fabco_policies.robot_prior.demonstration_commands`, from ``states`` and
-            ``robot_limits`` at ``fps``; module docstring): the states become the path
+            ``robot_limits`` at ``fps``; module docstring): the states become the smoothed path
             retimed to the speed limits, each retimed step takes the weight of the step it
             comes from, and ``actions`` are not needed (``label_lead`` must be 0).
         normalization_floor: floor the pose and twist std in physical units
