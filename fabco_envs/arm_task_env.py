@@ -330,6 +330,12 @@ class CircleTracingArmEnv(ArmTaskMixin, CircleTracingEnv):
 # set-up and figures) with the arm; their own names and seed codes keep them apart, and the
 # same simulated people demonstrate them (the arm changes what is feasible, not how people
 # move).
+ARM_RESPONSE_TIME_CONSTANT = 0.0
+"""The arm's response from a commanded twist to motion, as one first-order lag (s): none. Its
+controller has no command lag (the robot limits' ``lag`` is the v0 robot's); fitted to 10
+robot episodes of each v1 task, the one-lag model of the tool's steps is best at the
+smallest time constant tried (1 ms: 0.27 / 0.38 mm per step, against 0.79 / 1.03 mm at
+the v0 robot's 60 ms)."""
 PEG_ARM_SPEC = register_task(
     dataclasses.replace(
         peg_insertion.SPEC,
@@ -339,6 +345,7 @@ PEG_ARM_SPEC = register_task(
         seed_code=101,
         subjects_of=peg_insertion.SPEC.name,
         estimator="kinematic",
+        response_time_constant=ARM_RESPONSE_TIME_CONSTANT,
     )
 )
 CIRCLE_ARM_SPEC = register_task(
@@ -350,5 +357,6 @@ CIRCLE_ARM_SPEC = register_task(
         seed_code=102,
         subjects_of=circle_tracing.SPEC.name,
         estimator="kinematic",
+        response_time_constant=ARM_RESPONSE_TIME_CONSTANT,
     )
 )

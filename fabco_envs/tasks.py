@@ -61,6 +61,10 @@ class TaskSpec:
         estimator: the feasibility estimator dynamics models of this task are trained with
             (:class:`fabco_policies.dynamics.DynamicsModels`): ``"fabco"`` (box and norm
             priors, the floating v0 robot) or ``"kinematic"`` (the arm's own model, v1).
+        response_time_constant: the time constant (s) of the robot's first-order response
+            from a commanded twist to motion, for commands computed from poses
+            (:func:`fabco_policies.robot_prior.demonstration_commands`); None: the robot
+            limits' command lag plus the servo's (the floating v0 robot).
         start_region: ``((x, y, z) low, (x, y, z) high)`` (m): the box that suggested start
             poses and wide evaluations draw tip positions from (a person can start there);
             None: :data:`DEFAULT_START_HALF_WIDTH` around the initial pose, inside the
@@ -82,6 +86,7 @@ class TaskSpec:
     figure_views: tuple[tuple[int, int], ...] = ((0, 2), (0, 1))
     subjects_of: str | None = None
     estimator: str = "fabco"
+    response_time_constant: float | None = None
     start_region: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
     @cached_property

@@ -54,6 +54,7 @@ from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
 from fabco_envs.robot import RobotLimits
+from fabco_envs.tasks import task_spec
 from fabco_policies.fpl_loss import corrective_perturbation, weighted_chunk_l1
 from fabco_policies.policy import ChunkingPolicy, history_features
 from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, demonstration_commands, lag_lead
@@ -260,8 +261,9 @@ def train_policy(
             as they are.
         labels: ``"idm"``: learn each episode's ``actions``; ``"commands"``: learn the
             commands that trace its demonstrated path at the speed the robot reaches
-            (:func:`fabco_policies.robot_prior.demonstration_commands`, from ``states`` and
-            ``robot_limits`` at ``fps``; module docstring): the states become the smoothed path
+            (:func:`fabco_policies.robot_prior.demonstration_commands`, from ``states``,
+            ``robot_limits`` at ``fps`` and ``task``'s response time constant; module
+            docstring): the states become the smoothed path
             retimed to the speed limits, each retimed step takes the weight of the step it
             comes from, and ``actions`` are not needed (``label_lead`` must be 0).
         normalization_floor: floor the pose and twist std in physical units
@@ -301,6 +303,8 @@ def train_policy(
         raise ValueError(f"label_lead must be >= 0, got {label_lead!r}")
     if labels == "commands" and label_lead > 0:
         raise ValueError("labels='commands' are commands already: label_lead must be 0")
+    # The robot's response the commands invert: the task's (the arm has no command lag).
+    response_time_constant = None if task is None else task_spec(task).response_time_constant
     inputs, targets, masks, step_actions, step_w = [], [], [], [], []
     features = []
     for n, ep in enumerate(episodes):
@@ -309,7 +313,9 @@ def train_policy(
         states = ep["states"]
         w = np.asarray(ep["weights"] if fpl else np.ones(len(states)), dtype=np.float32)
         if labels == "commands":
-            states, actions, source = demonstration_commands(states, limits, 1.0 / fps)
+            states, actions, source = demonstration_commands(
+                states, limits, 1.0 / fps, response_time_constant
+            )
             actions = actions.astype(np.float32)
             w = w[np.minimum(source.astype(int), len(w) - 1)]
         else:

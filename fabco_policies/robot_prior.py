@@ -140,7 +140,8 @@ def lag_inverted_twist(poses: np.ndarray, dt: float, time_constant: float) -> np
     Args:
         poses: (T, 6) m and rad at period ``dt`` (s).
         dt: step period (s).
-        time_constant: the lag (s), e.g. ``limits.lag + SERVO_TIME_CONSTANT``.
+        time_constant: the lag (s), e.g. ``limits.lag + SERVO_TIME_CONSTANT``; 0: none (the
+            finite-difference twist).
 
     Returns:
         (T, 6) twists, m/s and rad/s (world-frame angular velocity).
@@ -150,7 +151,7 @@ def lag_inverted_twist(poses: np.ndarray, dt: float, time_constant: float) -> np
     steps = np.diff(padded, axis=0)
     steps[:, 3:] = np.angle(np.exp(1j * steps[:, 3:]))
     steps[:, 3:] = _to_world(padded[:-1, 3:], steps[:, 3:])
-    a = float(np.exp(-dt / time_constant))
+    a = float(np.exp(-dt / time_constant)) if time_constant > 0 else 0.0  # 0: no lag
     b = time_constant * (1.0 - a)
     commands = np.empty_like(steps)
     velocity = np.zeros(6)
@@ -235,16 +236,18 @@ def retime_to_limits(
 
 
 def demonstration_commands(
-    poses: np.ndarray, limits: RobotLimits, dt: float
+    poses: np.ndarray, limits: RobotLimits, dt: float, time_constant: float | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Commands that make the robot trace a demonstrated path at the speed it can reach,
     without a learned model (``docs/labels.md``).
 
     The positions are smoothed (:data:`COMMAND_SMOOTHING`, where the demonstration is long
     enough), the path is retimed to the speed limits (:func:`retime_to_limits`) and the
-    robot's lag is inverted on it (:func:`lag_inverted_twist`, time constant the command lag
-    plus :data:`SERVO_TIME_CONSTANT`). For a feasible demonstration these are the commands
-    that reproduce it; for a too-fast one, the commands that follow its path at the limits.
+    robot's lag is inverted on it (:func:`lag_inverted_twist`; ``time_constant`` (s) of the
+    robot's response, None: the command lag plus :data:`SERVO_TIME_CONSTANT`, the v0 robot's;
+    the arm's is :attr:`fabco_envs.tasks.TaskSpec.response_time_constant`). For a feasible
+    demonstration these are the commands that reproduce it; for a too-fast one, the commands
+    that follow its path at the limits.
 
     Returns:
         The retimed poses (T', 6) the commands belong to (the policy's states), the commands
@@ -256,4 +259,6 @@ def demonstration_commands(
     if len(smooth) >= window:
         smooth[:, :3] = savgol_filter(smooth[:, :3], window, order, axis=0, mode="nearest")
     states, source = retime_to_limits(smooth, limits, dt)
-    return states, lag_inverted_twist(states, dt, limits.lag + SERVO_TIME_CONSTANT), source
+    if time_constant is None:
+        time_constant = limits.lag + SERVO_TIME_CONSTANT
+    return states, lag_inverted_twist(states, dt, time_constant), source

@@ -15,6 +15,7 @@ from demo_families import FAMILIES, clean_family, family
 
 from fabco_envs import RobotLimits
 from fabco_envs.robot_data import make_robot_env, robot_data_episodes
+from fabco_envs.tasks import task_spec
 from fabco_pipelines.recording import label_demonstration
 from fabco_policies.dynamics_training import RobotEpisode, train_dynamics
 from fabco_policies.evaluation import evaluate_policy
@@ -128,6 +129,18 @@ def test_command_labels_are_the_lag_inverse_of_the_smoothed_demonstration() -> N
     moving = np.linalg.norm(_true(clean)[:, :3], axis=1) > 0.02
     error = np.linalg.norm(commands[:, :3] - _true(clean)[:, :3], axis=1)[moving]
     assert error.mean() < 0.1 * LIMITS.max_linear_speed
+
+
+def test_the_arms_commands_invert_no_lag() -> None:
+    """The arm's controller has no command lag (its robot data fit a first-order response
+    best at no lag): its commands are the demonstrated path's finite-difference twist."""
+    assert task_spec("fabco/PegInsertion-v1").response_time_constant == 0.0
+    assert task_spec(PEG).response_time_constant is None  # the v0 robot: its lag + servo
+    noisy = family(PEG, "arc", 1)[0]
+    states, commands, _ = demonstration_commands(noisy, LIMITS, DT, time_constant=0.0)
+    twist = np.diff(states[:, :3], axis=0) / DT
+    np.testing.assert_allclose(commands[:-1, :3], twist, atol=1e-12)
+    assert np.all(commands[-1] == 0.0)  # at rest after the last pose
 
 
 def test_training_on_command_labels_retimes_states_and_keeps_the_weights() -> None:
