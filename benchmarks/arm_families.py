@@ -31,6 +31,7 @@ from demo_families import FAMILIES, family  # noqa: E402
 import fabco_envs  # noqa: E402, F401  (registers the env ids)
 from fabco_policies.arm_evaluation import controller_joint_rates  # noqa: E402
 from fabco_policies.dynamics import DynamicsModels  # noqa: E402
+from fabco_policies.dynamics_evaluation import step_summary  # noqa: E402
 from fabco_policies.feasibility import DEFAULT_KAPPA, DEFAULT_TAU  # noqa: E402
 from fabco_policies.kinematic_feasibility import ARM_SLACK, velocity_scale  # noqa: E402
 
@@ -39,13 +40,10 @@ DEMO_SEED = 100
 
 
 def shares(f_t: np.ndarray) -> dict[str, float]:
-    """Median, weight-0 share, vibration share and minimum of the step feasibilities (T,)."""
-    return {
-        "median_f": float(np.median(f_t)),
-        "weight0": float(np.mean(f_t < DEFAULT_KAPPA)),
-        "vibration": float(np.mean(1.0 - f_t >= DEFAULT_TAU)),
-        "min_f": float(f_t.min()),
-    }
+    """:func:`fabco_policies.dynamics_evaluation.step_summary` of the step feasibilities (T,)
+    at the default kappa and tau, with the weight-0 share and the lowest f_t."""
+    summary = step_summary(f_t, DEFAULT_KAPPA, DEFAULT_TAU)
+    return summary | {"weight0": 1.0 - summary["weight_one_share"], "min_f": float(f_t.min())}
 
 
 def family_figures(models: DynamicsModels, demos: list[np.ndarray]) -> dict:
@@ -88,7 +86,7 @@ def main() -> None:
             figures = family_figures(models, family(v0, name, args.demos, seed=DEMO_SEED))
             results[f"{short}/{name}"] = figures
             cells = [
-                "{median_f:.3f} / {weight0:.1%} / {vibration:.1%} / {min_f:.2f}".format(
+                "{median_f:.3f} / {weight0:.1%} / {vibration_share:.1%} / {min_f:.2f}".format(
                     **figures[e]
                 )
                 for e in ("kinematic", "fabco")

@@ -61,7 +61,7 @@ from fabco_envs.robot_data import RobotEpisode, make_robot_env
 from fabco_envs.tasks import task_spec
 from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy, minimum_jerk
 from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_evaluation import _auroc, _summary, overspeed_replay
+from fabco_policies.dynamics_evaluation import _auroc, overspeed_replay, step_summary
 from fabco_policies.feasibility import DEFAULT_KAPPA, DEFAULT_TAU, wrap_angle
 from fabco_policies.kinematic_feasibility import (
     ARM_SLACK,
@@ -408,7 +408,7 @@ def evaluate_arm_feasibility(
     feasible = scored["feasible"]
     figures: dict[str, Any] = {}
     for name, f_t in scored.items():
-        entry = _summary(f_t, kappa, tau) if len(f_t) else {"steps": 0}
+        entry = step_summary(f_t, kappa, tau) if len(f_t) else {"steps": 0}
         entry["motions"] = len(sets[name])
         if name != "feasible" and len(f_t) and len(feasible):
             entry["auroc"] = _auroc(feasible, f_t)

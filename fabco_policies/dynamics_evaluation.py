@@ -98,7 +98,9 @@ def _auroc(feasible: np.ndarray, infeasible: np.ndarray) -> float:
     return float(statistic / (len(feasible) * len(infeasible)))
 
 
-def _summary(f_t: np.ndarray, kappa: float, tau: float) -> dict[str, float]:
+def step_summary(f_t: np.ndarray, kappa: float, tau: float) -> dict[str, float]:
+    """Steps, median f_t, share at weight 1 (``f_t >= kappa``) and share vibrating (haptic
+    PWM > 0 at ``tau``) of step feasibilities (T,)."""
     return {
         "steps": int(len(f_t)),
         "median_f": float(np.median(f_t)),
@@ -135,9 +137,9 @@ def evaluate_feasibility(
         [r.f_t[mask] for r, mask in zip(scored[-len(detours) :], past, strict=True)]
     )
     return {
-        "feasible": _summary(feasible_f, kappa, tau),
-        "overspeed_2x": _summary(overspeed_f, kappa, tau),
-        "excursion_50mm": _summary(excursion_f, kappa, tau),
+        "feasible": step_summary(feasible_f, kappa, tau),
+        "overspeed_2x": step_summary(overspeed_f, kappa, tau),
+        "excursion_50mm": step_summary(excursion_f, kappa, tau),
         "auroc": _auroc(feasible_f, np.concatenate([overspeed_f, excursion_f])),
         "auroc_overspeed": _auroc(feasible_f, overspeed_f),
         "auroc_excursion": _auroc(feasible_f, excursion_f),

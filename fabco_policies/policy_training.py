@@ -82,6 +82,15 @@ LABEL_SOURCES = ("idm", "commands")
 each demonstration's path at the speed the robot reaches (module docstring)."""
 
 
+def _response_time_constant(task: str | None, limits: RobotLimits) -> float:
+    """The time constant (s) of the robot's response from command to motion: the task's
+    (:attr:`fabco_envs.tasks.TaskSpec.response_time_constant`; the arm has no command lag),
+    else ``limits``' command lag plus :data:`~fabco_policies.robot_prior.SERVO_TIME_CONSTANT`
+    (the v0 robot)."""
+    own = None if task is None else task_spec(task).response_time_constant
+    return limits.lag + SERVO_TIME_CONSTANT if own is None else own
+
+
 def _policy_default(name: str) -> Any:
     """The default of a :class:`ChunkingPolicy` constructor argument (its one definition)."""
     return inspect.signature(ChunkingPolicy).parameters[name].default
@@ -147,7 +156,8 @@ class PolicyTrainingConfig:
         default=0.0,
         metadata={
             "help": "time constant (s) of the lag inverted on the labels (0: labels used as "
-            "they are; None in Python: the robot's command lag + servo time constant)"
+            "they are; None in Python: the robot's response time constant, for v0 its "
+            "command lag + servo time constant)"
         },
     )
 
@@ -256,9 +266,10 @@ def train_policy(
         direction_noise: std of the noise on the direction of travel (module docstring);
             0 turns it off.
         label_lead: time constant (s) of the lag inverted on the actions before training
-            (module docstring); None: ``robot_limits``' lag (the default limits' without
-            them) plus :data:`~fabco_policies.robot_prior.SERVO_TIME_CONSTANT`; 0: the actions
-            as they are.
+            (module docstring); None: the robot's response time constant (``task``'s,
+            else ``robot_limits``' lag, the default limits' without them, plus
+            :data:`~fabco_policies.robot_prior.SERVO_TIME_CONSTANT`); 0: the actions as they
+            are.
         labels: ``"idm"``: learn each episode's ``actions``; ``"commands"``: learn the
             commands that trace its demonstrated path at the speed the robot reaches
             (:func:`fabco_policies.robot_prior.demonstration_commands`, from ``states``,
@@ -297,14 +308,13 @@ def train_policy(
         raise ValueError(f"labels must be one of {LABEL_SOURCES}, got {labels!r}")
     if label_lead is None or labels == "commands":
         limits = RobotLimits() if robot_limits is None else RobotLimits.from_dict(robot_limits)
+        response = _response_time_constant(task, limits)
     if label_lead is None:
-        label_lead = 0.0 if labels == "commands" else limits.lag + SERVO_TIME_CONSTANT
+        label_lead = 0.0 if labels == "commands" else response
     if not label_lead >= 0:
         raise ValueError(f"label_lead must be >= 0, got {label_lead!r}")
     if labels == "commands" and label_lead > 0:
         raise ValueError("labels='commands' are commands already: label_lead must be 0")
-    # The robot's response the commands invert: the task's (the arm has no command lag).
-    response_time_constant = None if task is None else task_spec(task).response_time_constant
     inputs, targets, masks, step_actions, step_w = [], [], [], [], []
     features = []
     for n, ep in enumerate(episodes):
@@ -313,9 +323,7 @@ def train_policy(
         states = ep["states"]
         w = np.asarray(ep["weights"] if fpl else np.ones(len(states)), dtype=np.float32)
         if labels == "commands":
-            states, actions, source = demonstration_commands(
-                states, limits, 1.0 / fps, response_time_constant
-            )
+            states, actions, source = demonstration_commands(states, limits, 1.0 / fps, response)
             actions = actions.astype(np.float32)
             w = w[np.minimum(source.astype(int), len(w) - 1)]
         else:

@@ -141,6 +141,14 @@ def test_the_arms_commands_invert_no_lag() -> None:
     twist = np.diff(states[:, :3], axis=0) / DT
     np.testing.assert_allclose(commands[:-1, :3], twist, atol=1e-12)
     assert np.all(commands[-1] == 0.0)  # at rest after the last pose
+    # The lag lead asked of the trainer (label_lead=None) is the task's response too: none.
+    episode = {"states": noisy, "actions": _true(clean_family(PEG, "arc", 1)[0])}
+    policy, _ = train_policy(
+        [episode], fpl=False, labels="idm", label_lead=None, epochs=1, progress=False,
+        task="fabco/PegInsertion-v1",
+    )  # fmt: skip
+    raw = episode["actions"].mean(axis=0)
+    np.testing.assert_allclose(policy.action_mean.numpy(), raw, rtol=1e-4, atol=1e-5)
 
 
 def test_training_on_command_labels_retimes_states_and_keeps_the_weights() -> None:
