@@ -16,6 +16,9 @@ frames/s on the dataset) are used otherwise. For the kinematic estimator the fir
 demonstration (the arm placed by IK from its home posture) is timed on its own. The load
 average is printed with the figures (the machine's other work lengthens the wall-clock
 tail; the CPU-time percentiles leave out the time the scheduler gives other processes).
+Where the slow updates come from is shown by running the same stream ``--passes`` times
+(:func:`repeated_latency`): if the same poses were slow in every pass the cost would be the
+code's; if they are not, the pass was slowed down while they ran.
 
     uv run python benchmarks/feasibility_latency.py [--models DIR] [--poses 5000]
     uv run python benchmarks/feasibility_latency.py --task fabco/PegInsertion-v1 --frames 5000
@@ -88,6 +91,34 @@ def online_latency(models: DynamicsModels, n: int) -> tuple[float, float, float,
     return tuple(float(np.percentile(x, q) * 1e3) for x in (times, cpu) for q in (50, 99))
 
 
+def repeated_latency(
+    models: DynamicsModels, n: int, passes: int = 3
+) -> tuple[list[float], float, float]:
+    """Where the slow updates come from: the same stream of ``n`` poses, ``passes`` times.
+
+    Returns the p99 (ms) of each pass, the p99 over poses of each pose's fastest pass (the
+    code's own cost per pose, with what slowed one pass down left out) and the share of the
+    first pass's slowest 1 % that are among the second's too (1 if some poses are slow in
+    themselves, about 0.01 if the machine, not the pose, made them slow)."""
+    torch.set_num_threads(1)
+    estimator = OnlineFeasibility(models)
+    poses = _poses(n + 200)
+    times = np.empty((passes, n))
+    for k in range(passes):
+        estimator.reset()
+        for pose in poses[:200]:
+            estimator.update(pose)
+        for i, pose in enumerate(poses[200:]):
+            start = time.perf_counter()
+            estimator.update(pose)
+            times[k, i] = time.perf_counter() - start
+    per_pass = [float(np.percentile(t, 99) * 1e3) for t in times]
+    fastest = float(np.percentile(times.min(axis=0), 99) * 1e3)
+    slow = times[:2] > np.percentile(times[:2], 99, axis=1, keepdims=True)
+    shared = float((slow[0] & slow[1]).sum() / max(slow[0].sum(), 1)) if passes > 1 else 1.0
+    return per_pass, fastest, shared
+
+
 def _best_seconds(run, repeats: int) -> float:
     """Shortest wall time (s) of ``repeats`` calls of ``run()``."""
     best = np.inf
@@ -123,6 +154,12 @@ def main() -> None:
     parser.add_argument("--poses", type=int, default=5000, help="online poses to time")
     parser.add_argument("--frames", type=int, default=200_000, help="batch sequence length")
     parser.add_argument("--demos", type=int, default=200, help="demonstrations in the dataset")
+    parser.add_argument(
+        "--passes",
+        type=int,
+        default=3,
+        help="passes of the online stream for the slow-update diagnostic (1: none)",
+    )
     args = parser.parse_args()
     if args.models:
         models = DynamicsModels.from_pretrained(args.models)
@@ -138,6 +175,14 @@ def main() -> None:
     print(f"{'online update p50':32s} {p50:13.3f} ms {'':>12s}")
     print(f"{'online update p99':32s} {p99:13.3f} ms {'<= 1 ms' if arm else '<= 0.5 ms':>12s}")
     print(f"{'online update p50 / p99, CPU time':32s} {cpu50:6.3f} / {cpu99:.3f} ms")
+    if args.passes > 1:
+        per_pass, fastest, shared = repeated_latency(models, args.poses, args.passes)
+        print(
+            f"{'online p99 of ' + str(args.passes) + ' passes':32s} "
+            f"{' / '.join(f'{x:.3f}' for x in per_pass)} ms"
+        )
+        print(f"{'  p99 of each pose fastest pass':32s} {fastest:13.3f} ms")
+        print(f"{'  slowest 1 % shared by 2 passes':32s} {100 * shared:12.0f} %")
     if arm:
         first = first_pose_latency(models)
         print(f"{'online first pose (placing) p50':32s} {first:13.3f} ms {'':>12s}")

@@ -80,7 +80,9 @@ def pose_difference(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
         if arr.ndim == 0 or arr.shape[-1] != POSE_DIM:
             raise ValueError(f"{name}: expected shape (..., {POSE_DIM}), got {arr.shape}")
     diff = a - b
-    diff[..., 3:] = wrap_angle(diff[..., 3:])
+    angles = diff[..., 3:]
+    if angles.size and np.abs(angles).max() >= np.pi:  # differences within (-pi, pi) stay
+        diff[..., 3:] = wrap_angle(angles)
     return diff
 
 

@@ -129,7 +129,6 @@ _EYE6 = np.eye(6)
 _MINOR_COLUMNS = np.array([[c for c in range(7) if c != k] for k in range(7)])
 """Row k: the Jacobian's columns without column k (its 6x6 minors)."""
 _MINOR_SIGNS = np.where(np.arange(7) % 2, -1.0, 1.0)
-_IK_REGULARISER = IK_DAMPING**2 * np.eye(6)
 _CONVERGED = np.repeat(IK_CONVERGED, 3)
 MUJOCO_BATCH = 8
 """From this many configurations on, forward kinematics come from the numpy chain (one pass
@@ -185,13 +184,21 @@ def pose_twists(
     return twists / dt
 
 
+def damped_least_squares(jacobian: np.ndarray, vectors: np.ndarray, damping: float) -> np.ndarray:
+    """``J^T (J J^T + damping^2 I)^-1 v`` (T, 7) for Jacobians (T, 6, 7) and vectors (T, 6):
+    the joint motion of least norm that makes the tool move by ``v`` (damped near a
+    singularity); :func:`joint_rates` and the IK's steps."""
+    transposed = np.swapaxes(jacobian, 1, 2)
+    solved = np.linalg.solve(jacobian @ transposed + damping**2 * _EYE6, vectors[:, :, None])
+    return (transposed @ solved)[:, :, 0]
+
+
 def joint_rates(
     jacobian: np.ndarray, twists: np.ndarray, damping: float = RATE_DAMPING
 ) -> np.ndarray:
     """Least-norm joint velocities (T, 7) for tool twists (T, 6) at Jacobians (T, 6, 7):
     ``qdot = J^T (J J^T + mu^2 I)^-1 xi``."""
-    jjt = jacobian @ np.swapaxes(jacobian, 1, 2) + damping**2 * _EYE6
-    return np.einsum("tji,tj->ti", jacobian, np.linalg.solve(jjt, twists[..., None])[..., 0])
+    return damped_least_squares(jacobian, twists, damping)
 
 
 def velocity_scale(rates: np.ndarray, caps: np.ndarray, slack: float = ARM_SLACK) -> np.ndarray:
@@ -437,9 +444,7 @@ def robot_mismatch(saved: dict, current: dict) -> str | None:
 def _gauss_newton(jacobian: np.ndarray, error: np.ndarray) -> np.ndarray:
     """``clip(J^T (J J^T + lambda^2 I)^-1 e, +-IK_MAX_STEP)`` (n, 7) for Jacobians (n, 6, 7)
     and residuals (n, 6) (:data:`IK_DAMPING`, :data:`IK_MAX_STEP`)."""
-    transposed = np.swapaxes(jacobian, 1, 2)
-    solved = np.linalg.solve(jacobian @ transposed + _IK_REGULARISER, error[:, :, None])
-    return np.clip((transposed @ solved)[:, :, 0], -IK_MAX_STEP, IK_MAX_STEP)
+    return np.clip(damped_least_squares(jacobian, error, IK_DAMPING), -IK_MAX_STEP, IK_MAX_STEP)
 
 
 class ArmKinematics:

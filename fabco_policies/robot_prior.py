@@ -85,7 +85,9 @@ def project_onto_limits(
         slack: relative margin on the limits.
 
     Returns:
-        The limited pose changes (T, 6).
+        The limited pose changes (T, 6): a step's linear or angular part within both its
+        caps as it is (what the robot can make is its own projection), the others as
+        :func:`_limit` clips them.
     """
     euler = poses[:, 3:]
     # Both steps (the one to project, then the previous) as (2, T, 2, 3): each step's linear
@@ -100,10 +102,17 @@ def project_onto_limits(
         ]
     )
     caps = rates * dt * (1.0 + slack)
+    squared = np.square(caps[:, :, 0])
+    fits = (np.square(steps[0]).sum(axis=-1) <= squared[0]) & (
+        np.square(steps[0] - steps[1]).sum(axis=-1) <= squared[1]
+    )
+    out = np.array(delta_pred, dtype=np.float64)
+    if fits.all():
+        return out
     limited = _limit(steps[0], steps[1], caps[0], caps[1])
-    out = np.empty_like(delta_pred)
-    out[:, :3] = limited[:, 0]
-    out[:, 3:] = angular_velocity_to_euler_rates(euler, limited[:, 1])
+    linear, angular = ~fits[:, 0], ~fits[:, 1]
+    out[linear, :3] = limited[linear, 0]
+    out[angular, 3:] = angular_velocity_to_euler_rates(euler[angular], limited[angular, 1])
     return out
 
 

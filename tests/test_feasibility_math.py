@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from fabco_envs.robot import RobotLimits, euler_rate_matrix
 from fabco_policies.feasibility import (
     DEFAULT_GAMMA,
     DEFAULT_KAPPA,
@@ -27,6 +28,7 @@ from fabco_policies.feasibility import (
     training_weights,
     wrap_angle,
 )
+from fabco_policies.robot_prior import project_onto_limits
 
 SETTINGS = settings(max_examples=60, deadline=None)
 finite = st.floats(-50.0, 50.0, allow_nan=False, allow_infinity=False)
@@ -86,6 +88,21 @@ def test_pose_difference_wraps_angles_only() -> None:
 def test_pose_difference_rejects_wrong_width() -> None:
     with pytest.raises(ValueError, match="a"):
         pose_difference(np.zeros(5), np.zeros(6))
+
+
+@SETTINGS
+@given(
+    arrays(np.float64, (4, 6), elements=st.floats(-10.0, 10.0)),
+    arrays(np.float64, (4, 6), elements=st.floats(-10.0, 10.0)),
+)
+def test_pose_difference_is_the_plain_difference_with_its_angles_wrapped(
+    a: np.ndarray, b: np.ndarray
+) -> None:
+    d = pose_difference(a, b)
+    assert d[:, :3].tolist() == (a - b)[:, :3].tolist()
+    assert d[:, 3:].tolist() == wrap_angle(a - b)[:, 3:].tolist()
+    # differences already in range are returned as they are, whatever the batch holds
+    assert pose_difference(a[:1], b[:1]).tolist() == d[:1].tolist()
 
 
 # --- pose-level feasibility ------------------------------------------------------------------
@@ -380,3 +397,57 @@ def test_calibrate_sigma_f_bad_input() -> None:
         calibrate_sigma_f(np.ones((3, 5)))
     with pytest.raises(ValueError, match="errors"):
         calibrate_sigma_f(np.full((3, 6), np.nan))
+
+
+# --- the robot prior's projection onto the speed and acceleration limits -----------------------
+
+_LIMITS = RobotLimits()
+_DT, _SLACK = 0.05, 0.05
+
+
+def _world(poses: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """Steps (T, 6) as world-frame (linear, angular) displacements (T, 2, 3)."""
+    angular = np.stack(
+        [euler_rate_matrix(e) @ d for e, d in zip(poses[:, 3:], steps[:, 3:], strict=True)]
+    )
+    return np.stack([steps[:, :3], angular], axis=1)
+
+
+_caps = st.floats(0.0, 2.0)  # share of a limit
+
+
+@SETTINGS
+@given(
+    arrays(np.float64, (5, 6), elements=st.floats(-1.0, 1.0)),
+    arrays(np.float64, (5, 6), elements=st.floats(-1.0, 1.0)),
+    arrays(np.float64, (5, 6), elements=st.floats(-1.0, 1.0)),
+    _caps,
+    _caps,
+)
+def test_projection_keeps_steps_the_robot_can_make_and_holds_its_speed_elsewhere(
+    poses: np.ndarray, prev: np.ndarray, pred: np.ndarray, speed_share: float, turn_share: float
+) -> None:
+    speed = np.array([_LIMITS.max_linear_speed, _LIMITS.max_angular_speed]) * _DT
+    # steps up to twice the speed limit, the previous one at the speed share of it
+    prev = prev * np.repeat(speed * speed_share / np.sqrt(3), 3)
+    pred = pred * np.repeat(speed * turn_share / np.sqrt(3), 3)
+    allowed = project_onto_limits(poses, prev, pred, _LIMITS, _DT, _SLACK)
+    caps = speed * (1 + _SLACK)
+    accel = np.array([_LIMITS.max_linear_accel, _LIMITS.max_angular_accel]) * _DT**2
+    world_pred, world_prev = _world(poses, pred), _world(poses, prev)
+    # a part (linear, angular) of a step within its speed and acceleration caps is kept as it is
+    fits = (np.linalg.norm(world_pred, axis=2) <= caps * (1 - 1e-9)) & (
+        np.linalg.norm(world_pred - world_prev, axis=2) <= accel * (1 + _SLACK) * (1 - 1e-9)
+    )
+    for part, columns in ((0, slice(0, 3)), (1, slice(3, 6))):
+        kept = fits[:, part]
+        assert allowed[kept, columns].tolist() == pred[kept, columns].tolist()
+    world = _world(poses, allowed)
+    norms = np.linalg.norm(world, axis=2)
+    assert (norms <= caps * (1 + 1e-9)).all()
+    # where the speed cap leaves the step alone, the change from the previous one is capped
+    inside = norms < caps * (1 - 1e-9)
+    change = np.linalg.norm(world - world_prev, axis=2)
+    assert (
+        change[inside] <= np.broadcast_to(accel * (1 + _SLACK), change.shape)[inside] * (1 + 1e-9)
+    ).all()
