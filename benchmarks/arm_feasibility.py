@@ -19,11 +19,12 @@ against N.
     uv run python benchmarks/arm_feasibility.py --sizes 20 200 10 50 100 --epochs 40 \\
         --output results/arm_feasibility.json --figure docs/figures/arm_data_efficiency.png
     uv run python benchmarks/arm_feasibility.py --from-json results/arm_feasibility.json
-    # replicates: --seed 1 (robot data, training and the sets' draws) and the comparison
+    # replicates: --seed 1 to 4 (robot data, training and the sets' draws), the comparison
     uv run python benchmarks/arm_feasibility.py --sizes 20 200 --seed 1 \\
         --output results/arm_feasibility_seed1.json
     uv run python benchmarks/arm_feasibility.py --from-json results/arm_feasibility.json \\
-        results/arm_feasibility_seed1.json results/arm_feasibility_seed2.json
+        results/arm_feasibility_seed1.json results/arm_feasibility_seed2.json \\
+        results/arm_feasibility_seed3.json results/arm_feasibility_seed4.json
 """
 
 from __future__ import annotations
