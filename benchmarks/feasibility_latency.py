@@ -161,6 +161,9 @@ def main() -> None:
         help="passes of the online stream for the slow-update diagnostic (1: none)",
     )
     args = parser.parse_args()
+    for name in ("poses", "frames", "demos", "passes"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} must be at least 1, got {getattr(args, name)}")
     if args.models:
         models = DynamicsModels.from_pretrained(args.models)
     else:
