@@ -74,20 +74,26 @@ def first_pose_latency(models: DynamicsModels, n: int = 50) -> float:
     return float(np.median(times) * 1e3)
 
 
+def _timed_pass(estimator: OnlineFeasibility, poses: np.ndarray, warmup: int = 200):
+    """One demonstration's worth of ``update`` calls after ``reset``: the seconds of each of
+    ``poses[warmup:]``, in wall-clock and in the process's CPU time (two arrays)."""
+    estimator.reset()
+    for pose in poses[:warmup]:
+        estimator.update(pose)
+    wall, cpu = np.empty(len(poses) - warmup), np.empty(len(poses) - warmup)
+    for i, pose in enumerate(poses[warmup:]):
+        start, start_cpu = time.perf_counter(), time.process_time()
+        estimator.update(pose)
+        wall[i] = time.perf_counter() - start
+        cpu[i] = time.process_time() - start_cpu
+    return wall, cpu
+
+
 def online_latency(models: DynamicsModels, n: int) -> tuple[float, float, float, float]:
     """(p50, p99) in ms of one ``update`` call in wall-clock time, then in the process's CPU
     time (which leaves out the time a loaded machine's scheduler gives other processes)."""
     torch.set_num_threads(1)
-    estimator = OnlineFeasibility(models)
-    poses = _poses(n + 200)
-    for pose in poses[:200]:
-        estimator.update(pose)
-    times, cpu = np.empty(n), np.empty(n)
-    for i, pose in enumerate(poses[200:]):
-        start, start_cpu = time.perf_counter(), time.process_time()
-        estimator.update(pose)
-        times[i] = time.perf_counter() - start
-        cpu[i] = time.process_time() - start_cpu
+    times, cpu = _timed_pass(OnlineFeasibility(models), _poses(n + 200))
     return tuple(float(np.percentile(x, q) * 1e3) for x in (times, cpu) for q in (50, 99))
 
 
@@ -101,17 +107,8 @@ def repeated_latency(
     first pass's slowest 1 % that are among the second's too (1 if some poses are slow in
     themselves, about 0.01 if the machine, not the pose, made them slow)."""
     torch.set_num_threads(1)
-    estimator = OnlineFeasibility(models)
-    poses = _poses(n + 200)
-    times = np.empty((passes, n))
-    for k in range(passes):
-        estimator.reset()
-        for pose in poses[:200]:
-            estimator.update(pose)
-        for i, pose in enumerate(poses[200:]):
-            start = time.perf_counter()
-            estimator.update(pose)
-            times[k, i] = time.perf_counter() - start
+    estimator, poses = OnlineFeasibility(models), _poses(n + 200)
+    times = np.array([_timed_pass(estimator, poses)[0] for _ in range(passes)])
     per_pass = [float(np.percentile(t, 99) * 1e3) for t in times]
     fastest = float(np.percentile(times.min(axis=0), 99) * 1e3)
     slow = times[:2] > np.percentile(times[:2], 99, axis=1, keepdims=True)

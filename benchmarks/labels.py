@@ -55,9 +55,9 @@ from fabco_policies.policy_training import (  # noqa: E402
     train_policy,
 )
 from fabco_policies.robot_prior import (  # noqa: E402
-    SERVO_TIME_CONSTANT,
     lag_inverted_twist,
     lag_lead,
+    response_time_constant,
 )
 
 PEG, CIRCLE = "fabco/PegInsertion-v0", "fabco/CircleTracing-v0"
@@ -99,7 +99,7 @@ without the physical normalisation floor."""
 
 def true_labels(clean: np.ndarray, limits, dt: float) -> np.ndarray:
     """The twists (T, 6) that reproduce a noise-free demonstration on the robot."""
-    return lag_inverted_twist(clean, dt, limits.lag + SERVO_TIME_CONSTANT)
+    return lag_inverted_twist(clean, dt, response_time_constant(limits))
 
 
 def smoothed_lag_inverse(poses: np.ndarray, limits, dt: float) -> np.ndarray:
@@ -300,7 +300,7 @@ def cmd_lag(args: argparse.Namespace) -> None:
     for env_id, path in ((PEG, args.peg_models), (CIRCLE, args.circle_models)):
         models = _models(path)
         limits, dt = models.robot_limits, models.dt
-        lead = limits.lag + SERVO_TIME_CONSTANT
+        lead = response_time_constant(limits)
         sources = {"scripted": _scripted(env_id, SANITY_DEMOS[env_id])}
         for name in FAMILIES[env_id]:
             sources[name] = (

@@ -57,7 +57,7 @@ from fabco_envs.robot import RobotLimits
 from fabco_envs.tasks import task_spec
 from fabco_policies.fpl_loss import corrective_perturbation, weighted_chunk_l1
 from fabco_policies.policy import ChunkingPolicy, history_features
-from fabco_policies.robot_prior import SERVO_TIME_CONSTANT, demonstration_commands, lag_lead
+from fabco_policies.robot_prior import demonstration_commands, lag_lead, response_time_constant
 
 STD_FLOOR = 1e-3
 """Smallest normalisation std of components without a physical floor below."""
@@ -69,26 +69,26 @@ CORRECTION_GAIN = 2.0
 """Default correction of the augmentation (1/s): velocity per unit pose error."""
 DIRECTION_NOISE = 0.3
 """Default std of the noise on the direction of travel's components (a unit vector)."""
-HISTORY = 3
+DIRECTION_HISTORY = 3
+"""The direction-of-travel window over three steps (the default, :data:`HISTORY`)."""
+HISTORY = DIRECTION_HISTORY
 """Default direction-of-travel window of a trained policy (control steps; 0: the pose alone,
 the paper's input). The direction of travel tells apart demonstrations that pass the same
 pose both ways; with the default ``labels="commands"`` it passes every demonstration family,
 the scripted sanity check and the study's simulated subjects' circles (``docs/labels.md``;
 with the IDM's labels led by the lag it failed the last)."""
-DIRECTION_HISTORY = 3
-"""The direction-of-travel window over three steps (the default, :data:`HISTORY`)."""
 LABEL_SOURCES = ("idm", "commands")
 """What a policy learns (``labels``): the dataset's IDM actions, or the commands that trace
 each demonstration's path at the speed the robot reaches (module docstring)."""
 
 
-def _response_time_constant(task: str | None, limits: RobotLimits) -> float:
+def _task_response_time_constant(task: str | None, limits: RobotLimits) -> float:
     """The time constant (s) of the robot's response from command to motion: the task's
     (:attr:`fabco_envs.tasks.TaskSpec.response_time_constant`; the arm has no command lag),
-    else ``limits``' command lag plus :data:`~fabco_policies.robot_prior.SERVO_TIME_CONSTANT`
-    (the v0 robot)."""
+    else the v0 robot's for ``limits``
+    (:func:`fabco_policies.robot_prior.response_time_constant`)."""
     own = None if task is None else task_spec(task).response_time_constant
-    return limits.lag + SERVO_TIME_CONSTANT if own is None else own
+    return response_time_constant(limits) if own is None else own
 
 
 def _policy_default(name: str) -> Any:
@@ -266,10 +266,9 @@ def train_policy(
         direction_noise: std of the noise on the direction of travel (module docstring);
             0 turns it off.
         label_lead: time constant (s) of the lag inverted on the actions before training
-            (module docstring); None: the robot's response time constant (``task``'s,
-            else ``robot_limits``' lag, the default limits' without them, plus
-            :data:`~fabco_policies.robot_prior.SERVO_TIME_CONSTANT`); 0: the actions as they
-            are.
+            (module docstring); None: the robot's response time constant (``task``'s, else
+            :func:`~fabco_policies.robot_prior.response_time_constant` of ``robot_limits``,
+            the default limits' without them); 0: the actions as they are.
         labels: ``"idm"``: learn each episode's ``actions``; ``"commands"``: learn the
             commands that trace its demonstrated path at the speed the robot reaches
             (:func:`fabco_policies.robot_prior.demonstration_commands`, from ``states``,
@@ -308,7 +307,7 @@ def train_policy(
         raise ValueError(f"labels must be one of {LABEL_SOURCES}, got {labels!r}")
     if label_lead is None or labels == "commands":
         limits = RobotLimits() if robot_limits is None else RobotLimits.from_dict(robot_limits)
-        response = _response_time_constant(task, limits)
+        response = _task_response_time_constant(task, limits)
     if label_lead is None:
         label_lead = 0.0 if labels == "commands" else response
     if not label_lead >= 0:

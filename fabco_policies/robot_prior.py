@@ -132,6 +132,13 @@ SERVO_TIME_CONSTANT = 0.01
 close to one first-order lag of ``lag + SERVO_TIME_CONSTANT``."""
 
 
+def response_time_constant(limits: RobotLimits) -> float:
+    """The v0 robot's response from command to motion as one first-order lag (s): its
+    command lag plus :data:`SERVO_TIME_CONSTANT` (a task can name its own,
+    :attr:`fabco_envs.tasks.TaskSpec.response_time_constant`)."""
+    return limits.lag + SERVO_TIME_CONSTANT
+
+
 def lag_inverted_twist(poses: np.ndarray, dt: float, time_constant: float) -> np.ndarray:
     """The commanded twists (T, 6) that make a first-order-lag robot reproduce ``poses``.
 
@@ -149,7 +156,7 @@ def lag_inverted_twist(poses: np.ndarray, dt: float, time_constant: float) -> np
     Args:
         poses: (T, 6) m and rad at period ``dt`` (s).
         dt: step period (s).
-        time_constant: the lag (s), e.g. ``limits.lag + SERVO_TIME_CONSTANT``; 0: none (the
+        time_constant: the lag (s), e.g. :func:`response_time_constant`; 0: none (the
             finite-difference twist).
 
     Returns:
@@ -253,7 +260,7 @@ def demonstration_commands(
     The positions are smoothed (:data:`COMMAND_SMOOTHING`, where the demonstration is long
     enough), the path is retimed to the speed limits (:func:`retime_to_limits`) and the
     robot's lag is inverted on it (:func:`lag_inverted_twist`; ``time_constant`` (s) of the
-    robot's response, None: the command lag plus :data:`SERVO_TIME_CONSTANT`, the v0 robot's;
+    robot's response, None: :func:`response_time_constant`, the v0 robot's;
     the arm's is :attr:`fabco_envs.tasks.TaskSpec.response_time_constant`). For a feasible
     demonstration these are the commands that reproduce it; for a too-fast one, the commands
     that follow its path at the limits.
@@ -269,5 +276,5 @@ def demonstration_commands(
         smooth[:, :3] = savgol_filter(smooth[:, :3], window, order, axis=0, mode="nearest")
     states, source = retime_to_limits(smooth, limits, dt)
     if time_constant is None:
-        time_constant = limits.lag + SERVO_TIME_CONSTANT
+        time_constant = response_time_constant(limits)
     return states, lag_inverted_twist(states, dt, time_constant), source
