@@ -343,17 +343,55 @@ def _check_sidecar(sidecar: dict, info: dict, lengths: dict[int, int] | None) ->
             )
     if kind == "demonstrations":
         for key, entry in episodes.items():
-            problems += [f"{where}: episode {key}: {p}" for p in _check_demo_entry(entry)]
+            length = None if lengths is None or not key.isdigit() else lengths.get(int(key))
+            problems += [f"{where}: episode {key}: {p}" for p in _check_demo_entry(entry, length)]
     return problems
 
 
-def _check_demo_entry(entry: object) -> list[str]:
+def recording_notes(root: str | Path) -> list[str]:
+    """Facts about how a (valid) dataset was recorded that are not problems: demonstration
+    episodes that end at the task's completion because they were recorded before recordings
+    kept the whole demonstration (a completed episode whose sidecar entry has no
+    ``success_frame``)."""
+    sidecar, _ = _read_json(Path(root) / SIDECAR_PATH, SIDECAR_PATH)
+    if not isinstance(sidecar, dict) or sidecar.get("kind") != "demonstrations":
+        return []
+    entries = sidecar.get("episodes")
+    if not isinstance(entries, dict):
+        return []
+    cut = sorted(
+        (k for k, e in entries.items()
+         if isinstance(e, dict) and e.get("success") is True and "success_frame" not in e),
+        key=lambda k: int(k) if k.isdigit() else -1,
+    )  # fmt: skip
+    if not cut:
+        return []
+    shown = ", ".join(cut[:10]) + (" ..." if len(cut) > 10 else "")
+    return [
+        f"{SIDECAR_PATH}: {len(cut)} of {len(entries)} episode(s) ({shown}) end at the task's "
+        "completion: recorded before recordings kept the whole demonstration, so what the "
+        "demonstrator did after that frame is not in the data"
+    ]
+
+
+def _check_demo_entry(entry: object, length: int | None = None) -> list[str]:
     if not isinstance(entry, dict):
         return ["must be an object"]
     missing = [k for k in DEMO_EPISODE_KEYS if k not in entry]
     if missing:
         return [f"missing {', '.join(missing)}"]
     problems = []
+    if "success_frame" in entry:
+        frame, success = entry["success_frame"], entry.get("success")
+        if frame is None:
+            if success is True:
+                problems.append("success is true but success_frame is null")
+        elif not (isinstance(frame, int) and not isinstance(frame, bool) and frame >= 0):
+            problems.append(f"success_frame {frame!r} must be null or a frame index >= 0")
+        elif length is not None and frame >= length:
+            problems.append(f"success_frame {frame} is past the episode's {length} frames")
+        elif success is not True:
+            problems.append(f"success_frame {frame} is set but success is {success!r}")
     sigma_f = np.asarray(entry["sigma_f"], dtype=object)
     n_pose = DEMO_FEATURES["feasibility.pose"]["shape"][0]
     if sigma_f.shape not in ((), (n_pose,)) or not all(

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -343,10 +344,11 @@ class LSLSource:
         self._inlet.open_stream(timeout=self.timeout)
 
     def poses(self) -> Iterator[NDArray[np.float64]]:
-        """Yield one (6,) float64 pose per ``1 / fps`` of stream time, forever.
+        """Yield one (6,) float64 pose per ``1 / fps`` of stream time until the stream stops.
 
-        Samples buffered before the call are discarded; raises TimeoutError when no sample
-        arrives for ``timeout`` seconds.
+        Samples buffered before the call are discarded. The stream has stopped (the
+        demonstration is over, the iterator ends) when no sample arrives for ``timeout``
+        seconds after the first one; raises TimeoutError when none arrives at all.
         """
         self._inlet.flush()
         period = 1.0 / self.fps
@@ -355,6 +357,8 @@ class LSLSource:
         k = implausible = 0
         while True:
             sample, stamp = self._inlet.pull_sample(timeout=self.timeout)
+            if sample is None and k > 0:
+                return
             if sample is None:
                 raise TimeoutError(
                     f"no sample from LSL stream {self.stream_name!r} for {self.timeout:g} s"
@@ -399,8 +403,12 @@ class LSLSource:
         n = round(duration_s * self.fps) if duration_s is not None else n_frames
         if n < 1:
             raise ValueError(f"a recording needs at least 1 frame, got {n}")
-        stream = self.poses()
-        return np.stack([next(stream) for _ in range(n)])
+        poses = list(itertools.islice(self.poses(), n))
+        if len(poses) < n:
+            raise TimeoutError(
+                f"LSL stream {self.stream_name!r} stopped after {len(poses)} of {n} frames"
+            )
+        return np.stack(poses)
 
     def close(self) -> None:
         """Close the inlet."""

@@ -55,8 +55,10 @@ class CircleTracingEnv(FabcoTaskEnv):
     30 mm. The reference is the drawn circle unless the caller passes the demonstrated paths
     (``reference_paths=[(N, 3) arrays]`` as an env kwarg or a reset option).
 
-    **Termination**: when the fifth lap is done (success or failure by Hausdorff distance);
-    in robot mode also on leaving the workspace. Truncation: ``max_episode_steps``
+    **Termination**: in robot mode when the fifth lap is done (success or failure by
+    Hausdorff distance) or on leaving the workspace. In demonstration mode never: the
+    demonstrator ends the demonstration (a person finishes the lap and lifts the pen);
+    ``is_success`` stays as the fifth lap left it. Truncation: ``max_episode_steps``
     (600 = 30 s).
 
     **Info**: ``is_success``, ``workspace_violation`` (sticky), ``laps``, and, once the fifth
@@ -97,6 +99,7 @@ class CircleTracingEnv(FabcoTaskEnv):
         self._swept = 0.0
         self._laps = 0
         self._hausdorff: float | None = None
+        self._completed = False
         self._last_angle = self._angle(self._path[0])
 
     @staticmethod
@@ -118,9 +121,11 @@ class CircleTracingEnv(FabcoTaskEnv):
         self._laps = int(abs(self._swept) // (2 * np.pi))
         if self._laps >= LAPS_REQUIRED and self._hausdorff is None:
             self._hausdorff = hausdorff_distance(np.array(self._path), self.reference_paths)
-            success = self._hausdorff <= HAUSDORFF_LIMIT and not self._violated
-            return success, True
-        return False, self.mode == "robot" and self._violated
+            self._completed = self._hausdorff <= HAUSDORFF_LIMIT and not self._violated
+            return self._completed, self.mode == "robot"
+        if self.mode == "demonstration":
+            return self._completed, False
+        return False, self._violated
 
     def _task_info(self) -> dict[str, Any]:
         info: dict[str, Any] = {"laps": self._laps}

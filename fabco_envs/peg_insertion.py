@@ -61,9 +61,11 @@ class PegInsertionEnv(FabcoTaskEnv):
     **Success**: the tip is inserted in the left vial (within its bore and at least 30 mm
     below the rim) without having touched the obstacle and without having left the workspace.
 
-    **Termination**: on success; in robot mode also on obstacle contact or on leaving the
-    workspace (neither can be undone). In demonstration mode the episode ends on insertion,
-    the violations are recorded in ``info``. Truncation: ``max_episode_steps`` (300 = 15 s).
+    **Termination**: in robot mode on success, on obstacle contact or on leaving the
+    workspace (neither can be undone). In demonstration mode never: the demonstrator ends
+    the demonstration (a person pushes on to the bottom and lets go); ``is_success`` is true
+    on every step from the insertion on, and the violations are recorded in ``info``.
+    Truncation: ``max_episode_steps`` (300 = 15 s).
 
     **Info**: ``is_success``, ``workspace_violation`` and ``obstacle_contact`` (each sticky
     over the episode), ``inserted``.
@@ -118,7 +120,7 @@ class PegInsertionEnv(FabcoTaskEnv):
         failed = self._violated or self._contact
         success = self._inserted and not failed
         if self.mode == "demonstration":
-            return success, self._inserted
+            return success, False
         return success, success or failed
 
     def _task_info(self) -> dict[str, Any]:
@@ -129,14 +131,15 @@ def feasible_reference(speed: float = 0.15, clearance_height: float = 0.19) -> R
     """A hand-made path that solves the task within the robot's limits.
 
     Up out of the right vial, over the wall with the tip at ``clearance_height`` (m, inside
-    the workspace), down into the left vial; segment durations from ``speed`` (m/s).
+    the workspace), down into the left vial, 10 mm past the success depth, and a pause
+    there, as a person ends an insertion; segment durations from ``speed`` (m/s).
     """
     start = PegInsertionEnv.initial_pose
     bottom = VIAL_HEIGHT - INSERTION_DEPTH - 0.01
     above_right = [RIGHT_VIAL[0], RIGHT_VIAL[1], VIAL_HEIGHT + 0.03, 0, 0, 0]
     above_left = [LEFT_VIAL[0], LEFT_VIAL[1], VIAL_HEIGHT + 0.03, 0, 0, 0]
     # Above each vial the path repeats its waypoint: a pause (min_segment) that lets the
-    # robot settle before moving along the vial's axis.
+    # robot settle before moving along the vial's axis; at the bottom, the end of the motion.
     waypoints = np.array(
         [
             start,
@@ -146,6 +149,7 @@ def feasible_reference(speed: float = 0.15, clearance_height: float = 0.19) -> R
             [-0.05, 0.0, clearance_height, 0, 0, 0],
             above_left,
             above_left,
+            [LEFT_VIAL[0], LEFT_VIAL[1], bottom, 0, 0, 0],
             [LEFT_VIAL[0], LEFT_VIAL[1], bottom, 0, 0, 0],
         ]
     )

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from fabco_datasets.episodes import load_episodes, read_info, read_sidecar
-from fabco_datasets.validation import validate_dataset
+from fabco_datasets.validation import recording_notes, validate_dataset
 from fabco_pipelines.cli_support import (
     EXIT_FAILURE,
     EXIT_OK,
@@ -76,7 +76,7 @@ def _validate(args: argparse.Namespace) -> int:
     if target.is_dir():
         if args.revision is not None or args.endpoint is not None:
             raise UsageError(f"{target} is a local folder: --revision/--endpoint apply to repos")
-        return _report(str(target), validate_dataset(target))
+        return _report(str(target), target)
     _check_repo_id(args.target, args.revision, hint="neither a folder nor a valid repo id")
     from huggingface_hub import snapshot_download
     from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
@@ -93,7 +93,7 @@ def _validate(args: argparse.Namespace) -> int:
             local_dir=tmp,
             allow_patterns=list(DATASET_FILE_PATTERNS),
         )
-        return _report(f"{args.target}@{revision}", validate_dataset(tmp))
+        return _report(f"{args.target}@{revision}", Path(tmp))
 
 
 def _inspect(args: argparse.Namespace) -> int:
@@ -350,9 +350,14 @@ def _existing_dir(path: str) -> Path:
     return root
 
 
-def _report(name: str, problems: list[str]) -> int:
+def _report(name: str, root: Path) -> int:
+    """Validate the dataset at ``root``: its problems, or that it is valid and how it was
+    recorded (:func:`~fabco_datasets.validation.recording_notes`)."""
+    problems = validate_dataset(root)
     if not problems:
         print(f"{name}: a valid FABCO dataset")
+        for note in recording_notes(root):
+            print(f"note: {note}")
         return EXIT_OK
     for problem in problems:
         print(problem)

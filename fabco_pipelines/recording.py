@@ -9,6 +9,10 @@ demonstration mode under one feedback condition (:data:`CONDITIONS`):
 - after each demonstration, under ``visual`` and ``visuo-haptic``, the visual feedback
   figure (the path coloured by f_t, f_{t,d} per component over time) is saved as PNG and shown
   to the demonstrator (a simulated demonstrator reviews it);
+- a demonstration is recorded whole, up to the demonstrator's own end (the end of a replay
+  file, the stream's stop, a simulated or scripted demonstrator's end of motion), never cut
+  at the task's completion; its sidecar entry says whether the task was completed
+  (``success``) and at which frame first (``success_frame``);
 - every demonstration is labelled offline by the same models (IDM actions, f_t, f_{t,d},
   weights with kappa and gamma, s_PWM with tau) and saved as one episode; its sidecar entry
   holds the condition, subject, demonstrator, demonstration index, sigma_f / kappa / gamma /
@@ -19,10 +23,11 @@ demonstration mode under one feedback condition (:data:`CONDITIONS`):
 ``sim`` (a :class:`fabco_demonstrators.simulated.SimulatedDemonstrator` for ``--subject``;
 ``sim:oracle`` / ``sim:feedback`` pick its subject model, ``sim`` is the default model),
 ``replay:FILE_OR_DIR`` (CSV/NPZ files, one per demonstration), ``lsl:STREAM`` (a live
-motion-capture stream; a demonstration ends when the task is completed or after the
-env's time limit) and ``scripted`` (the task's hand-made feasible path with seeded variation,
-:func:`fabco_demonstrators.scripted.scripted_demonstration`: demonstration ``index`` is drawn from
-``(seed, index)``; it ignores feedback).
+motion-capture stream; a demonstration ends when the stream stops, no sample for the
+source's timeout, or at the env's time limit) and ``scripted`` (the task's hand-made
+feasible path with seeded variation,
+:func:`fabco_demonstrators.scripted.scripted_demonstration`: demonstration ``index`` is
+drawn from ``(seed, index)``; it ignores feedback).
 
 Resuming: a session on a root that already holds episodes of the same subject, condition
 and demonstrator continues at the next demonstration index. A simulated demonstrator's
@@ -297,9 +302,11 @@ def _perform_demonstration(
     haptics: HapticDevice | None,
     start: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
-    """Perform one demonstration through the env's demonstration mode; return its poses and
-    the env's final info. ``haptics`` None: no vibration reaches the demonstrator; ``start``
-    the requested start pose."""
+    """Perform one demonstration through the env's demonstration mode, every pose until the
+    demonstrator's own end (or the time limit), never cut at the task's completion; return
+    its poses and the env's final info plus ``success_frame``, the index of the first frame
+    at which the task counted as complete (None: never). ``haptics`` None: no vibration
+    reaches the demonstrator; ``start`` the requested start pose."""
     estimator.reset()
     duty = 0.0
 
@@ -309,6 +316,7 @@ def _perform_demonstration(
     poses: list[np.ndarray] = []
     info: dict[str, Any] = {}
     done = False
+    success_frame = None
     for pose in performer.perform(index, feedback, start):
         pose = np.asarray(pose, dtype=float)
         if poses:
@@ -316,6 +324,8 @@ def _perform_demonstration(
             done = terminated or truncated
         else:
             _, info = env.reset(options={"initial_pose": pose})
+        if success_frame is None and info.get("is_success", False):
+            success_frame = len(poses)
         poses.append(pose)
         step = estimator.update(pose)
         if step is not None and haptics is not None:
@@ -325,7 +335,7 @@ def _perform_demonstration(
             break
     if haptics is not None:
         haptics.send(0.0)
-    return np.array(poses), info
+    return np.array(poses), {**info, "success_frame": success_frame}
 
 
 def record_session(
@@ -485,13 +495,19 @@ def record_session(
                 checks = {
                     "workspace_violation": bool(info.get("workspace_violation", False)),
                     "obstacle_contact": bool(info.get("obstacle_contact", False)),
-                    "success": bool(info.get("is_success", False)),
+                    "success": info["success_frame"] is not None,
                 }
                 extra = {} if start is None else {"start_pose": [float(v) for v in start]}
                 writer.write_episode(
                     _frames(poses, labels, env_id),
                     spec.text,
-                    {**meta_base, "demonstration_index": index, **checks, **extra},
+                    {
+                        **meta_base,
+                        "demonstration_index": index,
+                        **checks,
+                        "success_frame": info["success_frame"],
+                        **extra,
+                    },
                 )
                 summary = DemoSummary(
                     index,

@@ -128,7 +128,8 @@ def test_record_replayed_demonstrations_on_v1(arm_dynamics: Path, tmp_path: Path
 @pytest.mark.slow
 def test_record_a_live_lsl_stream_on_v1(arm_dynamics: Path, tmp_path: Path) -> None:
     """A motion-capture outlet in this process streams a scripted demonstration at 100 Hz
-    (sender-timestamped, then holding the last pose); the session records it at 20 Hz."""
+    (sender-timestamped, then holding the last pose for 1 s) and stops; the session records
+    it at 20 Hz, whole: the demonstration ends with the stream, not at the insertion."""
     pylsl = pytest.importorskip("pylsl")
     poses = scripted_demonstration(PEG, 0, fps=100.0)
     name = f"fabco-arm-test-{uuid.uuid4().hex[:8]}"
@@ -139,7 +140,7 @@ def test_record_a_live_lsl_stream_on_v1(arm_dynamics: Path, tmp_path: Path) -> N
 
     def push() -> None:
         t0 = pylsl.local_clock()
-        for i in range(len(poses) + 3000):
+        for i in range(len(poses) + 100):
             if stop.is_set():
                 return
             outlet.push_sample(poses[min(i, len(poses) - 1)].tolist(), t0 + i / 100.0)
@@ -154,7 +155,11 @@ def test_record_a_live_lsl_stream_on_v1(arm_dynamics: Path, tmp_path: Path) -> N
         stop.set()
         thread.join()
     assert validate_dataset(root) == [] and _successes(root) == [True]
-    assert read_sidecar(root)["episodes"]["0"]["demonstrator"] == f"lsl:{name}"
+    entry = read_sidecar(root)["episodes"]["0"]
+    assert entry["demonstrator"] == f"lsl:{name}"
+    recorded = load_episodes(root)[0]["observation.state"]
+    assert entry["success_frame"] < len(recorded) - 20  # the hold after the insertion is kept
+    assert len(recorded) >= len(poses[::5]) + 15
 
 
 @pytest.mark.slow

@@ -139,10 +139,10 @@ def session(
     for i, subject in enumerate(SUBJECTS):
         demonstrator = SimulatedDemonstrator(task, subject, seed=seed, model=model)
         for k in range(DEMOS):
-            poses, f_t, info, terminated, _ = demonstrate(env, demonstrator, k, haptic, visual)
+            poses, f_t, info, _, truncated = demonstrate(env, demonstrator, k, haptic, visual)
             out["f"][i, k] = f_t.mean()
             out["violation"][i, k] = info["workspace_violation"]
-            out["ended"][i, k] = terminated
+            out["ended"][i, k] = not truncated  # the subject finished within the time limit
             out["speed"][i, k] = tracing_speed(poses) if task == "circle" else np.nan
     env.close()
     return out
@@ -196,20 +196,19 @@ def test_a_demonstration_completes_the_task(task: str) -> None:
     for subject in range(3):
         demonstrator = SimulatedDemonstrator(task, subject)
         poses, _, info, terminated, truncated = demonstrate(env, demonstrator, 0, False, False)
-        assert terminated and not truncated
+        # The subject ends the demonstration by itself; completing the task does not end it.
+        assert not terminated and not truncated and demonstrator.next_pose(0.0) is None
         if task == "peg":
             assert info["inserted"] and not info["obstacle_contact"]
             assert np.all(np.abs(poses[-1, :2] - LEFT_VIAL) <= 0.002)  # accurate insertion
         else:
             assert info["laps"] >= 5 and info["hausdorff"] <= 0.03
-            tracing = poses[30:]  # after the touch-down
+            # After the touch-down, up to the lift-off that follows the fifth lap.
+            tracing = poses[30 : np.flatnonzero(poses[:, 2] <= 0.002)[-1] + 1]
+            assert len(tracing) > len(poses) // 2 and poses[-1, 2] > 0.02  # lifted at the end
             assert np.all(tracing[:, 2] >= 0.0) and np.all(tracing[:, 2] <= 0.002)
             radius = np.linalg.norm(tracing[:, :2], axis=1)
             assert abs(np.mean(radius) - 0.08) < 0.004
-        rest = 0
-        while demonstrator.next_pose(0.0) is not None:  # the subject finishes by itself
-            rest += 1
-        assert rest < 40 and demonstrator.next_pose(0.0) is None
     env.close()
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 import uuid
 from collections.abc import Iterator
 
@@ -163,4 +164,40 @@ def test_a_stream_in_millimetres_is_refused_with_the_unit() -> None:
             source.record(n_frames=10)
     finally:
         stop.set()
+        thread.join()
+
+
+def _push_then_stop(outlet: pylsl.StreamOutlet, samples: int) -> threading.Thread:
+    """Push ``samples`` of ``trajectory`` at 100 Hz from a thread, after 0.2 s, then stop."""
+
+    def push() -> None:
+        time.sleep(0.2)
+        t0 = pylsl.local_clock()
+        for i in range(samples):
+            outlet.push_sample(trajectory(np.array([i / 100.0]))[0].tolist(), t0 + i / 100.0)
+            time.sleep(0.01)
+
+    thread = threading.Thread(target=push, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_a_stream_that_stops_ends_the_demonstration():
+    """The sender's stop (no sample for ``timeout`` after the first) is the end of a
+    demonstration: ``poses`` ends after the last pose instead of raising."""
+    name, outlet = make_outlet()
+    with LSLSource(name, fps=20, timeout=1.0) as source:
+        thread = _push_then_stop(outlet, 50)  # 0.49 s of stream time
+        demo = np.array(list(source.poses()))
+        thread.join()
+    assert len(demo) == 10  # grid times 0, 0.05 ... 0.45 s
+    np.testing.assert_allclose(demo[:, 0], SPEED * np.arange(10) / 20, atol=1e-6)
+
+
+def test_a_recording_longer_than_the_stream_names_what_it_got():
+    name, outlet = make_outlet()
+    with LSLSource(name, fps=20, timeout=1.0) as source:
+        thread = _push_then_stop(outlet, 50)
+        with pytest.raises(TimeoutError, match=f"'{name}' stopped after 10 of 40 frames"):
+            source.record(n_frames=40)
         thread.join()

@@ -59,9 +59,7 @@ def test_scripted_demonstrations_are_seeded_and_succeed_in_demonstration_mode() 
         env = gym.make(env_id, mode="demonstration", max_episode_steps=1000)
         env.reset(options={"initial_pose": demo[0]})
         for pose in demo[1:]:
-            _, _, terminated, _, info = env.step(pose)
-            if terminated:
-                break
+            info = env.step(pose)[-1]
         assert info["is_success"], (env_id, info)
         # Over 0.15 s (the sub-mm noise averaged out) inside the robot's speed limit (m/s).
         speed = np.linalg.norm(np.diff(demo[::3, :3], axis=0), axis=1).max() * 20 / 3

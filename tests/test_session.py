@@ -200,3 +200,35 @@ def test_sigkill_mid_recording_keeps_saved_episodes_and_resumes(tmp_path, peg_dy
     summaries = _session(root, peg_dynamics_dir, "haptic", saved + 1, subject=0)
     assert [s.index for s in summaries] == [saved]
     assert LeRobotDataset("local/demos", root=root).meta.total_episodes == saved + 1
+
+
+@pytest.mark.parametrize(
+    ("env_id", "demonstrator"),
+    [(PEG, "replay"), (PEG, "scripted"), (PEG, "sim"), (CIRCLE, "scripted"), (CIRCLE, "sim")],
+)
+def test_a_recording_keeps_the_whole_demonstration(
+    tmp_path, peg_dynamics_dir, circle_dynamics_dir, env_id, demonstrator
+):
+    """Every frame up to the demonstrator's own end is recorded, not cut at the task's
+    completion; the sidecar says where completion was (success_frame)."""
+    dynamics = peg_dynamics_dir if env_id == PEG else circle_dynamics_dir
+    if demonstrator == "replay":
+        poses = peg_insertion.feasible_reference(speed=0.12).sample(20)
+        rows = np.column_stack([np.arange(len(poses)) / 20.0, poses])
+        (tmp_path / "replay").mkdir()
+        np.savetxt(tmp_path / "replay" / "demo.csv", rows, delimiter=",",
+                   header="t,x,y,z,roll,pitch,yaw", comments="")  # fmt: skip
+        demonstrator = f"replay:{tmp_path / 'replay'}"
+    root = tmp_path / "demos"
+    summary = _session(root, dynamics, "none", 1, env_id=env_id, demonstrator=demonstrator)[0]
+    entry = read_sidecar(root)["episodes"]["0"]
+    recorded = load_episodes(root)[0]["observation.state"]
+    assert summary.success and entry["success"] is True and validate_dataset(root) == []
+    assert len(recorded) == summary.length and entry["success_frame"] < len(recorded) - 3
+    if demonstrator.startswith("replay"):
+        np.testing.assert_allclose(recorded, poses, atol=1e-6)  # every pose of the file
+    if env_id == PEG:  # pushed on past the success depth (30 mm below the rim), at rest
+        assert recorded[-1, 2] < recorded[entry["success_frame"], 2] - 0.003
+        assert np.linalg.norm(recorded[-1, :3] - recorded[-2, :3]) < 0.002
+    else:  # the pen lifted after the fifth lap
+        assert recorded[-1, 2] > recorded[entry["success_frame"], 2] + 0.01

@@ -105,7 +105,22 @@ def test_demonstration_outside_the_workspace_is_recorded_and_completes() -> None
     env.reset(seed=0)
     for pose in reference.sample(20):
         _, _, terminated, _, info = env.step(pose)
-        if terminated:
-            break
-    assert terminated and info["inserted"]
+        assert not terminated
+    assert info["inserted"]
     assert info["workspace_violation"] and not info["is_success"]
+
+
+@pytest.mark.parametrize("env_id", ["fabco/PegInsertion-v0", "fabco/CircleTracing-v0"])
+def test_demonstration_mode_goes_on_after_completion(env_id: str) -> None:
+    """A demonstration is the demonstrator's to end: completing the task does not terminate
+    it, ``is_success`` stays true to the end (the peg pushed on to the bottom, the pen
+    lifted after the fifth lap), and robot mode still ends at completion."""
+    module = peg_insertion if "Peg" in env_id else circle_tracing
+    path = module.feasible_reference().sample(20)
+    env = gym.make(env_id, mode="demonstration", max_episode_steps=None)
+    env.reset(options={"initial_pose": path[0]})
+    flags = [env.step(pose)[2:] for pose in path[1:]]
+    first = next(i for i, (_, _, info) in enumerate(flags) if info["is_success"])
+    assert first < len(flags) - 1 and not any(terminated for terminated, _, _ in flags)
+    assert all(info["is_success"] for _, _, info in flags[first:])
+    env.close()

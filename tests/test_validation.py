@@ -15,7 +15,8 @@ from dataset_factory import make_fabco_dataset
 
 import fabco_envs
 from fabco_datasets.schema import SIDECAR_PATH
-from fabco_datasets.validation import validate_dataset
+from fabco_datasets.validation import recording_notes, validate_dataset
+from fabco_pipelines import dataset_cli
 
 DATA = "data/chunk-000/file-000.parquet"
 INFO = "meta/info.json"
@@ -366,3 +367,40 @@ def test_robot_data_past_the_reachable_box(templates: dict[str, Path], tmp_path:
     assert problem.startswith(
         "observation.state: positions outside fabco/PegInsertion-v0's reachable box"
     )
+
+
+@pytest.mark.parametrize(
+    ("frame", "success", "problem"),
+    [
+        (3, False, "success_frame 3 is set but success is False"),
+        (12, True, "success_frame 12 is past the episode's 12 frames"),
+        (-1, True, "success_frame -1 must be null or a frame index >= 0"),
+        ("3", True, "success_frame '3' must be null or a frame index >= 0"),
+        (None, True, "success is true but success_frame is null"),
+    ],
+)
+def test_a_wrong_success_frame_is_named(demo: Path, frame, success, problem) -> None:
+    def edit(sidecar: dict) -> None:
+        sidecar["episodes"]["0"] |= {"success": success, "success_frame": frame}
+
+    _edit_json(demo / SIDECAR_PATH, edit)
+    assert validate_dataset(demo) == [f"{SIDECAR_PATH}: episode 0: {problem}"]
+
+
+def test_episodes_cut_at_completion_are_noted_not_refused(demo: Path, capsys) -> None:
+    """A dataset recorded before recordings kept the whole demonstration (a completed
+    episode without ``success_frame``) is valid, and ``validate`` says it was cut."""
+
+    def edit(sidecar: dict) -> None:
+        sidecar["episodes"]["0"] |= {"success": True, "success_frame": 5}
+        sidecar["episodes"]["1"] |= {"success": True}
+        sidecar["episodes"]["1"].pop("success_frame", None)
+
+    _edit_json(demo / SIDECAR_PATH, edit)
+    assert validate_dataset(demo) == []
+    (note,) = recording_notes(demo)
+    assert "1 of 2 episode(s) (1) end at the task's completion" in note
+    assert dataset_cli.main(["validate", str(demo)]) == 0
+    assert capsys.readouterr().out.splitlines()[1] == f"note: {note}"
+    _edit_json(demo / SIDECAR_PATH, lambda s: s["episodes"]["1"].update(success_frame=4))
+    assert recording_notes(demo) == []
