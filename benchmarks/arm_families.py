@@ -1,6 +1,6 @@
 """The v1 arm's feasibility estimators on feasible demonstrations nobody tuned them on.
 
-The demonstration families of ``tests/demo_families.py`` (three peg shapes, three circle
+The demonstration families of ``fabco_demonstrators.families`` (three peg shapes, three circle
 shapes, 0.3 mm motion-capture noise; made for the labels work, never used by the arm's
 estimator), scored by dynamics models of the v1 tasks (e.g. ``train.py dynamics --env
 fabco/PegInsertion-v1 --episodes 20``) with the kinematic estimator (the v1 default) and the
@@ -18,22 +18,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from demo_families import FAMILIES, family  # noqa: E402
-
-import fabco_envs  # noqa: E402, F401  (registers the env ids)
-from fabco_policies.arm_evaluation import controller_joint_rates  # noqa: E402
-from fabco_policies.dynamics import DynamicsModels  # noqa: E402
-from fabco_policies.dynamics_evaluation import step_summary  # noqa: E402
-from fabco_policies.feasibility import DEFAULT_KAPPA, DEFAULT_TAU  # noqa: E402
-from fabco_policies.kinematic_feasibility import ARM_SLACK, velocity_scale  # noqa: E402
+import fabco_envs  # noqa: F401  (registers the env ids)
+from fabco_demonstrators.families import FAMILIES, family
+from fabco_policies.arm_evaluation import controller_joint_rates
+from fabco_policies.dynamics import DynamicsModels
+from fabco_policies.dynamics_evaluation import step_summary
+from fabco_policies.feasibility import DEFAULT_KAPPA, DEFAULT_TAU
+from fabco_policies.kinematic_feasibility import ARM_SLACK, velocity_scale
 
 DEMO_SEED = 100
 """The families' demonstration seed (the labels work's held-out seed)."""

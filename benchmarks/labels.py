@@ -1,6 +1,6 @@
 """Action labels you can trust: label drift, label ablation and unseen demonstration families.
 
-Demonstrations come from ``tests/demo_families.py`` (feasible shapes the scripted
+Demonstrations come from ``fabco_demonstrators.families`` (feasible shapes the scripted
 demonstrator does not make, with 0.3 mm motion-capture noise). The true label of a frame is
 the twist that makes the robot reproduce the noise-free demonstration: the lag-inverted
 finite-difference twist (:func:`fabco_policies.robot_prior.lag_inverted_twist`, time
@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -38,23 +37,20 @@ import numpy as np
 import torch
 from scipy.signal import savgol_filter
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from demo_families import FAMILIES, clean_family, family  # noqa: E402
-
-from fabco_demonstrators.scripted import scripted_demonstrations  # noqa: E402
-from fabco_envs.tasks import task_spec  # noqa: E402
-from fabco_pipelines.recording import label_demonstration  # noqa: E402
-from fabco_pipelines.workflows import robot_episodes  # noqa: E402
-from fabco_policies.dynamics import DynamicsModels  # noqa: E402
-from fabco_policies.dynamics_training import train_dynamics  # noqa: E402
-from fabco_policies.evaluation import evaluate_policy  # noqa: E402
-from fabco_policies.policy_training import (  # noqa: E402
+from fabco_demonstrators.families import FAMILIES, clean_family, family
+from fabco_demonstrators.scripted import scripted_demonstrations
+from fabco_envs.tasks import task_spec
+from fabco_pipelines.recording import label_demonstration
+from fabco_pipelines.workflows import robot_episodes
+from fabco_policies.dynamics import DynamicsModels
+from fabco_policies.dynamics_training import train_dynamics
+from fabco_policies.evaluation import evaluate_policy
+from fabco_policies.policy_training import (
     LABEL_SOURCES,
     PolicyTrainingConfig,
     train_policy,
 )
-from fabco_policies.robot_prior import (  # noqa: E402
+from fabco_policies.robot_prior import (
     lag_inverted_twist,
     lag_lead,
     response_time_constant,

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from demo_families import FAMILIES, family
 from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import HfApi
 from hypothesis import assume, example, given, settings
@@ -17,6 +16,7 @@ from hypothesis.extra.numpy import arrays
 from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
+from fabco_demonstrators.families import FAMILIES, family
 from fabco_envs.arm import ARM_JOINTS
 from fabco_envs.robot_data import make_robot_env, robot_data_episodes
 from fabco_envs.tasks import task_spec

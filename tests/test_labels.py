@@ -1,6 +1,6 @@
 """Action labels on feasible demonstrations the project's scripted demonstrator does not make.
 
-The demonstrations come from ``demo_families.py`` (test code, noise-free versions beside the
+The demonstrations come from ``fabco_demonstrators.families`` (noise-free versions beside the
 noisy ones); the true label of a frame is the twist that makes the robot reproduce the
 noise-free demonstration. Full-scale figures: ``docs/labels.md`` and
 ``benchmarks/labels.py``.
@@ -11,8 +11,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from demo_families import FAMILIES, clean_family, family
 
+from fabco_demonstrators.families import FAMILIES, clean_family, family
 from fabco_envs import RobotLimits
 from fabco_envs.robot_data import make_robot_env, robot_data_episodes
 from fabco_envs.tasks import task_spec
@@ -51,9 +51,7 @@ def test_families_are_feasible_and_succeed_as_demonstrations(env_id) -> None:
             assert np.linalg.norm(acceleration, axis=1).max() <= LIMITS.max_linear_accel, name
             env.reset(options={"initial_pose": noisy[0]})
             for pose in noisy[1:]:
-                _, _, terminated, _, info = env.step(pose)
-                if terminated:
-                    break
+                info = env.step(pose)[-1]
             assert info["is_success"], name
     env.close()
 

@@ -1,11 +1,12 @@
-"""Feasible demonstrations the project's scripted demonstrator does not make (test-side).
+"""Feasible demonstrations of shapes the project's scripted demonstrator does not make.
 
 Each family draws demonstrations of one shape with seeded parameters; every generator returns
 the noisy poses a motion-capture system would record (0.3 mm white noise on the positions),
 and :func:`clean_family` the same demonstrations without noise (the ground truth the label
 checks compare with). Positions follow minimum-jerk time laws, so every demonstration starts
 and ends at rest; peak speeds stay below 0.8x the robot's 0.25 m/s limit, accelerations below
-its 1 m/s^2 limit. Nothing here was tuned on policy results.
+its 1 m/s^2 limit. Nothing here was tuned on policy results. The benchmarks train and
+evaluate policies on them (``benchmarks/labels.py families``, ``benchmarks/corner_families.py``).
 
 Peg insertion (tip from the right vial, z = 0.02 m, over the wall into the left vial):
 
@@ -18,6 +19,14 @@ Peg insertion (tip from the right vial, z = 0.02 m, over the wall into the left 
 - ``via-spline``: a clamped cubic spline in time through five via points (out of the vial,
   two over the wall at random y, above the goal, into the goal), each leg timed by its
   length, with straight vertical legs through the vial mouths.
+
+Peg insertion, the last corner close above the goal (:data:`CORNER_FAMILIES`,
+:func:`peg_corner`): over the wall, down to a point 30-60 mm from the goal's axis at the
+corner height (15-35 mm above the rim), a level approach from that side to above the axis,
+then straight down to the bottom, where the demonstrator holds still for
+:data:`FINAL_HOLD` s. The corner is either a stop (``stop``: the approach ends at rest, a
+pause of 0-0.6 s, then the descent) or taken in one motion (``round``: a 5-10 mm arc at a
+speed whose centripetal acceleration stays within 0.8 m/s^2).
 
 Circle tracing (five laps of the 80 mm circle drawn on the table, from the env's start):
 
@@ -36,7 +45,13 @@ from collections.abc import Callable
 import numpy as np
 
 from fabco_envs.circle_tracing import CIRCLE_RADIUS, CircleTracingEnv
-from fabco_envs.peg_insertion import LEFT_VIAL, OBSTACLE_HEIGHT, RIGHT_VIAL, PegInsertionEnv
+from fabco_envs.peg_insertion import (
+    LEFT_VIAL,
+    OBSTACLE_HEIGHT,
+    RIGHT_VIAL,
+    VIAL_HEIGHT,
+    PegInsertionEnv,
+)
 
 FPS = 20.0
 JITTER = 0.0003
@@ -164,6 +179,69 @@ def peg_via_spline(rng: np.random.Generator) -> np.ndarray:
     return _poses(np.vstack([lift, transport, descend]))
 
 
+CORNER_HEIGHTS = (0.015, 0.035)
+"""Range of the last corner's height above the goal vial's rim (m)."""
+CORNER_DISTANCE = (0.03, 0.06)
+"""Range of the level approach's length: its start's distance from the goal's axis (m)."""
+CORNER_PAUSE = (0.0, 0.6)
+"""Range of the pause at a ``stop`` corner (s)."""
+CORNER_RADIUS = (0.005, 0.010)
+"""Range of the arc of a ``round`` corner (m)."""
+CORNER_ACCEL = 0.8
+"""Centripetal acceleration (m/s^2) a ``round`` corner's speed keeps within."""
+CORNERS = ("stop", "round")
+FINAL_HOLD = 0.3
+"""Time (s) a corner family's demonstrator holds still at the bottom before letting go."""
+
+
+def peg_corner(
+    rng: np.random.Generator,
+    height: float | None = None,
+    azimuth: float | None = None,
+    corner: str | None = None,
+) -> np.ndarray:
+    """A peg demonstration whose last corner lies ``height`` (m) above the goal's rim (drawn
+    from :data:`CORNER_HEIGHTS` when None), approached level from the direction ``azimuth``
+    (rad about the goal's axis, 0 = from +x, the wall's side; drawn uniformly when None),
+    with a ``stop`` or ``round`` corner (drawn when None); module docstring."""
+    height = rng.uniform(*CORNER_HEIGHTS) if height is None else height
+    azimuth = rng.uniform(0.0, 2.0 * np.pi) if azimuth is None else azimuth
+    corner = CORNERS[int(rng.integers(2))] if corner is None else corner
+    if corner not in CORNERS:
+        raise ValueError(f"corner must be one of {CORNERS}, got {corner!r}")
+    speed = rng.uniform(*PEAK_SPEED)
+    distance = rng.uniform(*CORNER_DISTANCE)
+    top = OBSTACLE_HEIGHT + rng.uniform(0.02, 0.05)
+    y = rng.uniform(-0.03, 0.03)
+    z = VIAL_HEIGHT + height
+    exit_right = np.array([*RIGHT_VIAL, VIAL_EXIT])
+    approach = np.array([*(LEFT_VIAL + distance * np.array([np.cos(azimuth), np.sin(azimuth)])), z])
+    above = np.array([*LEFT_VIAL, z])
+    bottom = np.array([*LEFT_VIAL, PEG_BOTTOM])
+    over = np.array([exit_right, [0.05, y, top], [-0.05, y, top], approach])
+    legs = [_move(PEG_START, exit_right, 0.6 * speed), _along(_filleted(over, 0.03), speed)[1:]]
+    if corner == "stop":
+        pause = np.repeat(above[None], round(rng.uniform(*CORNER_PAUSE) * FPS), axis=0)
+        legs += [
+            _move(approach, above, 0.6 * speed)[1:],
+            pause,
+            _move(above, bottom, 0.6 * speed)[1:],
+        ]
+    else:
+        radius = rng.uniform(*CORNER_RADIUS)
+        low = min(0.6 * speed, float(np.sqrt(CORNER_ACCEL * radius)))
+        legs.append(_along(_filleted(np.array([approach, above, bottom]), radius), low)[1:])
+    legs.append(np.repeat(bottom[None], round(FINAL_HOLD * FPS), axis=0))
+    return _poses(np.vstack(legs))
+
+
+CORNER_FAMILIES: dict[str, Callable[[np.random.Generator], np.ndarray]] = {
+    "corner-stop": lambda rng: peg_corner(rng, corner="stop"),
+    "corner-round": lambda rng: peg_corner(rng, corner="round"),
+}
+"""The peg corner families, every height and approach direction drawn per demonstration."""
+
+
 def _circle(
     rng: np.random.Generator,
     angle_of_time: Callable[[np.ndarray], np.ndarray],
@@ -263,6 +341,7 @@ FAMILIES: dict[str, dict[str, Callable[[np.random.Generator], np.ndarray]]] = {
         "lift-cross-descend": peg_lift_cross_descend,
         "arc": peg_arc,
         "via-spline": peg_via_spline,
+        **CORNER_FAMILIES,
     },
     "fabco/CircleTracing-v0": {
         "ease": circle_ease,
@@ -272,14 +351,19 @@ FAMILIES: dict[str, dict[str, Callable[[np.random.Generator], np.ndarray]]] = {
 }
 
 
-def clean_family(env_id: str, family: str, n: int, seed: int = 0) -> list[np.ndarray]:
-    """Demonstrations 0..n-1 of a family without noise, each (T, 6) poses in m/rad at 20 Hz;
+def clean_family(
+    env_id: str, family: str | Callable[[np.random.Generator], np.ndarray], n: int, seed: int = 0
+) -> list[np.ndarray]:
+    """Demonstrations 0..n-1 of a family (its name in :data:`FAMILIES`, or a generator
+    taking a ``numpy`` Generator) without noise, each (T, 6) poses in m/rad at 20 Hz;
     demonstration i is drawn from ``default_rng((seed, i))``."""
-    make = FAMILIES[env_id][family]
+    make = FAMILIES[env_id][family] if isinstance(family, str) else family
     return [make(np.random.default_rng((seed, i))) for i in range(n)]
 
 
-def family(env_id: str, family: str, n: int, seed: int = 0) -> list[np.ndarray]:
+def family(
+    env_id: str, family: str | Callable[[np.random.Generator], np.ndarray], n: int, seed: int = 0
+) -> list[np.ndarray]:
     """:func:`clean_family` with motion-capture noise (:data:`JITTER`) on the positions;
     the noise of demonstration i comes from ``default_rng((seed, i, 1))``."""
     noisy = []
