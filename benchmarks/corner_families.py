@@ -10,7 +10,10 @@ the goal's axis (mm), the failures.
 
 ``--recording cut`` trains on each demonstration cut at the first frame the task counts as
 complete, as recordings were made before they kept the whole demonstration; ``whole`` (the
-default) on the whole demonstration.
+default) on the whole demonstration. ``--variant`` changes one part of the trainer at a time
+(:data:`VARIANTS`: the corrective augmentation, the chunk length and with it the temporal
+ensembling, the direction of travel, the ensembling order, the labels' source), to see what
+each contributes to where the policy turns at the corner.
 
     python benchmarks/corner_families.py --env fabco/PegInsertion-v0 \\
         --models outputs/dynamics/peg --output results/corner_families_v0.json
@@ -50,6 +53,15 @@ DEMO_SEED = 0
 ROLLOUT_SEED = 5000
 """First rollout seed (the env's start noise), as in ``benchmarks/labels.py``."""
 RECORDINGS = ("whole", "cut")
+VARIANTS: dict[str, dict] = {
+    "default": {},
+    "no-corrective": {"corrective_noise": None},
+    "k1": {"k": 1},
+    "pose-alone": {"history": 0},
+    "oldest-first": {"newest_first": False},
+    "idm-labels": {"labels": "idm"},
+}
+"""Trainer changes, one part at a time (``train_policy`` keyword arguments)."""
 
 
 def cut_at_completion(env_id: str, poses: np.ndarray) -> np.ndarray:
@@ -74,7 +86,7 @@ def _models(path: str) -> DynamicsModels:
 
 def run_cell(
     env_id: str, models_path: str, height: float, azimuth: int, corner: str, recording: str,
-    demos: int = DEMOS, rollouts: int = ROLLOUTS,
+    variant: str = "default", demos: int = DEMOS, rollouts: int = ROLLOUTS,
 ) -> dict:  # fmt: skip
     """Train the default policy on one cell's demonstrations and roll it out."""
     models = _models(models_path)
@@ -88,8 +100,9 @@ def run_cell(
         for p, lab in zip(poses, labels, strict=True)
     ]
     policy, _ = train_policy(
-        episodes, progress=False, task=env_id, robot_limits=models.robot_limits.to_dict()
-    )
+        episodes, progress=False, task=env_id, robot_limits=models.robot_limits.to_dict(),
+        **VARIANTS[variant],
+    )  # fmt: skip
     info = evaluate_policy(
         policy, env_id, rollouts, seed=ROLLOUT_SEED, reference_paths=[p[:, :3] for p in poses]
     )
@@ -99,6 +112,7 @@ def run_cell(
         "azimuth_deg": azimuth,
         "corner": corner,
         "recording": recording,
+        "variant": variant,
         "successes": int(sum(e["success"] for e in info["per_episode"])),
         "rollouts": rollouts,
         "off_axis_mm_mean": float(np.mean(off)),
@@ -116,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--heights", type=float, nargs="+", default=list(HEIGHTS))
     parser.add_argument("--azimuths", type=int, nargs="+", default=list(AZIMUTHS))
     parser.add_argument("--corners", choices=CORNERS, nargs="+", default=list(CORNERS))
+    parser.add_argument("--variant", choices=sorted(VARIANTS), nargs="+", default=["default"])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--output", type=Path, required=True, help="JSON to write")
     args = parser.parse_args(argv)
@@ -123,7 +138,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--env {args.env}: the corner families are peg demonstrations")
     if args.workers < 1:
         parser.error("--workers must be >= 1")
-    cells = list(itertools.product(args.heights, args.azimuths, args.corners, args.recording))
+    axes = (args.heights, args.azimuths, args.corners, args.recording, args.variant)
+    cells = list(itertools.product(*axes))
     spawn = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(args.workers, mp_context=spawn) as pool:
         futures = [pool.submit(run_cell, args.env, args.models, *cell) for cell in cells]
@@ -132,22 +148,23 @@ def main(argv: list[str] | None = None) -> int:
             row = future.result()
             rows.append(row)
             print(
-                f"{row['recording']:5s} h {row['height_m'] * 100:.1f} cm  from "
-                f"{row['azimuth_deg']:3d} deg  {row['corner']:5s}  "
+                f"{row['variant']:13s} {row['recording']:5s} "
+                f"h {row['height_m'] * 100:.1f} cm  from {row['azimuth_deg']:3d} deg  "
+                f"{row['corner']:5s}  "
                 f"{row['successes']}/{row['rollouts']}  off-axis mean "
                 f"{row['off_axis_mm_mean']:.1f} max {row['off_axis_mm_max']:.1f} mm  "
                 f"{','.join(row['failures'])}",
                 flush=True,
             )
     summary = {}
-    for recording in args.recording:
-        mine = [r for r in rows if r["recording"] == recording]
-        summary[recording] = {
+    for recording, variant in itertools.product(args.recording, args.variant):
+        mine = [r for r in rows if (r["recording"], r["variant"]) == (recording, variant)]
+        summary[f"{recording}/{variant}"] = {
             "success_rate": sum(r["successes"] for r in mine) / sum(r["rollouts"] for r in mine),
             "lowest_cell_success": min(r["successes"] / r["rollouts"] for r in mine),
             "off_axis_mm_max": max(r["off_axis_mm_max"] for r in mine),
         }
-        print(f"{recording}: {summary[recording]}")
+        print(f"{recording}/{variant}: {summary[f'{recording}/{variant}']}")
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(
         json.dumps(
