@@ -3,7 +3,8 @@
 :func:`load_episodes` reads the data parquet files with pyarrow (no ``LeRobotDataset``, no
 Hugging Face ``datasets`` cache), only the episodes ``meta/info.json`` counts: an episode of an
 interrupted write that is on disk but not yet committed (see :mod:`fabco_datasets.writer`) is
-left out.
+left out. A committed episode missing from the data (indices that do not count 0 … N-1) is
+an error, never a silent loss.
 """
 
 from __future__ import annotations
@@ -99,6 +100,12 @@ def load_episodes(
     )
     arrays = {key: _to_numpy(table[key]) for key in columns}
     episode = arrays.pop("episode_index")
+    if missing := sorted(set(range(total)) - set(np.unique(episode).tolist())):
+        raise ValueError(
+            f"dataset {name} at {root}: {INFO_PATH} counts {total} episodes, but the data has "
+            f"no episode {', '.join(map(str, missing))} (episode indices must count 0 … "
+            f"{total - 1}; fabco-dataset validate lists the problems)"
+        )
     starts = np.flatnonzero(np.diff(episode, prepend=-1))
     stops = np.append(starts[1:], len(episode))
     return [

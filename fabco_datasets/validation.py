@@ -41,6 +41,7 @@ import pyarrow.parquet as pq
 from fabco_datasets.schema import (
     DATA_DIR,
     DEFAULT_COLUMNS,
+    DEFAULT_TASKS_PATH,
     DEMO_FEATURES,
     EPISODES_DIR,
     INFO_PATH,
@@ -105,6 +106,7 @@ def validate_dataset(root: str | Path) -> list[str]:
         episodes, episode_problems = _check_episodes(table, info)
         problems += episode_problems
         problems += _check_episode_meta(root, episodes)
+        problems += _check_tasks(root, table)
     if isinstance(sidecar, dict):
         problems += _check_sidecar(sidecar, info, episodes)
         if table is not None and kind in SCHEMAS:
@@ -292,7 +294,29 @@ def _check_episodes(table: pa.Table, info: dict) -> tuple[dict[int, int] | None,
         problems.append(
             f"{INFO_PATH}: total_episodes {info.get('total_episodes')}, the data has {len(lengths)}"
         )
+    elif sorted(lengths) != list(range(len(lengths))):
+        problems.append(
+            f"episode_index must count 0 … {len(lengths) - 1} (LeRobot reads episodes by "
+            f"index), the data has {', '.join(map(str, sorted(lengths)))}"
+        )
     return lengths, problems
+
+
+def _check_tasks(root: Path, table: pa.Table) -> list[str]:
+    """``meta/tasks.parquet`` exists (``LeRobotDataset`` cannot load without it) and has a
+    row for every ``task_index`` of the data."""
+    path = root / DEFAULT_TASKS_PATH
+    if not path.is_file():
+        return [f"{DEFAULT_TASKS_PATH}: missing (LeRobotDataset needs it to load the dataset)"]
+    try:
+        listed = set(pq.read_table(path, columns=["task_index"])["task_index"].to_pylist())
+    except (pa.ArrowException, OSError, KeyError) as err:
+        return [f"{DEFAULT_TASKS_PATH}: unreadable or without task_index ({err})"]
+    if "task_index" in table.column_names:
+        used = set(table["task_index"].to_pylist())
+        if unknown := sorted(used - listed):
+            return [f"{DEFAULT_TASKS_PATH}: no row for task_index {unknown} of the data"]
+    return []
 
 
 def _check_episode_meta(root: Path, lengths: dict[int, int] | None) -> list[str]:

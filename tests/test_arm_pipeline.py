@@ -122,7 +122,13 @@ def test_record_replayed_demonstrations_on_v1(arm_dynamics: Path, tmp_path: Path
     root = tmp_path / "demos"
     assert _record(arm_dynamics, root, f"replay:{folder}", 2) == 0
     assert validate_dataset(root) == [] and _successes(root) == [True, True]
-    assert all(e["weight"].mean() > 0.9 for e in load_episodes(root))
+    episodes = load_episodes(root)
+    assert all(e["weight"].mean() > 0.9 for e in episodes)
+    # Every pose of each file is kept, past the insertion to the pause at the bottom.
+    for i, (episode, speed) in enumerate(zip(episodes, [0.1, 0.15], strict=True)):
+        poses = peg_insertion.feasible_reference(speed=speed).sample(20)
+        np.testing.assert_allclose(episode["observation.state"], poses, atol=1e-6)
+        assert read_sidecar(root)["episodes"][str(i)]["success_frame"] < len(poses) - 3
 
 
 @pytest.mark.slow

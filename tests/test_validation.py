@@ -14,6 +14,7 @@ import pytest
 from dataset_factory import make_fabco_dataset
 
 import fabco_envs
+from fabco_datasets.episodes import load_episodes
 from fabco_datasets.schema import SIDECAR_PATH
 from fabco_datasets.validation import recording_notes, validate_dataset
 from fabco_pipelines import dataset_cli
@@ -404,3 +405,35 @@ def test_episodes_cut_at_completion_are_noted_not_refused(demo: Path, capsys) ->
     assert capsys.readouterr().out.splitlines()[1] == f"note: {note}"
     _edit_json(demo / SIDECAR_PATH, lambda s: s["episodes"]["1"].update(success_frame=4))
     assert recording_notes(demo) == []
+
+
+def _renumber_episode(root: Path, old: int, new: int) -> None:
+    """Give episode ``old`` the index ``new`` in the data, the episodes metadata and the
+    sidecar alike (a consistent-looking but gapped dataset)."""
+    index = _column(root, "episode_index")
+    _set_column(root, "episode_index", np.where(index == old, new, index), pa.int64())
+    for path in root.glob("meta/episodes/*/*.parquet"):
+        table = pq.read_table(path)
+        column = table["episode_index"].to_numpy()
+        i = table.column_names.index("episode_index")
+        values = pa.array(np.where(column == old, new, column), type=table.schema.field(i).type)
+        pq.write_table(table.set_column(i, "episode_index", values), path)
+    _edit_json(
+        root / SIDECAR_PATH, lambda s: s["episodes"].update({str(new): s["episodes"].pop(str(old))})
+    )
+
+
+def test_an_episode_index_gap_is_refused_not_silently_dropped(demo: Path) -> None:
+    _renumber_episode(demo, 1, 3)
+    assert validate_dataset(demo) == [
+        "episode_index must count 0 … 1 (LeRobot reads episodes by index), the data has 0, 3"
+    ]
+    with pytest.raises(ValueError, match="counts 2 episodes, but the data has no episode 1"):
+        load_episodes(demo)
+
+
+def test_a_dataset_without_its_tasks_file_is_refused(demo: Path) -> None:
+    (demo / "meta" / "tasks.parquet").unlink()
+    assert validate_dataset(demo) == [
+        "meta/tasks.parquet: missing (LeRobotDataset needs it to load the dataset)"
+    ]
