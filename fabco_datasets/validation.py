@@ -92,6 +92,8 @@ def validate_dataset(root: str | Path) -> list[str]:
     info, problems = _read_json(root / INFO_PATH, INFO_PATH)
     if not isinstance(info, dict):
         return problems or [f"{INFO_PATH}: must hold a JSON object"]
+    if type_problems := _check_info_types(info):
+        return problems + type_problems
     sidecar, sidecar_problems = _read_json(root / SIDECAR_PATH, f"{SIDECAR_PATH} (FABCO sidecar)")
     problems += sidecar_problems
     features = info.get("features", {})
@@ -114,6 +116,28 @@ def validate_dataset(root: str | Path) -> list[str]:
     elif sidecar is not None:
         problems.append(f"{SIDECAR_PATH}: must hold a JSON object")
     return problems
+
+
+def _is_count(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+INFO_TYPES = {
+    "fps": ("a number > 0 (frames per second)", lambda v: _is_number(v) and v > 0),
+    "total_episodes": ("an integer >= 0", _is_count),
+    "total_frames": ("an integer >= 0", _is_count),
+    "features": ("an object keyed by feature name", lambda v: isinstance(v, dict)),
+}
+"""Fields of ``meta/info.json`` every check reads, with the type LeRobot writes them as."""
+
+
+def _check_info_types(info: dict) -> list[str]:
+    """``meta/info.json`` fields of the wrong type (e.g. ``"fps": "20"``), each named."""
+    return [
+        f"{INFO_PATH}: {key} {info.get(key)!r} must be {what}"
+        for key, (what, ok) in INFO_TYPES.items()
+        if not ok(info.get(key))
+    ]
 
 
 def _read_json(path: Path, what: str) -> tuple[object, list[str]]:

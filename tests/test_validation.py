@@ -437,3 +437,18 @@ def test_a_dataset_without_its_tasks_file_is_refused(demo: Path) -> None:
     assert validate_dataset(demo) == [
         "meta/tasks.parquet: missing (LeRobotDataset needs it to load the dataset)"
     ]
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "what"),
+    [
+        ("fps", "20", "a number > 0 (frames per second)"),
+        ("fps", 0, "a number > 0 (frames per second)"),
+        ("total_episodes", 2.0, "an integer >= 0"),
+        ("total_frames", None, "an integer >= 0"),
+        ("features", [], "an object keyed by feature name"),
+    ],
+)
+def test_a_mistyped_info_field_is_named_not_a_crash(demo: Path, key, value, what) -> None:
+    _edit_json(demo / INFO, lambda info: info.update({key: value}))
+    assert validate_dataset(demo) == [f"{INFO}: {key} {value!r} must be {what}"]
