@@ -274,6 +274,13 @@ def circle_ease(rng: np.random.Generator) -> np.ndarray:
     law, duration = _ramped_angle(
         lambda a: np.full_like(a, speed / CIRCLE_RADIUS), rng.choice([-1.0, 1.0]), 3.0, np.pi / 2
     )
+    return _drawn_circle(rng, law, duration)
+
+
+def _drawn_circle(
+    rng: np.random.Generator, law: Callable[[np.ndarray], np.ndarray], duration: float
+) -> np.ndarray:
+    """:func:`_circle` on the drawn circle (its radius, centred), 1-4 mm over the table."""
     return _circle(
         rng,
         law,
@@ -326,14 +333,7 @@ def circle_pace(rng: np.random.Generator) -> np.ndarray:
     law, duration = _ramped_angle(
         lambda a: mean * (1.0 + swing * np.sin(2.0 * a + phase)) / CIRCLE_RADIUS, 1.0
     )
-    return _circle(
-        rng,
-        law,
-        duration,
-        lambda a: np.full_like(a, CIRCLE_RADIUS),
-        np.zeros(2),
-        rng.uniform(0.001, 0.004),
-    )
+    return _drawn_circle(rng, law, duration)
 
 
 FAMILIES: dict[str, dict[str, Callable[[np.random.Generator], np.ndarray]]] = {

@@ -354,15 +354,21 @@ def train_policy_from_dataset(
 
 def reference_paths(root: str | Path, env_id: str | None = None) -> list[np.ndarray]:
     """The demonstrated tip positions of the demonstration dataset at ``root``, one (T, 3)
-    array (m) per episode; refuses a dataset of another task than ``env_id``."""
+    array (m) per episode, each up to and including the frame at which the demonstration
+    completed the task (its sidecar's ``success_frame``; the whole episode when it has none):
+    a rollout ends at completion, so what the demonstrator did after it (the push to the
+    bottom, the lift after the fifth lap) is no part of the path to compare with. Refuses a
+    dataset of another task than ``env_id``."""
     root = Path(root)
     sidecar = _demonstration_sidecar(root)
     if env_id is not None and sidecar.get("task") != env_id:
         raise ValueError(f"{root} holds demonstrations of {sidecar.get('task')!r}, not {env_id!r}")
-    return [
-        e["observation.state"][:, :3].astype(np.float64)
-        for e in load_episodes(root, required=("observation.state",))
-    ]
+    paths = []
+    for e in load_episodes(root, required=("observation.state",)):
+        frame = sidecar["episodes"].get(str(e["episode_index"]), {}).get("success_frame")
+        end = None if frame is None else frame + 1
+        paths.append(e["observation.state"][:end, :3].astype(np.float64))
+    return paths
 
 
 def evaluate_policy_dir(

@@ -20,6 +20,7 @@ from fabco_datasets.validation import validate_dataset
 from fabco_demonstrators.simulated import SimulatedDemonstrator
 from fabco_envs import peg_insertion
 from fabco_pipelines.recording import record_session
+from fabco_pipelines.workflows import reference_paths
 
 PEG = "fabco/PegInsertion-v0"
 CIRCLE = "fabco/CircleTracing-v0"
@@ -225,6 +226,9 @@ def test_a_recording_keeps_the_whole_demonstration(
     recorded = load_episodes(root)[0]["observation.state"]
     assert summary.success and entry["success"] is True and validate_dataset(root) == []
     assert len(recorded) == summary.length and entry["success_frame"] < len(recorded) - 3
+    # A rollout ends at completion: the evaluation's reference path does too.
+    (reference,) = reference_paths(root, env_id)
+    np.testing.assert_allclose(reference, recorded[: entry["success_frame"] + 1, :3], atol=1e-9)
     if demonstrator.startswith("replay"):
         np.testing.assert_allclose(recorded, poses, atol=1e-6)  # every pose of the file
     if env_id == PEG:  # pushed on past the success depth (30 mm below the rim), at rest
