@@ -1,14 +1,20 @@
-"""The quick study over several populations, before and after a change, as one JSON.
+"""Two runs of the same benchmark, before and after a change, as one JSON.
 
-Each run is a folder written by ``fabco-study --quick --seeds 0,1,2,3,4 --output-dir DIR``
-(at the commit being compared: run the one before in a git worktree of that commit). Saved
-per task and method: each population's success (the mean over its subjects' policies) and
-their mean, with the runs' names, folders and the commit each was made at.
+``study``: each run is a folder written by ``fabco-study --quick --seeds 0,1,2,3,4
+--output-dir DIR``; saved per task and method, each population's success (the mean over its
+subjects' policies) and their mean. ``sanity``: each run is the ``sanity.json`` of
+``benchmarks/fpl_ablation.py --sanity``; saved per task, the success and Hausdorff
+distance. Run the one before in a git worktree of that commit; ``--commit NAME=SHA`` records
+where each was made.
 
-    python benchmarks/quick_study_before_after.py \\
-        --run "cut=outputs/qs_before" --commit cut=f696c08 \\
-        --run "whole=outputs/qs_after" --commit whole=03d95af \\
+    python benchmarks/before_after.py study \\
+        --run cut=outputs/qs_before --commit cut=f696c08 \\
+        --run whole=outputs/qs_after --commit whole=2d1d36e \\
         --output results/quick_study_recording.json
+    python benchmarks/before_after.py sanity \\
+        --run cut=outputs/sanity_before/sanity.json --commit cut=f696c08 \\
+        --run whole=outputs/sanity_after/sanity.json --commit whole=2d1d36e \\
+        --output results/sanity_recording.json
 """
 
 from __future__ import annotations
@@ -23,17 +29,20 @@ from fabco_pipelines.provenance import provenance
 
 
 def _run(text: str) -> tuple[str, Path]:
-    name, sep, folder = text.partition("=")
-    if not sep or not name or not folder:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=STUDY_DIR")
-    if not (Path(folder) / "report" / "results.json").is_file():
-        raise argparse.ArgumentTypeError(f"{folder}: no report/results.json (fabco-study --seeds)")
-    return name, Path(folder)
+    name, sep, path = text.partition("=")
+    if not sep or not name or not path:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=PATH")
+    if not Path(path).exists():
+        raise argparse.ArgumentTypeError(f"{path}: no such file or folder")
+    return name, Path(path)
 
 
 def study_success(folder: Path) -> dict[str, dict[str, dict]]:
     """``{task: {method: {"per_seed": {seed: success}, "mean": ...}}}`` of a multi-seed study."""
-    tasks = json.loads((folder / "report" / "results.json").read_text())["tasks"]
+    results = folder / "report" / "results.json"
+    if not results.is_file():
+        raise SystemExit(f"{folder}: no report/results.json (fabco-study --seeds ...)")
+    tasks = json.loads(results.read_text())["tasks"]
     out: dict[str, dict[str, dict]] = {}
     for task, figures in tasks.items():
         for method, entry in figures["success"].items():
@@ -45,9 +54,18 @@ def study_success(folder: Path) -> dict[str, dict[str, dict]]:
     return out
 
 
+def sanity_figures(path: Path) -> dict[str, dict]:
+    """``{task: {"pc_success", "mean_hausdorff_mm", "failures"}}`` of a ``sanity.json``."""
+    rows = json.loads(path.read_text())["rows"]
+    return {
+        r["task"]: {k: r[k] for k in ("pc_success", "mean_hausdorff_mm", "failures")} for r in rows
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--run", type=_run, action="append", required=True, help="NAME=DIR")
+    parser.add_argument("kind", choices=("study", "sanity"))
+    parser.add_argument("--run", type=_run, action="append", required=True, help="NAME=PATH")
     parser.add_argument(
         "--commit", action="append", default=[], help="NAME=SHA: the commit a run was made at"
     )
@@ -57,21 +75,24 @@ def main(argv: list[str] | None = None) -> int:
     commits = dict(c.partition("=")[::2] for c in args.commit)
     if unknown := sorted(set(commits) - set(runs)):
         parser.error(f"--commit names no --run: {', '.join(unknown)}")
-    success: dict[str, dict[str, dict]] = {}
-    for name, folder in runs.items():
-        for task, methods in study_success(folder).items():
-            for method, figures in methods.items():
-                success.setdefault(task, {}).setdefault(method, {})[name] = figures
-    for task, methods in success.items():
-        for method, by_run in methods.items():
-            cells = "  ".join(f"{name}: {100 * f['mean']:.0f} %" for name, f in by_run.items())
-            print(f"{task:8s} {method:20s} {cells}")
+    figures: dict[str, dict] = {}
+    for name, path in runs.items():
+        if args.kind == "study":
+            for task, methods in study_success(path).items():
+                for method, entry in methods.items():
+                    figures.setdefault(task, {}).setdefault(method, {})[name] = entry
+        else:
+            for task, entry in sanity_figures(path).items():
+                figures.setdefault(task, {})[name] = entry
+    for task, entries in figures.items():
+        print(task, json.dumps(entries))
     args.output.parent.mkdir(parents=True, exist_ok=True)
     record = {
         "runs": list(runs),
         "folders": {name: str(folder) for name, folder in runs.items()},
         "commits": {name: commits.get(name) for name in runs},
-        "success": success,
+        "kind": args.kind,
+        "figures": figures,
         "provenance": provenance(),
     }
     args.output.write_text(json.dumps(record, indent=1) + "\n")

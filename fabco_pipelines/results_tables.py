@@ -64,25 +64,77 @@ def corner_families() -> str:
     return "\n".join(lines)
 
 
+def corner_ablation() -> str:
+    """One part of the trainer changed at a time on some corner cells (v0), beside the
+    default trainer on the same cells of the grid."""
+    ablation = _load("corner_ablation_v0.json")["cells"]
+    keys = {(c["height_m"], c["azimuth_deg"], c["corner"]) for c in ablation}
+    default = [
+        c for c in _load("corner_families_v0.json")["cells"]
+        if (c["height_m"], c["azimuth_deg"], c["corner"]) in keys
+        and (c["recording"], c["variant"]) == ("whole", "default")
+    ]  # fmt: skip
+    lines = [
+        "| trainer | cells | success | off-axis mean (mm) | off-axis max (mm) |",
+        "|---|---|---|---|---|",
+    ]
+    variants = ["default", *dict.fromkeys(c["variant"] for c in ablation)]
+    for variant in variants:
+        cells = (
+            default if variant == "default" else [c for c in ablation if c["variant"] == variant]
+        )
+        successes = sum(c["successes"] for c in cells)
+        total = sum(c["rollouts"] for c in cells)
+        mean = sum(c["off_axis_mm_mean"] for c in cells) / len(cells)
+        lines.append(
+            f"| {variant} | {len(cells)} | {_pct(successes, total)} | {mean:.1f} | "
+            f"{max(c['off_axis_mm_max'] for c in cells):.1f} |"
+        )
+    return "\n".join(lines)
+
+
 def quick_study_recording() -> str:
     """The quick study before and after recordings kept the whole demonstration: per task
-    and method, the success over the populations."""
+    and method, the mean success over the populations and each population's."""
     data = _load("quick_study_recording.json")
     lines = [
         "| task | method | " + " | ".join(data["runs"]) + " |",
         "|---|---|" + "---|" * len(data["runs"]),
     ]
-    for task, methods in data["success"].items():
+    for task, methods in data["figures"].items():
         for method, runs in methods.items():
-            cells = [f"{100 * runs[r]['mean']:.0f} % (per population {runs[r]['per_seed']})"
-                     for r in data["runs"]]  # fmt: skip
+            cells = [
+                f"{100 * runs[r]['mean']:.0f} % ("
+                + ", ".join(f"{100 * v:.0f}" for v in runs[r]["per_seed"].values())
+                + ")"
+                for r in data["runs"]
+            ]
             lines.append(f"| {task} | {method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def sanity_recording() -> str:
+    """The sanity check (feasible scripted demonstrations) before and after: success and
+    Hausdorff distance per task."""
+    data = _load("sanity_recording.json")
+    lines = [
+        "| task | " + " | ".join(data["runs"]) + " |",
+        "|---|" + "---|" * len(data["runs"]),
+    ]
+    for task, runs in data["figures"].items():
+        cells = [
+            f"{runs[r]['pc_success']:.0f} %, {runs[r]['mean_hausdorff_mm']:.1f} mm"
+            for r in data["runs"]
+        ]
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 TABLES: dict[str, Callable[[], str]] = {
     "corner-families": corner_families,
+    "corner-ablation": corner_ablation,
     "quick-study-recording": quick_study_recording,
+    "sanity-recording": sanity_recording,
 }
 
 
