@@ -26,7 +26,9 @@ corner height (15-35 mm above the rim), a level approach from that side to above
 then straight down to the bottom, where the demonstrator holds still for
 :data:`FINAL_HOLD` s. The corner is either a stop (``stop``: the approach ends at rest, a
 pause of 0-0.6 s, then the descent) or taken in one motion (``round``: a 5-10 mm arc at a
-speed whose centripetal acceleration stays within 0.8 m/s^2).
+speed whose centripetal acceleration stays within 0.8 m/s^2). Unlike the other families,
+the transport's 30 mm arcs over the wall at up to 0.2 m/s can exceed the 1 m/s^2
+acceleration limit (v^2/r up to 1.33 m/s^2).
 
 Circle tracing (five laps of the 80 mm circle drawn on the table, from the env's start):
 

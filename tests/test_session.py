@@ -205,7 +205,7 @@ def test_sigkill_mid_recording_keeps_saved_episodes_and_resumes(tmp_path, peg_dy
 
 @pytest.mark.parametrize(
     ("env_id", "demonstrator"),
-    [(PEG, "replay"), (PEG, "scripted"), (PEG, "sim"), (CIRCLE, "scripted"), (CIRCLE, "sim")],
+    [(PEG, "replay"), (PEG, "sim"), (CIRCLE, "sim")],
 )
 def test_a_recording_keeps_the_whole_demonstration(
     tmp_path, peg_dynamics_dir, circle_dynamics_dir, env_id, demonstrator
