@@ -1,6 +1,6 @@
 """Where a measured figure came from: what a results JSON records beside its figures.
 
-Every benchmark that writes under ``results/`` stores :func:`provenance` next to its figures
+A benchmark that writes under ``results/`` stores :func:`provenance` next to its figures
 (``"provenance": {...}``): the commit it ran at (with ``-dirty`` when the working tree had
 uncommitted changes), the UTC date, the machine (processor count, platform) and the command
 line that made it, so a reader can re-run it and compare.
