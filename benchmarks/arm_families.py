@@ -4,7 +4,8 @@ The demonstration families of ``fabco_demonstrators.families`` (three peg shapes
 shapes, 0.3 mm motion-capture noise; made for the labels work, never used by the arm's
 estimator), scored by dynamics models of the v1 tasks (e.g. ``train.py dynamics --env
 fabco/PegInsertion-v1 --episodes 20``) with the kinematic estimator (the v1 default) and the
-box-prior one (``fabco``) sharing the same networks. Per family: median f_t, the shares of
+box-prior one (``fabco``) sharing the same networks, at the models' calibration for the
+families' 0.3 mm capture noise. Per family: median f_t, the shares of
 steps at weight 0 (f_t < kappa) and vibrating (1 - f_t >= tau), the lowest f_t; and, as the
 ground truth, the steps for which the arm's own controller, tracking the demonstration in
 the v1 env, needs a joint faster than its speed limit by more than the 20 % slack (the
@@ -24,7 +25,8 @@ import numpy as np
 import torch
 
 import fabco_envs  # noqa: F401  (registers the env ids)
-from fabco_demonstrators.families import FAMILIES, family
+from fabco_demonstrators.families import FAMILIES, JITTER, family
+from fabco_pipelines.provenance import provenance
 from fabco_policies.arm_evaluation import controller_joint_rates
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_evaluation import step_summary
@@ -43,7 +45,9 @@ def shares(f_t: np.ndarray) -> dict[str, float]:
 
 
 def family_figures(models: DynamicsModels, demos: list[np.ndarray]) -> dict:
-    """Both estimators' figures on ``demos`` and the controller's over-speed steps."""
+    """Both estimators' figures on ``demos`` (scored at the families' capture noise,
+    :data:`fabco_demonstrators.families.JITTER`) and the controller's over-speed steps."""
+    models = models.at_pose_noise(JITTER)
     box = models.with_estimator("fabco", models.sigma_f)
     figures = {
         name: shares(np.concatenate([r.f_t for r in m.feasibility_many(demos)]))
@@ -94,7 +98,8 @@ def main() -> None:
             )
     if args.output:
         args.output.parent.mkdir(parents=True, exist_ok=True)
-        args.output.write_text(json.dumps(results, indent=1))
+        payload = {"families": results, "provenance": provenance()}
+        args.output.write_text(json.dumps(payload, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -40,12 +40,14 @@ import torch
 
 import fabco_envs  # noqa: F401  (registers the env ids)
 from fabco_envs.robot_data import robot_data_episodes
+from fabco_pipelines.provenance import provenance
+from fabco_pipelines.results_tables import ARM_SETS as ARM_TABLE_SETS
+from fabco_pipelines.results_tables import arm_data_efficiency, arm_replicates, arm_summary
 from fabco_policies.active_robot_data import active_robot_data
 from fabco_policies.arm_evaluation import ARM_SETS, arm_evaluation_sets, evaluate_arm_feasibility
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_evaluation import model_errors
 from fabco_policies.dynamics_training import (
-    DynamicsTrainingConfig,
     paper_sigma_f,
     split_episodes,
     train_dynamics,
@@ -63,7 +65,7 @@ def score(
     variants = {
         "paper": models.with_estimator(
             "paper",
-            paper_sigma_f(models, calibration, DynamicsTrainingConfig.calibration_noise, seed),
+            paper_sigma_f(models, calibration, seed=seed),
         ),
         "fabco": models.with_estimator("fabco", models.sigma_f),
         "kinematic": models.with_estimator("kinematic", models.sigma_f),
@@ -109,9 +111,11 @@ def figure(results: dict[str, Any], path: Path) -> None:
             style = "-" if mode == "passive" else "--"
             for estimator in ESTIMATORS:
                 figures = [by_size[str(n)]["estimators"][estimator] for n in sizes]
-                worst = [min(f[s]["auroc"] for s in SHORT if "auroc" in f[s]) for f in figures]
+                worst = [
+                    min(f[s]["auroc"] for s in ARM_TABLE_SETS if "auroc" in f[s]) for f in figures
+                ]
                 flagged = [
-                    min(1 - f[s]["weight_one_share"] for s in SHORT if f[s].get("steps"))
+                    min(1 - f[s]["weight_one_share"] for s in ARM_TABLE_SETS if f[s].get("steps"))
                     for f in figures
                 ]
                 label = f"{task} {estimator} {mode}"
@@ -131,125 +135,11 @@ def figure(results: dict[str, Any], path: Path) -> None:
     fig.savefig(path, dpi=120)
 
 
-SHORT = {
-    "overspeed_2x": "2x speed",
-    "past_reach_50mm": "50 mm past reach",
-    "unreachable_orientation": "unreachable orientation",
-    "singular_fast": "fast near singularity",
-    "joint_limit": "joint past limit",
-}
-
-
-def markdown(results: dict[str, Any]) -> str:
-    """The README tables: per task, mode and N, the AUROC of each infeasible set and the
-    feasible set's figures per estimator, and the FDM error."""
-    lines = [
-        "| task | data | N | estimator | feasible: median f_t / weight 0 / vibration | "
-        + " | ".join(f"{v}: AUROC (median f_t)" for v in SHORT.values())
-        + " | FDM MAE x/y/z (mm) |",
-        "|" + "---|" * (6 + len(SHORT)),
-    ]
-    for task, runs in results.items():
-        for mode, by_size in runs.items():
-            for size in sorted(by_size, key=int):
-                result = by_size[size]
-                mae = "/".join(f"{v:.2f}" for v in result["fdm_next_pose_mae_mm"])
-                for estimator in ESTIMATORS:
-                    figures = result["estimators"][estimator]
-                    f = figures["feasible"]
-                    cells = [
-                        f"{figures[n]['auroc']:.3f} ({figures[n]['median_f']:.2f})"
-                        if figures[n].get("steps")
-                        else "-"
-                        for n in SHORT
-                    ]
-                    lines.append(
-                        f"| {task} | {mode} | {size} | {estimator} | {f['median_f']:.3f} / "
-                        f"{1 - f['weight_one_share']:.1%} / {f['vibration_share']:.1%} | "
-                        + " | ".join(cells)
-                        + f" | {mae} |"
-                    )
-    return "\n".join(lines)
-
-
-def summary_markdown(results: dict[str, Any]) -> str:
-    """The README's short table: per N and data mode, each estimator's lowest AUROC over the
-    infeasible sets, its share of feasible steps at weight 0, and the FDM's error, per task."""
-    tasks = list(results)
-    header = "| data | N | " + " | ".join(
-        f"{t}: lowest AUROC paper / fabco / kinematic | {t}: feasible weight 0, fabco / "
-        f"kinematic | {t}: FDM MAE (mm)"
-        for t in tasks
-    )
-    lines = [header + " |", "|" + "---|" * (2 + 3 * len(tasks))]
-    modes = sorted({m for t in tasks for m in results[t]}, key=["passive", "active"].index)
-    for mode in modes:
-        sizes = sorted({int(n) for t in tasks for n in results[t].get(mode, {})})
-        for size in sizes:
-            cells = []
-            for task in tasks:
-                result = results[task].get(mode, {}).get(str(size))
-                if result is None:
-                    cells += ["-", "-", "-"]
-                    continue
-                figures = result["estimators"]
-                lowest = [
-                    min(figures[e][s]["auroc"] for s in SHORT if "auroc" in figures[e][s])
-                    for e in ESTIMATORS
-                ]
-                zero = [
-                    1 - figures[e]["feasible"]["weight_one_share"] for e in ("fabco", "kinematic")
-                ]
-                cells += [
-                    " / ".join(f"{v:.3f}" for v in lowest),
-                    " / ".join(f"{v:.1%}" for v in zero),
-                    f"{np.mean(result['fdm_next_pose_mae_mm']):.2f}",
-                ]
-            lines.append(f"| {mode} | {size} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def replicate_markdown(runs: dict[str, dict[str, Any]], few: int = 20, many: int = 200) -> str:
-    """The issue's comparison per replicate (``runs``: name -> a saved ``--output``, e.g. one
-    per ``--seed``): kinematic with ``few`` passive references against fabco with ``many``,
-    per task: the feasible set's median f_t, weight-0 and vibration shares, and the lowest
-    AUROC over the infeasible sets."""
-    lines = [
-        f"| run | task | feasible median f_t: kinematic@{few} / fabco@{many} | weight 0 | "
-        f"vibration | lowest AUROC: kinematic@{few} / fabco@{many} |",
-        "|---|---|---|---|---|---|",
-    ]
-    for run, results in runs.items():
-        for task, modes in results.items():
-            passive = modes.get("passive", {})
-            if str(few) not in passive or str(many) not in passive:
-                continue
-            pair = [
-                passive[str(few)]["estimators"]["kinematic"],
-                passive[str(many)]["estimators"]["fabco"],
-            ]
-            feasible = [p["feasible"] for p in pair]
-            lowest = [min(p[s]["auroc"] for s in SHORT if "auroc" in p[s]) for p in pair]
-            lines.append(
-                f"| {run} | {task} | "
-                + " | ".join(
-                    " / ".join(fmt.format(v) for v in values)
-                    for fmt, values in (
-                        ("{:.3f}", [f["median_f"] for f in feasible]),
-                        ("{:.1%}", [1 - f["weight_one_share"] for f in feasible]),
-                        ("{:.1%}", [f["vibration_share"] for f in feasible]),
-                        ("{:.3f}", lowest),
-                    )
-                )
-                + " |"
-            )
-    return "\n".join(lines)
-
-
 def _write(path: Path | None, results: dict[str, Any]) -> None:
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(results, indent=1))
+        payload = {"tasks": results, "provenance": provenance()}
+        path.write_text(json.dumps(payload, indent=1) + "\n")
 
 
 def main() -> None:
@@ -274,14 +164,14 @@ def main() -> None:
     )
     args = parser.parse_args()
     if args.from_json and len(args.from_json) > 1:
-        runs = {str(path): json.loads(path.read_text()) for path in args.from_json}
-        print(replicate_markdown(runs))
+        runs = {str(path): json.loads(path.read_text())["tasks"] for path in args.from_json}
+        print(arm_replicates(runs))
         return
     if args.from_json:
-        results = json.loads(args.from_json[0].read_text())
-        print(markdown(results))
+        results = json.loads(args.from_json[0].read_text())["tasks"]
+        print(arm_data_efficiency(results))
         print()
-        print(summary_markdown(results))
+        print(arm_summary(results))
         if args.figure:
             figure(results, args.figure)
         return
@@ -324,9 +214,9 @@ def main() -> None:
             results[name]["active"][str(size)] = result
             print_table(task, size, result, label="active ")
             _write(args.output, results)
-    print(markdown(results))
+    print(arm_data_efficiency(results))
     print()
-    print(summary_markdown(results))
+    print(arm_summary(results))
     if args.figure:
         figure(results, args.figure)
 

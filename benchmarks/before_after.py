@@ -2,15 +2,21 @@
 
 ``study``: each run is a folder written by ``fabco-study --quick --seeds 0,1,2,3,4
 --output-dir DIR``; saved per task and method, each population's success (the mean over its
-subjects' policies) and their mean. ``sanity``: each run is the ``sanity.json`` of
-``benchmarks/fpl_ablation.py --sanity``; saved per task, the success and Hausdorff
-distance. Run the one before in a git worktree of that commit; ``--commit NAME=SHA`` records
-where each was made.
+subjects' policies) and their mean. ``fpl``: each run is a folder written by ``fabco-study
+--seed N --output-dir DIR`` (one population); saved per task, subjects' condition and data
+(full, first half), the rollouts' successes with FPL and without it. ``sanity``: each run
+is the ``sanity.json`` of ``benchmarks/fpl_ablation.py --sanity``; saved per task, the
+success and Hausdorff distance. Run the one before in a git worktree of that commit;
+``--commit NAME=SHA`` records where each was made.
 
     python benchmarks/before_after.py study \\
         --run cut=outputs/qs_before --commit cut=f696c08 \\
         --run whole=outputs/qs_after --commit whole=2d1d36e \\
         --output results/quick_study_recording.json
+    python benchmarks/before_after.py fpl \\
+        --run before=outputs/study_before --commit before=eed652d \\
+        --run after=outputs/study_after --commit after=HEAD \\
+        --output results/fpl_study_feasibility.json
     python benchmarks/before_after.py sanity \\
         --run cut=outputs/sanity_before/sanity.json --commit cut=f696c08 \\
         --run whole=outputs/sanity_after/sanity.json --commit whole=2d1d36e \\
@@ -54,6 +60,23 @@ def study_success(folder: Path) -> dict[str, dict[str, dict]]:
     return out
 
 
+def fpl_figures(folder: Path) -> dict[str, dict]:
+    """``{task: {condition: {data: {"fpl", "no_fpl": {"successes", "trials"}}}}}`` of a
+    one-population study's report (``report/results.json``)."""
+    results = folder / "report" / "results.json"
+    if not results.is_file():
+        raise SystemExit(f"{folder}: no report/results.json (fabco-study --seed N ...)")
+    out: dict[str, dict] = {}
+    for task, figures in json.loads(results.read_text())["tasks"].items():
+        for condition, by_data in figures["fpl"].items():
+            for data, entry in by_data.items():
+                out.setdefault(task, {}).setdefault(condition, {})[data] = {
+                    name: {k: entry[key][k] for k in ("successes", "trials")}
+                    for name, key in (("fpl", "fabco"), ("no_fpl", "fabco-no-fpl"))
+                }
+    return out
+
+
 def sanity_figures(path: Path) -> dict[str, dict]:
     """``{task: {"pc_success", "mean_hausdorff_mm", "failures"}}`` of a ``sanity.json``."""
     rows = json.loads(path.read_text())["rows"]
@@ -64,7 +87,7 @@ def sanity_figures(path: Path) -> dict[str, dict]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("kind", choices=("study", "sanity"))
+    parser.add_argument("kind", choices=("study", "fpl", "sanity"))
     parser.add_argument("--run", type=_run, action="append", required=True, help="NAME=PATH")
     parser.add_argument(
         "--commit", action="append", default=[], help="NAME=SHA: the commit a run was made at"
@@ -81,6 +104,13 @@ def main(argv: list[str] | None = None) -> int:
             for task, methods in study_success(path).items():
                 for method, entry in methods.items():
                     figures.setdefault(task, {}).setdefault(method, {})[name] = entry
+        elif args.kind == "fpl":
+            for task, conditions in fpl_figures(path).items():
+                for condition, by_data in conditions.items():
+                    for data, entry in by_data.items():
+                        figures.setdefault(task, {}).setdefault(condition, {}).setdefault(data, {})[
+                            name
+                        ] = entry
         else:
             for task, entry in sanity_figures(path).items():
                 figures.setdefault(task, {})[name] = entry

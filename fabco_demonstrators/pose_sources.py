@@ -13,6 +13,13 @@ Resampling, offline and online, is linear interpolation in time: positions direc
 angle after unwrapping (successive differences taken in (-pi, pi]), then wrapped back to
 (-pi, pi]. Interpolating Euler angles one by one is accurate while the source samples are
 dense (motion capture runs at 100-360 Hz) and pitch stays away from +-pi/2 (gimbal lock).
+
+Every source states its ``pose_noise``: the std (m) of the white noise on the positions it
+delivers (the capture system's, plus the hand's tremor: the jitter no robot should follow).
+The feasibility estimator is calibrated for it
+(:meth:`fabco_policies.dynamics.DynamicsModels.at_pose_noise`) and a recorded dataset keeps
+it in its sidecar. Unless told, a motion-capture source is taken to have
+:data:`DEFAULT_CAPTURE_NOISE`.
 """
 
 from __future__ import annotations
@@ -38,6 +45,10 @@ POSE_FIELDS: tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw")
 REPLAY_FIELDS: tuple[str, ...] = ("t", *POSE_FIELDS)
 """Columns of a replay file: time in seconds, then the pose."""
 
+DEFAULT_CAPTURE_NOISE = 0.0003
+"""Position noise (std, m) of a motion-capture pose source whose own is not given: optical
+systems at sub-millimetre accuracy, with a hand's physiological tremor (0.1-0.5 mm)."""
+
 MAX_GAP_FACTOR = 3.0
 """A replay file's time step may be at most this many times its median step."""
 
@@ -50,11 +61,25 @@ _HARDWARE_HINT = "install the hardware extra: pip install 'fabco[hardware]'"
 
 @runtime_checkable
 class PoseSource(Protocol):
-    """A source of whole demonstrations: iterating yields (T, 6) float64 arrays at ``fps``."""
+    """A source of whole demonstrations: iterating yields (T, 6) float64 arrays at ``fps``;
+    ``pose_noise`` is the std (m) of the white noise on their positions."""
 
     fps: float
+    pose_noise: float
 
     def __iter__(self) -> Iterator[NDArray[np.float64]]: ...
+
+
+def checked_pose_noise(value: object) -> float:
+    """``value`` as a pose noise std (m), or a one-line ``ValueError``: it must be a number
+    from 0 up to 0.01 m (beyond, it is not a pose source's jitter but another unit: mm?)."""
+    if (
+        not isinstance(value, int | float | np.floating)
+        or isinstance(value, bool)
+        or not 0 <= value <= 0.01
+    ):
+        raise ValueError(f"pose noise must be a std in m from 0 to 0.01 (mm?), got {value!r}")
+    return float(value)
 
 
 class ReplayFileError(ValueError):
@@ -123,12 +148,17 @@ class ReplaySource:
     Attributes:
         fps: output rate in Hz.
         paths: the file of each demonstration, in order.
+        pose_noise: std (m) of the white noise on the recorded positions (the capture
+            system's and the hand's tremor).
     """
 
-    def __init__(self, path: str | Path, fps: float = 20.0) -> None:
+    def __init__(
+        self, path: str | Path, fps: float = 20.0, pose_noise: float = DEFAULT_CAPTURE_NOISE
+    ) -> None:
         if not fps > 0:
             raise ValueError(f"fps must be positive, got {fps!r}")
         self.fps = float(fps)
+        self.pose_noise = checked_pose_noise(pose_noise)
         self.paths = _replay_files(Path(path))
         self._demos = [resample_poses(*read_replay_file(p), self.fps) for p in self.paths]
 
@@ -311,6 +341,8 @@ class LSLSource:
         stream_name: the LSL stream's name.
         fps: output rate in Hz.
         timeout: seconds to wait for the stream to resolve and, later, for each sample.
+        pose_noise: std (m) of the white noise on the streamed positions (the capture
+            system's and the hand's tremor).
 
     Raises:
         ImportError: pylsl (or its liblsl library) is missing.
@@ -318,9 +350,16 @@ class LSLSource:
         ValueError: the stream does not have exactly 6 numeric channels.
     """
 
-    def __init__(self, stream_name: str, fps: float = 20.0, timeout: float = 5.0) -> None:
+    def __init__(
+        self,
+        stream_name: str,
+        fps: float = 20.0,
+        timeout: float = 5.0,
+        pose_noise: float = DEFAULT_CAPTURE_NOISE,
+    ) -> None:
         if not fps > 0:
             raise ValueError(f"fps must be positive, got {fps!r}")
+        self.pose_noise = checked_pose_noise(pose_noise)
         pylsl = _import_pylsl()
         self.stream_name = stream_name
         self.fps = float(fps)

@@ -790,6 +790,14 @@ class SimulatedDemonstrator:
         return {"speed": self._speed, "clearance": self._clearance, "lateral_offset": self._lateral}
 
     @property
+    def pose_noise(self) -> float:
+        """The std (m) of the position jitter in this subject's poses that no robot should
+        follow: its tremor's rms per axis, ``tremor_amplitude / sqrt(2)`` (the simulated
+        capture adds none), for the estimator's calibration
+        (:meth:`fabco_policies.dynamics.DynamicsModels.at_pose_noise`)."""
+        return self.params.tremor_amplitude / math.sqrt(2.0)
+
+    @property
     def search_order(self) -> list[str]:
         """The feedback model's corrections in the order it tries them under vibration (what
         stopped the vibration before comes first)."""

@@ -34,6 +34,7 @@ from fabco_envs.robot import (
     limit_twist,
     wrap_angle,
 )
+from fabco_envs.workspace import outside_workspace
 
 ASSETS = Path(__file__).parent / "assets"
 OBS_TYPES = ("pose", "environment_state_agent_pos", "pixels_agent_pos")
@@ -258,19 +259,10 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         return obs
 
     def outside_workspace(self, position: Sequence[float]) -> bool:
-        """Whether a TCP position (3,) in m lies outside the task workspace.
-
-        The workspace floor is the table top: a tip pressed onto the table (soft-contact
-        penetration, motion-capture noise) is not outside.
-        """
-        low, high = self._workspace_bounds
-        return bool(
-            position[0] < low[0]
-            or position[1] < low[1]
-            or position[0] > high[0]
-            or position[1] > high[1]
-            or position[2] > high[2]
-        )
+        """Whether a TCP position (3,) in m lies outside the task workspace
+        (:func:`fabco_envs.workspace.outside_workspace`: its sides and top; the floor is the
+        table top, so a tip pressed onto the table is not outside)."""
+        return outside_workspace(position, *self._workspace_bounds)
 
     def _touching_obstacle(self) -> bool:
         if self._contact_sensors.size == 0 or self.data.ncon == 0:

@@ -16,6 +16,12 @@ from scipy.spatial.transform import Rotation
 
 from fabco_envs.robot import RobotLimits, euler_rates_to_angular_velocity, wrap_angle
 
+ROBOT_DATA_MAX_ANGLE = 0.35
+"""Bound (rad) of the roll, pitch and yaw of random references. The learned residual grows
+for orientations past it (large tool rotations score lower than translations); wider
+references push the arm to its joint ranges' ends, where the kinematic estimator's follower
+and the arm's controller part (``docs/decisions/0002-one-definition-of-feasible.md``)."""
+
 
 def minimum_jerk(u: float | np.ndarray) -> float | np.ndarray:
     """Minimum-jerk time scaling ``s(u) = 10 u^3 - 15 u^4 + 6 u^5`` of a point-to-point move.
@@ -157,7 +163,7 @@ def random_reference(
     n_waypoints: int = 6,
     speed_factor_range: tuple[float, float] = (0.1, 2.0),
     overshoot: float = 0.0,
-    max_angle: float = 0.35,
+    max_angle: float = ROBOT_DATA_MAX_ANGLE,
 ) -> ReferenceTrajectory:
     """A random reference trajectory for recording robot data.
 

@@ -15,8 +15,9 @@ demonstration mode under one feedback condition (:data:`CONDITIONS`):
   (``success``) and at which frame first (``success_frame``);
 - every demonstration is labelled offline by the same models (IDM actions, f_t, f_{t,d},
   weights with kappa and gamma, s_PWM with tau) and saved as one episode; its sidecar entry
-  holds the condition, subject, demonstrator, demonstration index, sigma_f / kappa / gamma /
-  tau / aggregation, the dynamics models used and the env's task checks.
+  holds the condition, subject, demonstrator, demonstration index, the pose source's noise
+  (``pose_noise``, m: the estimator is calibrated for it), sigma_f / kappa / gamma / tau /
+  aggregation, the dynamics models used and the env's task checks.
 
 ``haptic.pwm`` holds s_PWM of every step under every condition (it is a label, like
 ``feasibility``); whether the handle actually vibrated is the condition. Demonstrators:
@@ -53,8 +54,13 @@ from fabco_datasets.plots import plot_feedback
 from fabco_datasets.validation import INFO_PATH, MIN_EPISODE_LENGTH
 from fabco_datasets.writer import FabcoDatasetWriter
 from fabco_demonstrators.haptics import HapticDevice, open_haptics
-from fabco_demonstrators.pose_sources import LSLSource, ReplaySource
-from fabco_demonstrators.scripted import scripted_demonstration
+from fabco_demonstrators.pose_sources import (
+    DEFAULT_CAPTURE_NOISE,
+    LSLSource,
+    ReplaySource,
+    checked_pose_noise,
+)
+from fabco_demonstrators.scripted import POSITION_NOISE, scripted_demonstration
 from fabco_demonstrators.simulated import DEFAULT_MODEL, SimulatedDemonstrator
 from fabco_envs.start_poses import check_start_poses
 from fabco_envs.tasks import task_spec
@@ -91,6 +97,15 @@ class SessionConfig:
     )
     tau: float = field(default=DEFAULT_TAU, metadata={"help": "haptic threshold on 1 - f_t"})
     seed: int = field(default=0, metadata={"help": "seed of a simulated or scripted demonstrator"})
+    pose_noise: float | None = field(
+        default=None,
+        metadata={
+            "help": "std (m) of the position noise of the pose source (capture and tremor), "
+            "which the estimator is calibrated for; None: the source's own (replay and lsl "
+            f"{DEFAULT_CAPTURE_NOISE * 1000:g} mm, scripted {POSITION_NOISE * 1000:g} mm, a "
+            "simulated subject its tremor)"
+        },
+    )
 
 
 @dataclass(frozen=True)
@@ -207,8 +222,10 @@ class _Performer:
         fps: float,
         population: int = 0,
         simulated: SimulatedDemonstrator | None = None,
+        pose_noise: float | None = None,
     ) -> None:
         kind, _, argument = spec.partition(":")
+        noise = DEFAULT_CAPTURE_NOISE if pose_noise is None else checked_pose_noise(pose_noise)
         self.kind = kind
         self.task, self.seed, self.fps = task, seed, fps
         if kind == "sim" and simulated is not None:
@@ -227,18 +244,22 @@ class _Performer:
             if not argument:
                 raise ValueError("--demonstrator replay:FILE_OR_DIR needs a path")
             # Every file is read and checked before anything is written.
-            source = ReplaySource(argument, fps=fps)
+            source = ReplaySource(argument, fps=fps, pose_noise=noise)
             self.recorded = source.demonstrations()
             self.paths = source.paths
         elif kind == "lsl":
             if not argument:
                 raise ValueError("--demonstrator lsl:STREAM needs a stream name")
-            self.stream = LSLSource(argument, fps=fps)
+            self.stream = LSLSource(argument, fps=fps, pose_noise=noise)
         elif kind != "scripted":
             raise ValueError(
                 f"unknown demonstrator {spec!r}: use sim[:MODEL], scripted, replay:PATH or "
                 "lsl:STREAM"
             )
+
+        own = {"sim": lambda: self.sim.pose_noise, "scripted": lambda: POSITION_NOISE}
+        self.pose_noise = own[kind]() if pose_noise is None and kind in own else noise
+        """Std (m) of the position noise of these demonstrations (the source's)."""
 
     def check_replay(self, env: gym.Env, episodes: int) -> None:
         """Raise ``ValueError`` naming the file unless each replayed demonstration to be
@@ -359,6 +380,7 @@ def record_session(
     on_demo: Callable[[DemoSummary], None] | None = None,
     simulated: SimulatedDemonstrator | None = None,
     start_poses: np.ndarray | None = None,
+    pose_noise: float | None = SessionConfig.pose_noise,
 ) -> list[DemoSummary]:
     """Record ``episodes`` demonstrations (in total for this subject, condition and
     demonstrator at ``root``) and return a summary of each one recorded now (defaults:
@@ -392,6 +414,10 @@ def record_session(
             simulated demonstrator starts there, a person streaming over LSL is shown the next
             one in the feedback figure (visual conditions) and in the summary. Stored in the
             sidecar as ``start_pose``. Scripted and replayed demonstrations cannot take them.
+        pose_noise: std (m) of the pose source's position noise; the online and offline
+            labels use the models calibrated for it
+            (:meth:`fabco_policies.dynamics.DynamicsModels.at_pose_noise`), and the sidecar
+            keeps it as ``pose_noise``. None: the source's own (:class:`SessionConfig`).
 
     Under the visual conditions the feedback figure also shows the subject's earlier
     demonstrations of this session (their mean f_t and the change).
@@ -403,7 +429,10 @@ def record_session(
     env = gym.make(env_id, mode="demonstration", max_episode_steps=DEMONSTRATION_STEPS)
     fps = round(env.metadata["render_fps"])
     models.check_compatible(env_id, fps, env.unwrapped.robot_limits)
-    performer = _Performer(demonstrator, env_id, subject, seed, fps, population, simulated)
+    performer = _Performer(
+        demonstrator, env_id, subject, seed, fps, population, simulated, pose_noise
+    )
+    models = models.at_pose_noise(performer.pose_noise)
     if performer.available() is not None and performer.available() < episodes:
         raise ValueError(
             f"{demonstrator} holds {performer.available()} demonstrations, {episodes} requested"
@@ -428,6 +457,7 @@ def record_session(
         "subject": subject,
         "demonstrator": demonstrator,
         "population": population,
+        "pose_noise": performer.pose_noise,
         "sigma_f": models.sigma_f.tolist(),
         "kappa": kappa,
         "gamma": gamma,

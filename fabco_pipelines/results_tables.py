@@ -113,6 +113,27 @@ def quick_study_recording() -> str:
     return "\n".join(lines)
 
 
+def fpl_study_feasibility() -> str:
+    """FPL against no FPL in one population, before and after the one definition of
+    feasible: per task, subjects' condition and data, the rollouts' successes."""
+    data = _load("fpl_study_feasibility.json")
+    runs = data["runs"]
+    lines = [
+        "| task | subjects | data | " + " | ".join(f"{r}: FPL | {r}: no FPL" for r in runs) + " |",
+        "|---|---|---|" + "---|" * (2 * len(runs)),
+    ]
+    for task, conditions in data["figures"].items():
+        for condition, by_data in conditions.items():
+            for part, entries in by_data.items():
+                cells = [
+                    _pct(entries[r][m]["successes"], entries[r][m]["trials"])
+                    for r in runs
+                    for m in ("fpl", "no_fpl")
+                ]
+                lines.append(f"| {task} | {condition} | {part} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def sanity_recording() -> str:
     """The sanity check (feasible scripted demonstrations) before and after: success and
     Hausdorff distance per task."""
@@ -130,11 +151,227 @@ def sanity_recording() -> str:
     return "\n".join(lines)
 
 
+def executed_motions() -> str:
+    """Per task and pose noise: the env's verdicts and the estimator's AUROC per kind of
+    executed motion, the families' weight-1 share and the lowest held-out AUROC at 0.3 mm."""
+    data = _load("executed_motions.json")
+    kinds = ("translation", "rotation", "workspace_exit")
+    lines = [
+        "| task | poses | "
+        + " | ".join(f"{k.replace('_', ' ')}: followed, AUROC" for k in kinds)
+        + " | all: AUROC | followed: median score, translation / rotation "
+        "| families: weight 1 | held-out sets: lowest AUROC |",
+        "|---|---|" + "---|" * (len(kinds) + 4),
+    ]
+    for task, result in data["tasks"].items():
+        for variant, figures in result["executed_motions"].items():
+            noisy = variant == "noisy"
+            cells = [
+                f"{figures[k]['followed']}/{figures[k]['motions']}, "
+                + (f"{figures[k]['auroc']:.3f}" if figures[k]["auroc"] is not None else "-")
+                for k in kinds
+            ]
+            held = [v for v in result["held_out_auroc_noisy"].values() if v is not None]
+            weight = f"{100 * result['families_weight_one_share']['all']:.1f} %"
+            medians = " / ".join(
+                f"{figures[k]['median_score_followed']:.2f}" for k in ("translation", "rotation")
+            )
+            lines.append(
+                f"| {task} | {'0.3 mm noise' if noisy else 'exact'} | "
+                + " | ".join(cells)
+                + f" | {figures['auroc']:.3f} | {medians} | {weight if noisy else '-'} | "
+                + (f"{min(held):.3f} |" if noisy and held else "- |")
+            )
+    return "\n".join(lines)
+
+
+ARM_ESTIMATORS = ("paper", "fabco", "kinematic")
+ARM_SETS = {
+    "overspeed_2x": "2x speed",
+    "past_reach_50mm": "50 mm past reach",
+    "unreachable_orientation": "unreachable orientation",
+    "singular_fast": "fast near singularity",
+    "joint_limit": "joint past limit",
+}
+"""The arm's infeasible held-out sets (:mod:`fabco_policies.arm_evaluation`) and their names."""
+ARM_REPLICATES = tuple(
+    f"arm_feasibility{'' if seed == 0 else f'_seed{seed}'}.json" for seed in range(5)
+)
+
+
+def _arm_cell(entry: dict) -> str:
+    return f"{entry['auroc']:.3f} ({entry['median_f']:.2f})" if entry.get("steps") else "-"
+
+
+def _feasible_cell(entry: dict) -> str:
+    return (
+        f"{entry['median_f']:.3f} / {1 - entry['weight_one_share']:.1%} / "
+        f"{entry['vibration_share']:.1%}"
+    )
+
+
+def arm_targets(results: dict, size: int = 20) -> str:
+    """The arm's held-out sets at ``size`` passive references (``results``: the ``tasks`` of
+    a ``benchmarks/arm_feasibility.py`` JSON): per set and task, each estimator's AUROC
+    against the feasible set (median f_t in brackets), and the feasible set's median f_t,
+    weight-0 and vibration shares."""
+    columns = [(t, e) for t in results for e in reversed(ARM_ESTIMATORS)]
+    lines = [
+        f"| {size} references | " + " | ".join(f"{t}: {e}" for t, e in columns) + " |",
+        "|---|" + "---|" * len(columns),
+    ]
+    figures = {t: results[t]["passive"][str(size)]["estimators"] for t in results}
+    lines.append(
+        "| feasible: median f_t / weight 0 / vibration | "
+        + " | ".join(_feasible_cell(figures[t][e]["feasible"]) for t, e in columns)
+        + " |"
+    )
+    for name, label in ARM_SETS.items():
+        cells = [_arm_cell(figures[t][e][name]) for t, e in columns]
+        lines.append(f"| {label}: AUROC (median f_t) | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def arm_data_efficiency(results: dict) -> str:
+    """Per task, data mode and N: the feasible set's figures and each infeasible set's AUROC
+    (median f_t) per estimator, and the FDM's held-out next-pose error."""
+    lines = [
+        "| task | data | N | estimator | feasible: median f_t / weight 0 / vibration | "
+        + " | ".join(f"{v}: AUROC (median f_t)" for v in ARM_SETS.values())
+        + " | FDM MAE x/y/z (mm) |",
+        "|" + "---|" * (6 + len(ARM_SETS)),
+    ]
+    for task, runs in results.items():
+        for mode, by_size in runs.items():
+            for size in sorted(by_size, key=int):
+                result = by_size[size]
+                mae = "/".join(f"{v:.2f}" for v in result["fdm_next_pose_mae_mm"])
+                for estimator in ARM_ESTIMATORS:
+                    figures = result["estimators"][estimator]
+                    cells = [_arm_cell(figures[n]) for n in ARM_SETS]
+                    lines.append(
+                        f"| {task} | {mode} | {size} | {estimator} | "
+                        f"{_feasible_cell(figures['feasible'])} | "
+                        + " | ".join(cells)
+                        + f" | {mae} |"
+                    )
+    return "\n".join(lines)
+
+
+def _lowest_auroc(figures: dict) -> float:
+    return min(figures[s]["auroc"] for s in ARM_SETS if "auroc" in figures[s])
+
+
+def arm_summary(results: dict) -> str:
+    """Per data mode and N: each estimator's lowest AUROC over the infeasible sets, the
+    feasible steps at weight 0 (fabco, kinematic) and the FDM's error, per task."""
+    tasks = list(results)
+    header = "| data | N | " + " | ".join(
+        f"{t}: lowest AUROC paper / fabco / kinematic | {t}: feasible weight 0, fabco / "
+        f"kinematic | {t}: FDM MAE (mm)"
+        for t in tasks
+    )
+    lines = [header + " |", "|" + "---|" * (2 + 3 * len(tasks))]
+    modes = sorted({m for t in tasks for m in results[t]}, key=["passive", "active"].index)
+    for mode in modes:
+        for size in sorted({int(n) for t in tasks for n in results[t].get(mode, {})}):
+            cells = []
+            for task in tasks:
+                result = results[task].get(mode, {}).get(str(size))
+                if result is None:
+                    cells += ["-", "-", "-"]
+                    continue
+                figures = result["estimators"]
+                mae = sum(result["fdm_next_pose_mae_mm"]) / len(result["fdm_next_pose_mae_mm"])
+                cells += [
+                    " / ".join(f"{_lowest_auroc(figures[e]):.3f}" for e in ARM_ESTIMATORS),
+                    " / ".join(
+                        f"{1 - figures[e]['feasible']['weight_one_share']:.1%}"
+                        for e in ("fabco", "kinematic")
+                    ),
+                    f"{mae:.2f}",
+                ]
+            lines.append(f"| {mode} | {size} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def arm_replicates(runs: dict[str, dict], few: int = 20, many: int = 200) -> str:
+    """Per replicate (``runs``: name -> the ``tasks`` of a saved JSON, one per ``--seed``)
+    and task: the kinematic estimator with ``few`` passive references against ``fabco``
+    with ``many``: the feasible set's median f_t, weight-0 and vibration shares, and the
+    lowest AUROC over the infeasible sets."""
+    lines = [
+        f"| run | task | feasible median f_t: kinematic@{few} / fabco@{many} | weight 0 | "
+        f"vibration | lowest AUROC: kinematic@{few} / fabco@{many} |",
+        "|---|---|---|---|---|---|",
+    ]
+    for run, results in runs.items():
+        for task, modes in results.items():
+            passive = modes.get("passive", {})
+            if str(few) not in passive or str(many) not in passive:
+                continue
+            pair = [
+                passive[str(few)]["estimators"]["kinematic"],
+                passive[str(many)]["estimators"]["fabco"],
+            ]
+            feasible = [p["feasible"] for p in pair]
+            columns = (
+                ("{:.3f}", [f["median_f"] for f in feasible]),
+                ("{:.1%}", [1 - f["weight_one_share"] for f in feasible]),
+                ("{:.1%}", [f["vibration_share"] for f in feasible]),
+                ("{:.3f}", [_lowest_auroc(p) for p in pair]),
+            )
+            lines.append(
+                f"| {run} | {task} | "
+                + " | ".join(" / ".join(fmt.format(v) for v in values) for fmt, values in columns)
+                + " |"
+            )
+    return "\n".join(lines)
+
+
+def arm_families() -> str:
+    """Feasible demonstration families on the arm: per family, both estimators' median f_t,
+    weight-0 and vibration shares and lowest f_t, and the steps the arm's controller cannot
+    make (a joint over 1.2x its speed limit)."""
+    data = _load("arm_families.json")["families"]
+    lines = [
+        "| task | family | steps | kinematic: median f_t / weight 0 / vibration / lowest f_t "
+        "| fabco (box): the same | controller over 1.2x |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, figures in data.items():
+        task, name = key.split("/", 1)
+        cells = [
+            "{median_f:.3f} / {weight0:.1%} / {vibration_share:.1%} / {min_f:.2f}".format(
+                **figures[e]
+            )
+            for e in ("kinematic", "fabco")
+        ]
+        lines.append(
+            f"| {task} | `{name}` | {figures['steps']:,} | {cells[0]} | {cells[1]} | "
+            f"{figures['controller_over_speed']} |"
+        )
+    return "\n".join(lines)
+
+
+def _arm(name: str = ARM_REPLICATES[0]) -> dict:
+    return _load(name)["tasks"]
+
+
 TABLES: dict[str, Callable[[], str]] = {
     "corner-families": corner_families,
     "corner-ablation": corner_ablation,
     "quick-study-recording": quick_study_recording,
     "sanity-recording": sanity_recording,
+    "executed-motions": executed_motions,
+    "fpl-study-feasibility": fpl_study_feasibility,
+    "arm-targets": lambda: arm_targets(_arm()),
+    "arm-summary": lambda: arm_summary(_arm()),
+    "arm-data-efficiency": lambda: arm_data_efficiency(_arm()),
+    "arm-replicates": lambda: arm_replicates(
+        {f"seed {seed}": _arm(name) for seed, name in enumerate(ARM_REPLICATES)}
+    ),
+    "arm-families": arm_families,
 }
 
 

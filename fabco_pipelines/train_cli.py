@@ -39,7 +39,6 @@ def _dynamics(args: argparse.Namespace) -> None:
         dataset_root=args.dataset_root,
         epochs=args.epochs,
         paper_idm=args.paper_idm,
-        calibration_noise=args.calibration_noise,
     )
     report = run.report
     errors = report["errors"]
@@ -142,9 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--dataset-root", type=Path, help="robot-data dataset to read (recorded there if missing)"
     )
     add_config_arguments(dynamics, RobotDataConfig, only=("episodes",))
-    add_config_arguments(
-        dynamics, DynamicsTrainingConfig, only=("epochs", "seed", "calibration_noise")
-    )
+    add_config_arguments(dynamics, DynamicsTrainingConfig, only=("epochs", "seed"))
     dynamics.add_argument(
         "--paper-idm",
         action="store_true",

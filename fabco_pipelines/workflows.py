@@ -95,7 +95,6 @@ def train_dynamics_models(
     robot_limits: RobotLimits | None = None,
     progress: bool = True,
     paper_idm: bool = False,
-    calibration_noise: float = DynamicsTrainingConfig.calibration_noise,
 ) -> DynamicsRun:
     """Record (or read) robot data, train and calibrate the dynamics models, write them and
     ``report.json`` to ``output_dir``. Defaults: :class:`RobotDataConfig`,
@@ -113,11 +112,9 @@ def train_dynamics_models(
         progress: tqdm progress bars.
         paper_idm: train the paper's IDM (three raw poses -> commanded twist, no input
             noise) instead of the default (``docs/labels.md``).
-        calibration_noise: std (m) of motion-capture-like noise on the calibration episodes'
-            positions before sigma_f is calibrated (``docs/estimator.md``).
     """
-    if not calibration_noise >= 0:
-        raise ValueError(f"--calibration-noise must be >= 0 (m), got {calibration_noise!r}")
+    if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
+        raise ValueError(f"--epochs must be an integer >= 1, got {epochs!r}")
     output_dir = check_output_dir(output_dir, "--output-dir")
     limits = robot_limits if robot_limits is not None else RobotLimits()
     root = Path(dataset_root) if dataset_root is not None else output_dir / ROBOT_DATA_DIR
@@ -150,11 +147,10 @@ def train_dynamics_models(
             epochs=epochs,
             seed=seed,
             progress=progress,
-            calibration_noise=calibration_noise,
             **idm,
         )
         calibration = [data[i] for i in result.split.calibration]
-        paper_sigma = paper_sigma_f(result.models, calibration, calibration_noise, seed)
+        paper_sigma = paper_sigma_f(result.models, calibration, seed=seed)
         test = [data[i] for i in result.split.test]
         report = dynamics_report(result.models, paper_sigma, test, seed)
     report.update(

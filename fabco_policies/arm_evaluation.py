@@ -6,7 +6,8 @@ construction, from ground truth that does not use the estimator's warm-started I
 
 - ``feasible``: the poses the arm executed (all steps feasible, but for the last: the
   estimator scores it as a stop, which the arm, still moving when its episode ends, never
-  made; it is left out);
+  made; it is left out, as are the steps to a pose past the task workspace, which the arm's
+  robot data overshoot and the task forbids);
 - ``overspeed_2x``: each executed path re-timed to twice the linear speed limit (all steps);
 - ``past_reach_50mm``: from a random step, a detour along the horizontal direction away from
   the arm's base (a minimum-jerk move at a feasible 0.1 m/s peak) to 50 mm past the arm's
@@ -30,7 +31,11 @@ construction, from ground truth that does not use the estimator's warm-started I
   the vertical at 0.8 rad/s (a feasible pace) towards joint 7's nearer range end until 0.3
   rad past it, holds and spins back. With the peg down the spin is joint 7's motion alone,
   so the joint angle the motion needs is known exactly; infeasible: the steps that need it
-  past its range (less the controller's 0.01 rad margin).
+  past its range (less the controller's 0.01 rad margin). The env's controller lets the
+  other joints take over once joint 7 is at its range's end, and often the arm follows the
+  spin all the same: each motion is executed in the env
+  (:func:`fabco_policies.executed_motions.execute`) and kept only where the arm did not
+  follow it.
 
 Note on the ``singular_fast`` labels: they come from the arm's controller
 (:class:`fabco_envs.arm.ArmController`, the mink QP of the v1 envs) at the configurations the
@@ -60,8 +65,10 @@ from fabco_envs.robot import RobotLimits
 from fabco_envs.robot_data import RobotEpisode, make_robot_env
 from fabco_envs.tasks import task_spec
 from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy, minimum_jerk
+from fabco_envs.workspace import workspace_excess
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_evaluation import _auroc, overspeed_replay, step_summary
+from fabco_policies.executed_motions import CandidateMotion, execute_all
 from fabco_policies.feasibility import DEFAULT_KAPPA, DEFAULT_TAU, wrap_angle
 from fabco_policies.kinematic_feasibility import (
     ARM_SLACK,
@@ -362,10 +369,14 @@ def arm_evaluation_sets(
     for episode in episodes:
         poses = np.asarray(episode.poses, dtype=float)
         # The estimator scores the last step as a stop (at rest after the last pose); a robot
-        # episode ends while the arm still moves, so that stop was never executed.
+        # episode ends while the arm still moves, so that stop was never executed. Steps to a
+        # pose past the workspace are the arm's, but the task forbids them: no ground truth.
+        outside = np.any(workspace_excess(poses[:, :3], *spec.workspace) > 0, axis=1)
         sets["feasible"].append(
             LabelledMotion(
-                poses, np.zeros(len(poses), dtype=bool), np.arange(len(poses)) == len(poses) - 1
+                poses,
+                np.zeros(len(poses), dtype=bool),
+                (np.arange(len(poses)) == len(poses) - 1) | _next_mask(outside),
             )
         )
         replay = overspeed_replay(poses, 2 * speed, dt)
@@ -380,6 +391,14 @@ def arm_evaluation_sets(
             motion = build(kinematics, poses, rng, dt, spec.env_id)
             if motion is not None and motion.infeasible.any():
                 sets[name].append(motion)
+    # The env's controller lets the other joints take over where joint 7 reaches its range's
+    # end: a spin the arm follows there has no infeasible step (the env decides).
+    verdicts = execute_all(
+        spec.env_id, [CandidateMotion("joint_limit", m.poses) for m in sets["joint_limit"]]
+    )
+    sets["joint_limit"] = [
+        m for m, v in zip(sets["joint_limit"], verdicts, strict=True) if v is None or not v.followed
+    ]
     return sets
 
 

@@ -39,15 +39,18 @@ Two estimator settings (``DynamicsModels.estimator``):
 
   with ``e`` the models' error above, ``v`` by how much the demonstrated step exceeds the
   robot's speed and acceleration limits (its distance, per component, from the nearest step
-  the robot could make), and ``r`` (positions only) how far the next pose lies outside the
-  *operating box* — the positions the robot data covers, i.e. where the robot has been seen
-  to operate (the task workspace, for data recorded there as in the paper), beyond a 2 mm
-  tolerance. sigma_f is calibrated per component on held-out robot data; sigma_limit
-  (2 mm, 10 mrad) and sigma_reach (2 mm) are design constants, independent of how noisy
-  the networks are. ``f_t`` is the minimum over the components, so an infeasible motion
-  along any single axis is caught;
+  the robot could make), and ``r`` (positions only) how far the next pose lies past the
+  volume the robot may move in: the task workspace (its sides and top,
+  :func:`fabco_envs.workspace.workspace_excess`, no tolerance: the env ends a robot episode
+  there) and the *operating box*, the positions the robot data covers (beyond a 2 mm
+  tolerance), whichever it lies further past. sigma_f is calibrated per component on
+  held-out robot data, for the pose noise of the poses scored (:meth:`DynamicsModels.
+  at_pose_noise`); sigma_limit (2 mm, 10 mrad) and sigma_reach (2 mm) are design constants,
+  independent of how noisy the networks are. ``f_t`` is the minimum over the components, so
+  an infeasible motion along any single axis is caught;
 - ``"kinematic"`` (default for the v1 arm envs, :attr:`fabco_envs.tasks.TaskSpec.estimator`):
-  the ``"fabco"`` form with the operating box replaced by the arm's own model: the pose
+  the ``"fabco"`` form with the operating box replaced by the arm's own model (the workspace
+  term stays): the pose
   sequence is followed by warm-started IK and scored from the joint velocities and
   accelerations it needs, the twist the arm can reach at each configuration and the
   distance to the closest pose it reaches (:mod:`fabco_policies.kinematic_feasibility`);
@@ -64,6 +67,7 @@ saved through ``PyTorchModelHubMixin`` (``config.json`` + ``model.safetensors``)
 
 from __future__ import annotations
 
+import copy
 import json
 import warnings
 from collections.abc import Sequence
@@ -77,6 +81,7 @@ from torch import nn
 from fabco_envs.pose_checks import pose_range_problems, pose_step_problem
 from fabco_envs.robot import RobotLimits
 from fabco_envs.tasks import task_spec
+from fabco_envs.workspace import workspace_excess
 from fabco_policies.checkpoint import SafetensorsModelMixin, check_task_rate
 from fabco_policies.feasibility import (
     check_finite_poses,
@@ -142,6 +147,31 @@ def _finite_number(value: object) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
 
 
+def _checked_noise_table(table: Any) -> dict[str, list] | None:
+    """``sigma_f_by_noise`` as plain lists, or a ``ValueError`` naming what is wrong."""
+    if table is None:
+        return None
+    try:
+        levels = np.asarray(table["pose_noise"], dtype=float)
+        sigmas = np.asarray(table["sigma_f"], dtype=float)
+    except (TypeError, KeyError, ValueError):
+        levels = sigmas = np.empty(0)
+    if (
+        levels.ndim != 1
+        or len(levels) < 1
+        or sigmas.shape != (len(levels), 6)
+        or levels[0] != 0
+        or np.any(np.diff(levels) <= 0)
+        or not np.all(np.isfinite(sigmas))
+        or np.any(sigmas <= 0)
+    ):
+        raise ValueError(
+            "sigma_f_by_noise must be {'pose_noise': [0, increasing levels (m)], 'sigma_f': "
+            f"[[6 values > 0] per level]}}, got {table!r}"
+        )
+    return {"pose_noise": levels.tolist(), "sigma_f": sigmas.tolist()}
+
+
 class DynamicsModels(
     nn.Module,
     SafetensorsModelMixin,
@@ -169,6 +199,12 @@ class DynamicsModels(
         idm_past: past pose differences the ``"motion"`` IDM sees (>= 1; 1 otherwise).
         idm_target: ``"commanded"`` or ``"executed"``: what the IDM predicts and the FDM
             takes (module docstring; provenance, set by training).
+        sigma_f_by_noise: sigma_f calibrated for poses with position noise (set by
+            calibration): ``{"pose_noise": [n_0 = 0, n_1, ...] (m, increasing), "sigma_f":
+            [[6 values] per level]}``; :meth:`at_pose_noise` interpolates it. None: only
+            ``sigma_f`` is known (models calibrated on exact poses only).
+        pose_noise: std (m) of the white position noise of the poses these models score
+            (the pose source's, recorded in a dataset's sidecar); ``sigma_f`` belongs to it.
         robot: :func:`fabco_policies.kinematic_feasibility.robot_description` of the robot
             the data came from (MJCF, its hash, the arm's limits); None: this installation's
             robot for ``task``. A description of another robot (another MJCF, tool
@@ -192,6 +228,8 @@ class DynamicsModels(
         idm_input: str = "delta",
         idm_past: int = 1,
         idm_target: str = "commanded",
+        sigma_f_by_noise: dict[str, list] | None = None,
+        pose_noise: float = 0.0,
         robot: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
@@ -244,6 +282,10 @@ class DynamicsModels(
         self.idm_hidden, self.fdm_hidden = idm_hidden, fdm_hidden
         self.fdm_velocity = bool(fdm_velocity)
         self.sigma_f = sigma_f  # validated by the setter
+        self.sigma_f_by_noise = _checked_noise_table(sigma_f_by_noise)
+        if not _finite_number(pose_noise) or pose_noise < 0:
+            raise ValueError(f"pose_noise must be a std >= 0 (m), got {pose_noise!r}")
+        self.pose_noise = float(pose_noise)
         reach = spec.robot_volume(self.robot_limits)
         if operating_box is None:
             box = reach
@@ -264,6 +306,7 @@ class DynamicsModels(
                     f"box along {axis}: these models' robot data come from another task or robot"
                 )
         self.operating_box = box
+        self.workspace = spec.workspace
 
         self._inference: _NumpyNetworks | None = None
         idm_in = 3 + 6 * (self.idm_past + 1) if idm_input == "motion" else 18
@@ -335,10 +378,50 @@ class DynamicsModels(
         (save_directory / "config.json").write_text(json.dumps(self.config, indent=2))
 
     def with_estimator(self, estimator: str, sigma_f: np.ndarray | float) -> DynamicsModels:
-        """A copy sharing these networks with another estimator setting and sigma_f."""
-        other = DynamicsModels(**{**self.config, "estimator": estimator, "sigma_f": sigma_f})
+        """A copy sharing these networks with another estimator setting and sigma_f (the
+        noise calibration carries over, but to the paper's single sigma_f)."""
+        table = None if estimator == "paper" else self.sigma_f_by_noise
+        other = DynamicsModels(
+            **{**self.config, "estimator": estimator, "sigma_f": sigma_f, "sigma_f_by_noise": table}
+        )
         other.load_state_dict(self.state_dict())
         return other.eval()
+
+    def at_pose_noise(self, pose_noise: float) -> DynamicsModels:
+        """A copy sharing these networks that scores poses with white position noise of std
+        ``pose_noise`` (m): sigma_f interpolated linearly between the calibrated levels of
+        :attr:`sigma_f_by_noise`.
+
+        Raises ``ValueError`` for a negative value or one past the largest calibrated level;
+        models without the table (calibrated on exact poses only) keep their sigma_f, with a
+        ``UserWarning`` when ``pose_noise`` > 0."""
+        if not _finite_number(pose_noise) or pose_noise < 0:
+            raise ValueError(f"pose_noise must be a std >= 0 (m), got {pose_noise!r}")
+        table = self.sigma_f_by_noise
+        if table is None:
+            if pose_noise > 0:
+                warnings.warn(
+                    f"these dynamics models of {self.task} were calibrated on exact poses only "
+                    f"(no sigma_f_by_noise): poses with {pose_noise * 1000:g} mm of noise are "
+                    "scored with that sigma_f; retrain them (train.py dynamics) to calibrate "
+                    "for noise",
+                    UserWarning,
+                    stacklevel=2,
+                )
+            sigma = self.sigma_f
+        else:
+            levels, sigmas = np.asarray(table["pose_noise"]), np.asarray(table["sigma_f"])
+            if pose_noise > levels[-1] + 1e-12:
+                raise ValueError(
+                    f"pose_noise {pose_noise * 1000:g} mm is past the {levels[-1] * 1000:g} mm "
+                    f"these models were calibrated for"
+                )
+            sigma = np.array([np.interp(pose_noise, levels, sigmas[:, d]) for d in range(6)])
+        # A shallow copy shares the networks and the arm's model (nothing to rebuild).
+        other = copy.copy(self)
+        other.sigma_f = sigma
+        other.pose_noise = float(pose_noise)
+        return other
 
     def check_compatible(
         self, task: str, fps: float, robot_limits: RobotLimits | dict | None = None
@@ -513,10 +596,12 @@ class DynamicsModels(
                 self.slack if self.estimator == "fabco" else ARM_SLACK,
             )
             scaled += np.abs(demonstrated - allowed) / self._sigma_limit
-        if self.estimator == "fabco":
-            excess = reach_excess(poses_next[:, :3], self.operating_box)
+        if self.estimator in ("fabco", "kinematic"):
+            excess = workspace_excess(poses_next[:, :3], *self.workspace)
+            if self.estimator == "fabco":
+                excess = np.maximum(excess, reach_excess(poses_next[:, :3], self.operating_box))
             scaled[:, :3] += excess / self.sigma_reach
-        elif self.estimator == "kinematic":
+        if self.estimator == "kinematic":
             if arm_penalty is None:
                 lone = list(np.stack([poses_prev, poses, poses_next], axis=1))
                 arm_penalty = self.arm_penalty(lone)[1::3]

@@ -2,13 +2,13 @@
 
 Three kinds of test motion are built from robot episodes never used in training:
 
-- **feasible**: the poses the robot itself executed;
+- **feasible**: the poses the robot itself executed, where they stay inside the task
+  workspace (the volume the robot is permitted, :mod:`fabco_envs.workspace`);
 - **over-speed**: each executed path (its geometry, with its orientations) re-timed to move
   at twice the robot's linear speed limit: every step is infeasible;
 - **excursion**: each executed path with a detour, at a feasible pace, out to 50 mm beyond
-  a face of the task workspace (30 mm past the robot's reach), a short hold, and back;
-  the steps whose pose lies past the operating box (the robot data's extent, here the
-  workspace; beyond its 2 mm tolerance) are infeasible.
+  a face of the task workspace (not the table), a short hold, and back; the steps whose
+  pose lies past the workspace are infeasible.
 
 For each: the median f_t, the share of steps with weight 1
 (f_t >= kappa) and with vibration (s_PWM > 0, i.e. 1 - f_t >= tau), and the AUROC of f_t
@@ -26,6 +26,7 @@ from scipy.stats import mannwhitneyu
 from fabco_envs.robot_data import RobotEpisode
 from fabco_envs.tasks import task_spec
 from fabco_envs.tracking import minimum_jerk
+from fabco_envs.workspace import workspace_excess
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_training import transitions
 from fabco_policies.feasibility import (
@@ -35,7 +36,6 @@ from fabco_policies.feasibility import (
     pose_difference,
     wrap_angle,
 )
-from fabco_policies.robot_prior import reach_excess
 
 EXCURSION = 0.05
 """How far (m) the excursion goes past the workspace."""
@@ -128,10 +128,14 @@ def evaluate_feasibility(
             replays.append(replay)
         detour = excursion_path(episode.poses, low, high, rng, models.dt)
         detours.append(detour)
-        past.append(np.any(reach_excess(detour[:, :3], models.operating_box) > 0, axis=1))
+        past.append(np.any(workspace_excess(detour[:, :3], low, high) > 0, axis=1))
     # All sequences labelled together (one batch for the arm's IK and the networks).
     scored = models.feasibility_many([e.poses for e in episodes] + replays + detours)
-    feasible_f = np.concatenate([r.f_t for r in scored[: len(episodes)]])
+    # A robot episode's steps past the workspace are the robot's, but the task forbids them.
+    inside = [~np.any(workspace_excess(e.poses[:, :3], low, high) > 0, axis=1) for e in episodes]
+    feasible_f = np.concatenate(
+        [r.f_t[k] for r, k in zip(scored[: len(episodes)], inside, strict=True)]
+    )
     overspeed_f = np.concatenate([r.f_t for r in scored[len(episodes) : -len(detours)]])
     excursion_f = np.concatenate(
         [r.f_t[mask] for r, mask in zip(scored[-len(detours) :], past, strict=True)]

@@ -4,15 +4,15 @@ Robot episodes are split by episode into training, calibration and test sets. Th
 the six FDMs are trained together (one optimiser, the sum of their L1 losses on normalised
 targets; their parameters are disjoint, so they learn independently). sigma_f is then
 calibrated on the calibration episodes (:func:`calibrate`): the smallest per-component scales
-under which held-out feasible motion keeps a median f_t of 0.94 and at most 5 % of steps
-below 0.75 (``docs/estimator.md``).
+under which held-out feasible motion, with each level of position noise a pose source may
+have, keeps a median f_t of 0.94 and at most 5 % of steps below 0.75 (``docs/estimator.md``).
 
 The action labels a demonstration gets are the IDM's outputs, so the defaults here are the
 ones measured to label held-out feasible motion without drift (``docs/labels.md``): the
 ``"motion"`` input (no position, :data:`DEFAULT_IDM_PAST` past steps), the ``"executed"``
 target, and :data:`DEFAULT_POSE_NOISE` of motion-capture-like noise on the IDM's input
-poses during training. ``calibration_noise`` (default 0) adds such noise to the calibration
-episodes' poses too (:func:`calibrate`).
+poses during training. sigma_f is calibrated for a range of such noise
+(:data:`CALIBRATION_NOISE_LEVELS`); the pose source's noise picks the level when scoring.
 ``idm_input="paper", idm_target="commanded", pose_noise=0`` is the paper's IDM.
 """
 
@@ -39,6 +39,9 @@ CALIBRATION_MEDIAN = 0.94
 """Calibration target: feasible held-out motion has at least this median f_t ..."""
 CALIBRATION_LOW_QUANTILE = (0.05, 0.75)
 """... and at most 5 % of its steps score below 0.75 (weight 1 needs f_t >= kappa = 0.7)."""
+CALIBRATION_NOISE_LEVELS = (0.0, 0.0001, 0.0002, 0.0003, 0.0005, 0.001, 0.002)
+"""Position noise levels (std, m) sigma_f is calibrated for: exact poses, the sub-millimetre
+noise of optical motion capture and hand tremor, and up to 2 mm for coarser trackers."""
 DEFAULT_IDM_INPUT = "motion"
 DEFAULT_IDM_PAST = 3
 DEFAULT_IDM_TARGET = "executed"
@@ -85,13 +88,6 @@ class DynamicsTrainingConfig:
     pose_noise: float = field(
         default=DEFAULT_POSE_NOISE,
         metadata={"help": "std (m) of the noise on the IDM's input positions in training"},
-    )
-    calibration_noise: float = field(
-        default=0.0,
-        metadata={
-            "help": "std (m) of motion-capture-like noise added to the calibration episodes' "
-            "positions before sigma_f is calibrated (0: the robot's exact poses)"
-        },
     )
     seed: int = field(default=0, metadata={"help": "seeds the split and the training"})
     threads: int = field(
@@ -207,7 +203,6 @@ def train_dynamics(
     idm_past: int = DynamicsTrainingConfig.idm_past,
     idm_target: str = DynamicsTrainingConfig.idm_target,
     pose_noise: float = DynamicsTrainingConfig.pose_noise,
-    calibration_noise: float = DynamicsTrainingConfig.calibration_noise,
     seed: int = DynamicsTrainingConfig.seed,
     threads: int = DynamicsTrainingConfig.threads,
     progress: bool = True,
@@ -217,9 +212,7 @@ def train_dynamics(
     ``idm_input``, ``idm_past``, ``idm_target``: the IDM's parametrisation
     (:class:`DynamicsModels`; ``idm_past`` applies to ``"motion"`` only); ``pose_noise``: std
     (m) of the noise on the IDM's input positions during training (module docstring);
-    ``calibration_noise``: std (m) of the noise on the calibration episodes' positions
-    (:func:`calibrate`); ``threads``: torch intra-op threads while
-    training (:func:`torch_threads`).
+    ``threads``: torch intra-op threads while training (:func:`torch_threads`).
 
     The operating box is the bounding box of the training positions. Returns the models
     (the task's estimator, :attr:`fabco_envs.tasks.TaskSpec.estimator`; calibrated sigma_f),
@@ -232,8 +225,6 @@ def train_dynamics(
     limits = robot_limits if robot_limits is not None else RobotLimits()
     if not pose_noise >= 0:
         raise ValueError(f"pose_noise must be >= 0, got {pose_noise!r}")
-    if not calibration_noise >= 0:
-        raise ValueError(f"calibration_noise must be >= 0, got {calibration_noise!r}")
     idm_past = idm_past if idm_input == "motion" else 1
     split = split_episodes(len(episodes), seed)
     data = transitions([episodes[i] for i in split.train], idm_past, idm_target, limits, 1.0 / fps)
@@ -313,32 +304,45 @@ def train_dynamics(
     history["train_time_s"] = time.perf_counter() - start
     history["train_transitions"] = len(action_target)
 
-    calibrate(models, [episodes[i] for i in split.calibration], calibration_noise, seed)
+    calibrate(models, [episodes[i] for i in split.calibration], seed)
     return TrainingResult(models, split, history)
 
 
 def calibrate(
-    models: DynamicsModels,
-    episodes: Sequence[RobotEpisode],
-    pose_noise: float = 0.0,
-    seed: int = 0,
+    models: DynamicsModels, episodes: Sequence[RobotEpisode], seed: int = 0
 ) -> np.ndarray:
-    """Set ``models.sigma_f`` from feasible robot episodes never used in training.
+    """Set ``models.sigma_f_by_noise`` and ``models.sigma_f`` (at ``models.pose_noise``) from
+    feasible robot episodes never used in training.
 
-    ``pose_noise``: std (m) of white noise added to the episodes' positions first (seeded by
-    ``seed``), so that sigma_f is calibrated on poses that look like demonstrations, which
-    reach the estimator through motion capture (measured trade-off: ``docs/estimator.md``).
+    Demonstrations reach the estimator through a pose source with its own position noise
+    (motion capture, a hand's tremor), the robot episodes do not; so sigma_f is calibrated
+    once per level of :data:`CALIBRATION_NOISE_LEVELS`, on the episodes with white noise of
+    that std (m) on their positions (seeded by ``seed``), and
+    :meth:`DynamicsModels.at_pose_noise` picks the source's level when scoring.
 
-    The shape across components is each component's 90th-percentile error
-    (:func:`fabco_policies.feasibility.calibrate_sigma_f`); one common factor then scales all
-    components to the smallest sigma_f (the most sensitive estimator) under which these
-    episodes have a median f_t of :data:`CALIBRATION_MEDIAN` and at most 5 % of steps below
-    0.75. With the minimum over components, ``f_t = exp(-max_d e_d / sigma_d)`` (the models'
-    error alone: the prior terms are design constants, not calibrated), so the factor is
-    solved for directly.
-    Returns the new sigma_f (6,).
+    Per level (:func:`sigma_f_for`): the shape across components is each component's
+    90th-percentile error (:func:`fabco_policies.feasibility.calibrate_sigma_f`); one common
+    factor then scales all components to the smallest sigma_f (the most sensitive estimator)
+    under which these episodes have a median f_t of :data:`CALIBRATION_MEDIAN` and at most 5 %
+    of steps below 0.75. With the minimum over components, ``f_t = exp(-max_d e_d / sigma_d)``
+    (the models' error alone: the prior terms are design constants, not calibrated), so the
+    factor is solved for directly. Returns the new sigma_f (6,).
     """
-    errors = np.vstack([models.errors(p) for p in noisy_poses(episodes, pose_noise, seed)])
+    table = [
+        sigma_f_for(models, noisy_poses(episodes, level, seed))
+        for level in CALIBRATION_NOISE_LEVELS
+    ]
+    models.sigma_f_by_noise = {
+        "pose_noise": list(CALIBRATION_NOISE_LEVELS),
+        "sigma_f": [sigma.tolist() for sigma in table],
+    }
+    models.sigma_f = models.at_pose_noise(models.pose_noise).sigma_f
+    return models.sigma_f
+
+
+def sigma_f_for(models: DynamicsModels, poses: Sequence[np.ndarray]) -> np.ndarray:
+    """The calibrated sigma_f (6,) for feasible pose sequences (T_i, 6) (:func:`calibrate`)."""
+    errors = np.vstack([models.errors(p) for p in poses])
     shape = calibrate_sigma_f(errors)
     worst = (errors / shape).max(axis=1)
     quantile, floor = CALIBRATION_LOW_QUANTILE
@@ -346,8 +350,7 @@ def calibrate(
         np.median(worst) / -np.log(CALIBRATION_MEDIAN),
         np.quantile(worst, 1.0 - quantile) / -np.log(floor),
     )
-    models.sigma_f = shape * scale
-    return models.sigma_f
+    return shape * scale
 
 
 def paper_sigma_f(
@@ -356,8 +359,9 @@ def paper_sigma_f(
     pose_noise: float = 0.0,
     seed: int = 0,
 ) -> float:
-    """A single sigma_f for the paper's estimator, calibrated like the per-component one
-    (``pose_noise``, ``seed``: as in :func:`calibrate`).
+    """A single sigma_f for the paper's estimator, calibrated like the per-component one on
+    ``episodes`` with white noise of std ``pose_noise`` (m) on their positions (seeded by
+    ``seed``, :func:`noisy_poses`).
 
     Pools the per-component errors of the paper estimator (no prior) on ``episodes``: the
     pooled 90th-percentile error scores 0.9. Metres and radians are pooled as the paper's

@@ -72,6 +72,23 @@ def test_train_dynamics_on_v1_writes_models_and_report(arm_dynamics: Path) -> No
     assert np.all((positions >= low) & (positions <= high))
 
 
+def test_the_arm_estimator_scores_leaving_the_workspace_infeasible(arm_dynamics: Path) -> None:
+    # The env ends a robot episode where the tool leaves the workspace (its top is 0.23 m),
+    # though the arm reaches farther: the estimator follows the env, not the arm's reach.
+    models = DynamicsModels.from_pretrained(arm_dynamics)
+    start = np.array([0.0, 0.0, 0.12, 0.0, 0.0, 0.0])
+    rise = 0.5 - 0.5 * np.cos(np.linspace(0.0, np.pi, 30))
+    for top, infeasible in ((0.22, False), (0.26, True)):
+        up = start + rise[:, None] * np.array([0.0, 0.0, top - start[2], 0.0, 0.0, 0.0])
+        poses = np.vstack([up, np.repeat(up[-1:], 10, axis=0), up[::-1]])
+        f_t = models.feasibility(poses).f_t
+        past = poses[:, 2] > 0.23
+        assert past.any() == infeasible
+        if infeasible:
+            assert f_t[np.flatnonzero(past[1:])].max() < 0.1
+        assert models.kinematics.follow(poses).residual[:, :3].max() < 1e-3  # within reach
+
+
 def test_simulated_people_are_the_v0_people() -> None:
     for subject in (0, 4):
         arm = SimulatedDemonstrator(PEG, subject, seed=3)
@@ -145,6 +162,8 @@ def test_record_a_live_lsl_stream_on_v1(arm_dynamics: Path, tmp_path: Path) -> N
     stop = threading.Event()
 
     def push() -> None:
+        # A bridge streams all along; the recording starts when the session connects.
+        outlet.wait_for_consumers(60.0)
         t0 = pylsl.local_clock()
         for i in range(len(poses) + 100):
             if stop.is_set():

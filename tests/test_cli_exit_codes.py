@@ -66,11 +66,13 @@ def test_fabco_train_exit_codes(datasets, policy_dir, tmp_path, capsys) -> None:
     for argv in (["dynamics", "--output-dir", "out"], bad_episodes):  # no --env; bad list
         assert _run(train_cli.main, argv, capsys)[0] == 2
     out = tmp_path / "dynamics"
-    argv = ["dynamics", "--env", PEG, "--output-dir", str(out), "--calibration-noise", "-1"]
+    not_a_folder = tmp_path / "robot_data.txt"
+    not_a_folder.write_text("not a dataset")
+    argv = ["dynamics", "--env", PEG, "--output-dir", str(out), "--dataset-root", str(not_a_folder)]
     code, err = _run(train_cli.main, argv, capsys)
     assert code == 1
     _one_line_failure(err, "train.py dynamics")
-    assert "--calibration-noise" in err
+    assert "is a file" in err
     assert not out.exists()  # refused before any robot data are recorded
 
 

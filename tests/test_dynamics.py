@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 
+from fabco_demonstrators.families import FAMILIES, JITTER, family
 from fabco_envs import PegInsertionEnv, RobotLimits
 from fabco_envs.robot_data import robot_data_episodes
 from fabco_policies.dynamics import DynamicsModels
@@ -21,7 +22,7 @@ from fabco_policies.dynamics_evaluation import (
     excursion_path,
     overspeed_replay,
 )
-from fabco_policies.dynamics_training import calibrate, noisy_poses, paper_sigma_f, train_dynamics
+from fabco_policies.dynamics_training import noisy_poses, paper_sigma_f, train_dynamics
 from fabco_policies.feasibility import pose_difference
 from fabco_policies.online import OnlineFeasibility
 
@@ -67,18 +68,39 @@ def test_feasible_and_infeasible_separate(figures) -> None:
     assert figures["auroc"] >= 0.95
 
 
-def test_calibrating_on_noisy_poses_keeps_noisy_feasible_motion_feasible(trained) -> None:
-    # Demonstrations arrive through motion capture; calibration_noise calibrates for that.
-    models, test, calibration = trained
-    exact = np.median(np.concatenate([models.feasibility(p).f_t for p in noisy_poses(test, 3e-4)]))
-    recalibrated = models.with_estimator("fabco", models.sigma_f)
-    sigma = calibrate(recalibrated, calibration, pose_noise=3e-4, seed=0)
-    assert np.all(sigma > models.sigma_f)
-    assert np.array_equal(sigma, calibrate(recalibrated, calibration, pose_noise=3e-4, seed=0))
-    noisy_scores = np.concatenate(
-        [recalibrated.feasibility(p).f_t for p in noisy_poses(test, 3e-4)]
-    )
-    assert np.median(noisy_scores) > exact
+def test_models_scored_at_their_pose_noise_keep_noisy_feasible_motion_feasible(trained) -> None:
+    # Demonstrations arrive through a pose source with its own noise: sigma_f is calibrated
+    # for a range of it, and the source's noise picks the level.
+    models, test, _ = trained
+    table = models.sigma_f_by_noise
+    assert table["pose_noise"][0] == 0 and table["pose_noise"] == sorted(table["pose_noise"])
+    np.testing.assert_allclose(models.sigma_f, table["sigma_f"][0])
+    at_noise = models.at_pose_noise(JITTER)
+    assert at_noise.pose_noise == JITTER and np.all(at_noise.sigma_f > models.sigma_f)
+    # Feasible demonstrations as motion capture records them keep weight 1.
+    demos = [p for name in FAMILIES[TASK] for p in family(TASK, name, 2, seed=100)]
+    exact = np.concatenate([r.f_t for r in models.feasibility_many(demos)])
+    calibrated = np.concatenate([r.f_t for r in at_noise.feasibility_many(demos)])
+    assert np.mean(calibrated >= 0.7) >= 0.97
+    assert np.median(calibrated) > np.median(exact)
+    # Held-out robot motion with the same noise: its median stays where exact poses are.
+    noisy = [at_noise.feasibility(p).f_t for p in noisy_poses(test, JITTER)]
+    assert np.median(np.concatenate(noisy)) >= 0.9
+    # Between levels sigma_f is interpolated; past the last level the models refuse.
+    between = models.at_pose_noise(2.5e-4).sigma_f
+    assert np.all(between >= models.at_pose_noise(2e-4).sigma_f - 1e-12)
+    assert np.all(between <= at_noise.sigma_f + 1e-12)
+    with pytest.raises(ValueError, match="past the 2 mm"):
+        models.at_pose_noise(0.01)
+    with pytest.raises(ValueError, match="pose_noise"):
+        models.at_pose_noise(-1e-4)
+
+
+def test_models_calibrated_on_exact_poses_only_warn_when_asked_for_noise(trained) -> None:
+    models, _, _ = trained
+    old = DynamicsModels(**{**models.config, "sigma_f_by_noise": None})
+    with pytest.warns(UserWarning, match="exact poses only"):
+        np.testing.assert_array_equal(old.at_pose_noise(3e-4).sigma_f, models.sigma_f)
 
 
 def test_paper_formula_misses_single_axis_violations(trained) -> None:

@@ -20,7 +20,7 @@ from fabco_demonstrators.families import FAMILIES, family
 from fabco_envs.arm import ARM_JOINTS
 from fabco_envs.robot_data import make_robot_env, robot_data_episodes
 from fabco_envs.tasks import task_spec
-from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy
+from fabco_envs.workspace import workspace_excess
 from fabco_policies.active_robot_data import active_robot_data, disagreement, reference_poses
 from fabco_policies.arm_chain import MUJOCO_ROTATIONS, KinematicChain
 from fabco_policies.arm_evaluation import (
@@ -33,6 +33,7 @@ from fabco_policies.arm_evaluation import (
 )
 from fabco_policies.dynamics import DEFAULT_SIGMA_LIMIT, DynamicsModels
 from fabco_policies.dynamics_training import train_dynamics
+from fabco_policies.executed_motions import CandidateMotion, execute
 from fabco_policies.feasibility import haptic_pwm, step_weights
 from fabco_policies.hub_models import load_model
 from fabco_policies.kinematic_feasibility import (
@@ -396,9 +397,13 @@ def test_v1_models_default_to_the_kinematic_estimator(arm_models: DynamicsModels
 def test_held_out_sets_hold_what_they_say(arm_sets: dict, kinematics: ArmKinematics) -> None:
     assert all(arm_sets[name] for name in arm_sets), {k: len(v) for k, v in arm_sets.items()}
     assert not any(m.infeasible.any() for m in arm_sets["feasible"])
-    # The stop after a robot episode's last pose was never executed: not scored.
+    # The stop after a robot episode's last pose was never executed, and the task forbids the
+    # steps to a pose past the workspace: neither is scored.
+    low, high = task_spec(PEG_V1).workspace
     for motion in arm_sets["feasible"]:
-        assert np.flatnonzero(motion.unlabelled).tolist() == [len(motion.poses) - 1]
+        outside = np.any(workspace_excess(motion.poses[:, :3], low, high) > 0, axis=1)
+        expected = np.append(outside[1:], True)
+        np.testing.assert_array_equal(motion.unlabelled, expected)
     starts = [kinematics.home]
     for motion in arm_sets["past_reach_50mm"]:
         far = motion.poses[np.flatnonzero(motion.infeasible) + 1]
@@ -413,24 +418,27 @@ def test_held_out_sets_hold_what_they_say(arm_sets: dict, kinematics: ArmKinemat
 def test_the_simulated_arm_cannot_follow_the_joint_limit_motion(
     kinematics: ArmKinematics,
 ) -> None:
-    episode = next(robot_data_episodes(PEG_V1, 1, seed=1000))
-    motion = joint_limit_motion(kinematics, episode.poses, np.random.default_rng(0), 0.05, PEG_V1)
+    """Where the env's arm follows a spin past joint 7's range (its controller lets the other
+    joints take over), the set leaves it out; each motion it keeps, executed in the env,
+    follows the spin up to the labelled steps and stops there."""
+    episodes = list(robot_data_episodes(PEG_V1, 4, seed=1000))
+    rng = np.random.default_rng(0)
+    built = [joint_limit_motion(kinematics, e.poses, rng, 0.05, PEG_V1) for e in episodes]
+    built = [m for m in built if m is not None and m.infeasible.any()]
+    kept = arm_evaluation_sets(PEG_V1, episodes, seed=0)["joint_limit"]
+    assert kept and len(kept) <= len(built)
     env = make_robot_env(PEG_V1)
-    obs, _ = env.reset(seed=0, options={"initial_pose": motion.poses[0]})
-    reference = ReferenceTrajectory(np.arange(len(motion.poses)) * 0.05, motion.poses)
-    policy = TrackingPolicy(reference, dt=0.05)
-    lag = []
-    for pose in motion.poses:
-        yaw = float(np.asarray(obs)[5])
-        lag.append(abs(np.angle(np.exp(1j * (pose[5] - yaw)))))
-        space = env.action_space
-        action = np.clip(policy(np.asarray(obs, float)), space.low, space.high)
-        obs, *_ = env.step(action.astype(np.float32))
-    env.close()
-    lag = np.array(lag)
-    infeasible = np.flatnonzero(motion.infeasible)
-    assert lag[: infeasible[0]].max() < 0.1  # follows the spin up to the limit
-    assert np.median(lag[infeasible]) > 0.1  # stops there while the demonstration goes on
+    try:
+        for motion in kept:
+            run = execute(env, CandidateMotion("joint_limit", motion.poses))
+            assert not run.followed
+            yaw = np.append(motion.poses[:1, 5], run.executed[:, 5])[: len(motion.poses)]
+            lag = np.abs(np.angle(np.exp(1j * (motion.poses[: len(yaw), 5] - yaw))))
+            infeasible = np.flatnonzero(motion.infeasible)
+            assert lag[: infeasible[0]].max() < 0.1  # follows the spin up to the limit
+            assert np.median(lag[infeasible]) > 0.1  # stops there while the motion goes on
+    finally:
+        env.close()
 
 
 def test_the_controller_needs_no_joint_past_its_speed_limit_for_executed_motion(

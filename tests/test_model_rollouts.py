@@ -105,10 +105,10 @@ def test_a_hand_computed_rollout() -> None:
     np.testing.assert_allclose(result.poses[0], expected, atol=1e-6)
     assert result.length[0] == 137  # x_137 = 0.748 m, x_138 = 0.752 m lies outside
     assert result.reasons(0) == ["workspace", "no_goal", "low_feasibility"]
-    # Inside the robot's reach (x <= 0.27 m) the constant step is feasible: f_t is low
-    # only from where the path leaves the operating box.
+    # Inside the workspace (x <= 0.25 m) the constant step is feasible: f_t is low from the
+    # step whose next pose leaves it (x_13 = 0.252 m: exp(-2 mm / sigma_reach) < 0.4) on.
     f = result.f_t[0, : result.length[0]]
-    assert np.all(f[1:15] > 0.7) and np.all(f[30:] < 0.01)
+    assert np.all(f[1:12] > 0.7) and np.all(f[12:] < 0.4) and np.all(f[20:] < 0.01)
 
     still = model_rollouts(policy, constant_step_models(PEG, np.zeros(6)), starts, steps=50)
     np.testing.assert_allclose(still.poses[0], np.repeat(starts, 51, axis=0), atol=1e-9)

@@ -17,10 +17,12 @@ from lerobot.datasets import LeRobotDataset
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.robot_data import record_robot_data
 from fabco_datasets.validation import validate_dataset
+from fabco_demonstrators.pose_sources import DEFAULT_CAPTURE_NOISE
 from fabco_demonstrators.simulated import SimulatedDemonstrator
 from fabco_envs import peg_insertion
 from fabco_pipelines.recording import record_session
 from fabco_pipelines.workflows import reference_paths
+from fabco_policies.dynamics import DynamicsModels
 
 PEG = "fabco/PegInsertion-v0"
 CIRCLE = "fabco/CircleTracing-v0"
@@ -64,6 +66,11 @@ def test_visuo_haptic_session_writes_a_labelled_lerobot_dataset(tmp_path, peg_dy
     assert entry["demonstration_index"] == 1 and entry["dynamics"] == peg_dynamics_dir
     assert entry["tau"] == 0.7 and entry["kappa"] == 0.7 and entry["gamma"] == 10
     assert len(entry["sigma_f"]) == 6 and entry["aggregation"] == "min"
+    # The labels are calibrated for the pose source's noise: a simulated subject's tremor.
+    subject = SimulatedDemonstrator(PEG, 2)
+    assert entry["pose_noise"] == pytest.approx(subject.pose_noise) and entry["pose_noise"] > 0
+    models = DynamicsModels.from_pretrained(peg_dynamics_dir)
+    np.testing.assert_allclose(entry["sigma_f"], models.at_pose_noise(subject.pose_noise).sigma_f)
     for summary in summaries:
         assert summary.figure is not None and summary.figure.stat().st_size > 10_000
         assert 0.0 <= summary.mean_f <= 1.0 and summary.length > 20
@@ -106,6 +113,18 @@ def test_replayed_demonstrations_from_csv(tmp_path, peg_dynamics_dir):
     # Feasible motion: most steps keep weight 1.
     episodes = load_episodes(tmp_path / "demos")
     assert all(e["weight"].mean() > 0.9 for e in episodes)
+    # A replay file's source noise: the motion-capture default, or the one given.
+    assert read_sidecar(tmp_path / "demos")["episodes"]["0"]["pose_noise"] == DEFAULT_CAPTURE_NOISE
+    _session(
+        tmp_path / "told", peg_dynamics_dir, "none", 1, demonstrator=f"replay:{folder}",
+        pose_noise=1e-4,
+    )  # fmt: skip
+    assert read_sidecar(tmp_path / "told")["episodes"]["0"]["pose_noise"] == 1e-4
+    with pytest.raises(ValueError, match="pose noise must be a std in m"):
+        _session(
+            tmp_path / "mm", peg_dynamics_dir, "none", 1, demonstrator="scripted", pose_noise=0.3
+        )
+    assert not (tmp_path / "mm").exists()
 
 
 def test_bad_replay_file_names_the_line_and_writes_nothing(tmp_path, peg_dynamics_dir):
