@@ -10,7 +10,7 @@ scored with three estimators sharing the same networks: ``paper`` (the paper's f
 sigma_f), ``fabco`` (box and norm priors, the v0 default) and ``kinematic`` (the arm's
 model, the v1 default). Prints, per N and estimator, each set's median f_t, weight-0 and
 vibration shares and AUROC against the feasible set, and the FDM's held-out next-pose error;
-then the full table (docs/arm_feasibility.md) and the README's short one.
+then the full table and the summary table of docs/arm_feasibility.md.
 ``--active-sizes`` adds the active robot-data option
 (:mod:`fabco_policies.active_robot_data`) at those sizes for the first task, after the
 passive runs. ``--output`` writes everything as JSON, ``--figure`` draws AUROC and FDM error
@@ -19,12 +19,14 @@ against N.
     uv run python benchmarks/arm_feasibility.py --sizes 20 200 10 50 100 --epochs 40 \\
         --output results/arm_feasibility.json --figure docs/figures/arm_data_efficiency.png
     uv run python benchmarks/arm_feasibility.py --from-json results/arm_feasibility.json
-    # replicates: --seed 1 to 4 (robot data, training and the sets' draws), the comparison
+    # replicates: --seed 1 and 2 (robot data, training and the sets' draws), the comparison
     uv run python benchmarks/arm_feasibility.py --sizes 20 200 --seed 1 \\
         --output results/arm_feasibility_seed1.json
     uv run python benchmarks/arm_feasibility.py --from-json results/arm_feasibility.json \\
-        results/arm_feasibility_seed1.json results/arm_feasibility_seed2.json \\
-        results/arm_feasibility_seed3.json results/arm_feasibility_seed4.json
+        results/arm_feasibility_seed1.json results/arm_feasibility_seed2.json
+
+The tables of ``docs/arm_feasibility.md`` are generated from these JSON files
+(:mod:`fabco_pipelines.results_tables`).
 """
 
 from __future__ import annotations

@@ -101,7 +101,7 @@ class SessionConfig:
         default=None,
         metadata={
             "help": "std (m) of the position noise of the pose source (capture and tremor), "
-            "which the estimator is calibrated for; None: the source's own (replay and lsl "
+            "which the estimator is calibrated for; unset: the source's own (replay and lsl "
             f"{DEFAULT_CAPTURE_NOISE * 1000:g} mm, scripted {POSITION_NOISE * 1000:g} mm, a "
             "simulated subject its tremor)"
         },

@@ -153,12 +153,15 @@ def sanity_recording() -> str:
 
 def executed_motions() -> str:
     """Per task and pose noise: the env's verdicts and the estimator's AUROC per kind of
-    executed motion, the families' weight-1 share and the lowest held-out AUROC at 0.3 mm."""
+    executed motion (the kind's motions the robot could not do against the kind's own
+    followed motions, and against every followed motion), the medians of the followed
+    translations' and rotations' scores, the families' weight-1 share and the lowest held-out
+    AUROC at 0.3 mm."""
     data = _load("executed_motions.json")
     kinds = ("translation", "rotation", "workspace_exit")
     lines = [
         "| task | poses | "
-        + " | ".join(f"{k.replace('_', ' ')}: followed, AUROC" for k in kinds)
+        + " | ".join(f"{k.replace('_', ' ')}: followed, AUROC own / all" for k in kinds)
         + " | all: AUROC | followed: median score, translation / rotation "
         "| families: weight 1 | held-out sets: lowest AUROC |",
         "|---|---|" + "---|" * (len(kinds) + 4),
@@ -168,7 +171,10 @@ def executed_motions() -> str:
             noisy = variant == "noisy"
             cells = [
                 f"{figures[k]['followed']}/{figures[k]['motions']}, "
-                + (f"{figures[k]['auroc']:.3f}" if figures[k]["auroc"] is not None else "-")
+                + " / ".join(
+                    "-" if figures[k][a] is None else f"{figures[k][a]:.3f}"
+                    for a in ("auroc_within", "auroc")
+                )
                 for k in kinds
             ]
             held = [v for v in result["held_out_auroc_noisy"].values() if v is not None]
@@ -195,7 +201,7 @@ ARM_SETS = {
 }
 """The arm's infeasible held-out sets (:mod:`fabco_policies.arm_evaluation`) and their names."""
 ARM_REPLICATES = tuple(
-    f"arm_feasibility{'' if seed == 0 else f'_seed{seed}'}.json" for seed in range(5)
+    f"arm_feasibility{'' if seed == 0 else f'_seed{seed}'}.json" for seed in range(3)
 )
 
 
