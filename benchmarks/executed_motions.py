@@ -51,7 +51,6 @@ from fabco_policies.executed_motions import (
     candidate_motions,
     execute_all,
     ground_truth_figures,
-    noisy,
 )
 from fabco_policies.feasibility import DEFAULT_KAPPA
 
@@ -85,22 +84,20 @@ def held_out_sets(models: DynamicsModels, folder: Path, seed: int) -> dict:
     :data:`NOISE` on its position, scored at the models' calibration for it."""
     data = robot_episodes(folder / "robot_data", models.task)
     test = [data[i] for i in split_episodes(len(data), seed).test]
-    noisy_test = [
-        replace(episode, poses=poses)
-        for episode, poses in zip(test, noisy_poses(test, NOISE, seed), strict=True)
-    ]
+    noisy = noisy_poses([e.poses for e in test], NOISE, seed)
+    noisy_test = [replace(e, poses=p) for e, p in zip(test, noisy, strict=True)]
     if models.kinematics is None:
         figures = evaluate_feasibility(models, noisy_test, seed)
         return {
             "overspeed_2x": figures["auroc_overspeed"],
             "excursion_50mm": figures["auroc_excursion"],
         }
-    rng = np.random.default_rng(seed)
+    # The noise of every set's motions in one draw, in the sets' order.
+    exact = arm_evaluation_sets(models.task, test, seed)
+    noisy = iter(noisy_poses([m.poses for name in exact for m in exact[name]], NOISE, seed))
     sets = {
-        name: [
-            LabelledMotion(noisy(m.poses, NOISE, rng), m.infeasible, m.unlabelled) for m in motions
-        ]
-        for name, motions in arm_evaluation_sets(models.task, test, seed).items()
+        name: [LabelledMotion(next(noisy), m.infeasible, m.unlabelled) for m in motions]
+        for name, motions in exact.items()
     }
     figures = evaluate_arm_feasibility(models, sets)
     return {name: entry.get("auroc") for name, entry in figures.items() if name != "auroc_all"}

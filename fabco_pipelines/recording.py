@@ -257,9 +257,12 @@ class _Performer:
                 "lsl:STREAM"
             )
 
-        own = {"sim": lambda: self.sim.pose_noise, "scripted": lambda: POSITION_NOISE}
-        self.pose_noise = own[kind]() if pose_noise is None and kind in own else noise
+        self.pose_noise = noise
         """Std (m) of the position noise of these demonstrations (the source's)."""
+        if pose_noise is None and kind == "sim":
+            self.pose_noise = self.sim.pose_noise
+        elif pose_noise is None and kind == "scripted":
+            self.pose_noise = POSITION_NOISE
 
     def check_replay(self, env: gym.Env, episodes: int) -> None:
         """Raise ``ValueError`` naming the file unless each replayed demonstration to be

@@ -329,7 +329,7 @@ def calibrate(
     factor is solved for directly. Returns the new sigma_f (6,).
     """
     table = [
-        sigma_f_for(models, noisy_poses(episodes, level, seed))
+        sigma_f_for(models, noisy_poses([e.poses for e in episodes], level, seed))
         for level in CALIBRATION_NOISE_LEVELS
     ]
     models.sigma_f_by_noise = {
@@ -368,20 +368,21 @@ def paper_sigma_f(
     single sigma_f does.
     """
     paper = models.with_estimator("paper", 1.0)
-    poses = noisy_poses(episodes, pose_noise, seed)
+    poses = noisy_poses([e.poses for e in episodes], pose_noise, seed)
     errors = np.concatenate([paper.errors(p).ravel() for p in poses])
     return float(calibrate_sigma_f(np.tile(errors[:, None], (1, 6)))[0])
 
 
 def noisy_poses(
-    episodes: Sequence[RobotEpisode], pose_noise: float, seed: int = 0
+    sequences: Sequence[np.ndarray], pose_noise: float, seed: int = 0
 ) -> list[np.ndarray]:
-    """The episodes' poses (T, 6) with white noise of std ``pose_noise`` (m) on the positions,
-    as motion capture adds it; the poses themselves when ``pose_noise`` is 0."""
+    """Pose sequences (T_i, 6) with white noise of std ``pose_noise`` (m) on the positions,
+    as motion capture adds it, drawn in order from ``default_rng(seed)``; copies of the poses
+    themselves when ``pose_noise`` is 0."""
     rng = np.random.default_rng(seed)
     noisy = []
-    for episode in episodes:
-        poses = np.array(episode.poses, dtype=float)
+    for sequence in sequences:
+        poses = np.array(sequence, dtype=float)
         if pose_noise > 0:
             poses[:, :3] += rng.normal(0.0, pose_noise, poses[:, :3].shape)
         noisy.append(poses)

@@ -42,6 +42,7 @@ from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_envs.tracking import minimum_jerk
 from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.dynamics_evaluation import _auroc
+from fabco_policies.dynamics_training import noisy_poses
 from fabco_policies.robot_prior import lag_inverted_twist, response_time_constant
 
 MOTION_KINDS = ("translation", "rotation", "workspace_exit")
@@ -86,10 +87,10 @@ class Execution:
 
 
 def _volume(spec: TaskSpec) -> tuple[np.ndarray, np.ndarray]:
+    """The task volume's corners: the workspace shrunk by :data:`VOLUME_MARGIN` on every side,
+    the table's too."""
     low, high = (np.asarray(c, dtype=float) for c in spec.workspace)
-    inner_low = low + VOLUME_MARGIN
-    inner_low[2] = low[2] + VOLUME_MARGIN  # above the table too
-    return inner_low, high - VOLUME_MARGIN
+    return low + VOLUME_MARGIN, high - VOLUME_MARGIN
 
 
 def _leg(a: np.ndarray, b: np.ndarray, peak: float, dt: float) -> np.ndarray:
@@ -236,13 +237,6 @@ def motion_score(f_t: np.ndarray) -> float:
     return float(np.quantile(f_t, SCORE_QUANTILE))
 
 
-def noisy(poses: np.ndarray, pose_noise: float, rng: np.random.Generator) -> np.ndarray:
-    """``poses`` (T, 6) with white noise of std ``pose_noise`` (m) on the positions."""
-    out = np.array(poses, dtype=float)
-    out[:, :3] += rng.normal(0.0, pose_noise, (len(out), 3))
-    return out
-
-
 def ground_truth_figures(
     models: DynamicsModels,
     motions: Sequence[CandidateMotion],
@@ -260,8 +254,7 @@ def ground_truth_figures(
     """
     scorer = models.at_pose_noise(pose_noise)
     kept = [(m, e) for m, e in zip(motions, executions, strict=True) if e is not None]
-    rng = np.random.default_rng(seed)
-    sequences = [noisy(m.poses, pose_noise, rng) if pose_noise > 0 else m.poses for m, _ in kept]
+    sequences = noisy_poses([m.poses for m, _ in kept], pose_noise, seed)
     scores = np.array([motion_score(r.f_t) for r in scorer.feasibility_many(sequences)])
     kinds = np.array([m.kind for m, _ in kept])
     followed = np.array([e.followed for _, e in kept], dtype=bool)

@@ -84,7 +84,7 @@ def test_models_scored_at_their_pose_noise_keep_noisy_feasible_motion_feasible(t
     assert np.mean(calibrated >= 0.7) >= 0.97
     assert np.median(calibrated) > np.median(exact)
     # Held-out robot motion with the same noise: its median stays where exact poses are.
-    noisy = [at_noise.feasibility(p).f_t for p in noisy_poses(test, JITTER)]
+    noisy = [at_noise.feasibility(p).f_t for p in noisy_poses([e.poses for e in test], JITTER)]
     assert np.median(np.concatenate(noisy)) >= 0.9
     # Between levels sigma_f is interpolated; past the last level the models refuse.
     between = models.at_pose_noise(2.5e-4).sigma_f
