@@ -9,7 +9,7 @@ families' 0.3 mm capture noise. Per family: median f_t, the shares of
 steps at weight 0 (f_t < kappa) and vibrating (1 - f_t >= tau), the lowest f_t; and, as the
 ground truth, the steps for which the arm's own controller, tracking the demonstration in
 the v1 env, needs a joint faster than its speed limit by more than the 20 % slack (the
-singularity set's labelling rule, :func:`fabco_policies.arm_evaluation.controller_joint_rates`).
+singularity set's labelling rule, :func:`fabco_dynamics.arm_sets.controller_joint_rates`).
 
     uv run python benchmarks/arm_families.py --peg-models outputs/dynamics/peg_arm \\
         --circle-models outputs/dynamics/circle_arm --output results/arm_families.json
@@ -26,19 +26,19 @@ import torch
 
 import fabco_envs  # noqa: F401  (registers the env ids)
 from fabco_demonstrators.families import FAMILIES, JITTER, family
+from fabco_dynamics.arm_sets import controller_joint_rates
+from fabco_dynamics.held_out import step_summary
+from fabco_dynamics.models import DynamicsModels
+from fabco_feasibility.arm_scores import ARM_SLACK, velocity_scale
+from fabco_feasibility.scores import DEFAULT_KAPPA, DEFAULT_TAU
 from fabco_pipelines.provenance import provenance
-from fabco_policies.arm_evaluation import controller_joint_rates
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_evaluation import step_summary
-from fabco_policies.feasibility import DEFAULT_KAPPA, DEFAULT_TAU
-from fabco_policies.kinematic_feasibility import ARM_SLACK, velocity_scale
 
 DEMO_SEED = 100
 """The families' demonstration seed (the labels work's held-out seed)."""
 
 
 def shares(f_t: np.ndarray) -> dict[str, float]:
-    """:func:`fabco_policies.dynamics_evaluation.step_summary` of the step feasibilities (T,)
+    """:func:`fabco_dynamics.evaluation.step_summary` of the step feasibilities (T,)
     at the default kappa and tau, with the weight-0 share and the lowest f_t."""
     summary = step_summary(f_t, DEFAULT_KAPPA, DEFAULT_TAU)
     return summary | {"weight0": 1.0 - summary["weight_one_share"], "min_f": float(f_t.min())}

@@ -4,7 +4,7 @@ For each v1 task: robot references are recorded as the sizes need them (seed 0; 
 references are the set of size N; sizes run in the order given, every task at one size
 before the next size, so the first sizes' cells come first), held-out evaluation sets are
 built once per task from separate robot
-episodes (``--test-episodes``, seed 1000) by :func:`fabco_policies.arm_evaluation.
+episodes (``--test-episodes``, seed 1000) by :func:`fabco_dynamics.arm_sets.
 arm_evaluation_sets`, and for each N dynamics models are trained (``--epochs``, seed 0) and
 scored with three estimators sharing the same networks: ``paper`` (the paper's formula, one
 sigma_f), ``fabco`` (box and norm priors, the v0 default) and ``kinematic`` (the arm's
@@ -12,7 +12,7 @@ model, the v1 default). Prints, per N and estimator, each set's median f_t, weig
 vibration shares and AUROC against the feasible set, and the FDM's held-out next-pose error;
 then the full table and the summary table of docs/arm_feasibility.md.
 ``--active-sizes`` adds the active robot-data option
-(:mod:`fabco_policies.active_robot_data`) at those sizes for the first task, after the
+(:mod:`fabco_dynamics.active_data`) at those sizes for the first task, after the
 passive runs. ``--output`` writes everything as JSON, ``--figure`` draws AUROC and FDM error
 against N.
 
@@ -41,19 +41,19 @@ import numpy as np
 import torch
 
 import fabco_envs  # noqa: F401  (registers the env ids)
-from fabco_envs.robot_data import robot_data_episodes
-from fabco_pipelines.provenance import provenance
-from fabco_pipelines.results_tables import ARM_SETS as ARM_TABLE_SETS
-from fabco_pipelines.results_tables import arm_data_efficiency, arm_replicates, arm_summary
-from fabco_policies.active_robot_data import active_robot_data
-from fabco_policies.arm_evaluation import ARM_SETS, arm_evaluation_sets, evaluate_arm_feasibility
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_evaluation import model_errors
-from fabco_policies.dynamics_training import (
+from fabco_dynamics.active_data import active_robot_data
+from fabco_dynamics.arm_sets import ARM_SETS, arm_evaluation_sets, evaluate_arm_feasibility
+from fabco_dynamics.evaluation import model_errors
+from fabco_dynamics.models import DynamicsModels
+from fabco_dynamics.training import (
     paper_sigma_f,
     split_episodes,
     train_dynamics,
 )
+from fabco_envs.robot_episodes import robot_data_episodes
+from fabco_pipelines.provenance import provenance
+from fabco_pipelines.results_tables import ARM_SETS as ARM_TABLE_SETS
+from fabco_pipelines.results_tables import arm_data_efficiency, arm_replicates, arm_summary
 
 ESTIMATORS = ("paper", "fabco", "kinematic")
 TASKS = {"peg": "fabco/PegInsertion-v1", "circle": "fabco/CircleTracing-v1"}

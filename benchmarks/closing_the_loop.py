@@ -43,12 +43,12 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from fabco_datasets.episodes import read_info, read_sidecar
+from fabco_dynamics.models import DynamicsModels
 from fabco_envs.start_poses import sample_start_poses
+from fabco_hub.models import load_model
 from fabco_pipelines.recording import record_session
 from fabco_pipelines.workflows import reference_paths, train_policy_from_dataset
-from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.evaluation import evaluate_policy
-from fabco_policies.hub_models import load_model
 from fabco_policies.model_rollouts import agreement, confusion_table, model_rollouts
 from fabco_policies.policy import ChunkingPolicy
 from fabco_policies.start_suggestions import suggest_starts

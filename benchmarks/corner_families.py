@@ -37,12 +37,12 @@ import torch
 
 import fabco_envs  # noqa: F401  (registers the env ids)
 from fabco_demonstrators.families import CORNERS, family, peg_corner
+from fabco_dynamics.models import DynamicsModels
 from fabco_envs.peg_insertion import LEFT_VIAL
 from fabco_pipelines.provenance import provenance
 from fabco_pipelines.recording import label_demonstration
-from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.evaluation import evaluate_policy
-from fabco_policies.policy_training import train_policy
+from fabco_policies.training import train_policy
 
 HEIGHTS = (0.015, 0.025, 0.035)
 """Corner heights above the goal's rim (m)."""

@@ -4,7 +4,7 @@ For each task (v0 tool point and v1 arm, peg and circle): dynamics models traine
 ``train.py dynamics --env ENV --episodes N`` trains them (``--episodes``, default 20, the
 smallest amount of robot data the docs give; or ``--models ENV=DIR``), then
 
-- **executed-motion ground truth** (:mod:`fabco_policies.executed_motions`): candidate
+- **executed-motion ground truth** (:mod:`fabco_dynamics.executed_motions`): candidate
   motions of every kind (translations and rotations at 0.5-2.2x the speed limits, exits
   past the workspace) executed on the task's env, which decides whether the robot could do
   each; the estimator scores the motions' poses alone, exact and with 0.3 mm of
@@ -14,7 +14,7 @@ smallest amount of robot data the docs give; or ``--models ENV=DIR``), then
   scored at the models' 0.3 mm calibration: the share of steps at weight 1 (f_t >= kappa);
 - **the held-out infeasible sets** of the models' report (over-speed and excursion; on the
   arm also past reach, unreachable orientation, near a singularity, past a joint's range;
-  :mod:`fabco_policies.dynamics_evaluation`, :mod:`fabco_policies.arm_evaluation`), with
+  :mod:`fabco_dynamics.evaluation`, :mod:`fabco_dynamics.arm_sets`), with
   the same 0.3 mm noise on every pose: AUROC of each against the noisy feasible robot data.
 
 Printed and written as JSON (``--output``).
@@ -35,24 +35,24 @@ import torch
 
 import fabco_envs  # noqa: F401  (registers the env ids)
 from fabco_demonstrators.families import FAMILIES, JITTER, family
-from fabco_envs.tasks import task_spec
-from fabco_pipelines.provenance import provenance
-from fabco_pipelines.workflows import robot_episodes, train_dynamics_models
-from fabco_policies.arm_evaluation import (
+from fabco_dynamics.arm_sets import (
     LabelledMotion,
     arm_evaluation_sets,
     evaluate_arm_feasibility,
 )
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_evaluation import evaluate_feasibility
-from fabco_policies.dynamics_training import noisy_poses, split_episodes
-from fabco_policies.executed_motions import (
+from fabco_dynamics.evaluation import evaluate_feasibility
+from fabco_dynamics.executed_motions import (
     MOTION_KINDS,
     candidate_motions,
     execute_all,
     ground_truth_figures,
 )
-from fabco_policies.feasibility import DEFAULT_KAPPA
+from fabco_dynamics.models import DynamicsModels
+from fabco_dynamics.training import noisy_poses, split_episodes
+from fabco_envs.tasks import task_spec
+from fabco_feasibility.scores import DEFAULT_KAPPA
+from fabco_pipelines.provenance import provenance
+from fabco_pipelines.workflows import robot_episodes, train_dynamics_models
 
 TASKS = (
     "fabco/PegInsertion-v0",

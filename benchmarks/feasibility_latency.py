@@ -1,6 +1,6 @@
 """Feasibility estimation speed: online latency per pose and batch labelling throughput.
 
-- Online: :class:`fabco_policies.online.OnlineFeasibility.update` on one pose at a time (as a
+- Online: :class:`fabco_dynamics.online.OnlineFeasibility.update` on one pose at a time (as a
   motion-capture stream delivers them), single-threaded; p50/p99 over the poses. Target:
   p99 <= 0.5 ms (a 100 Hz mocap frame is 10 ms).
 - Batch: :meth:`DynamicsModels.feasibility` over one long pose sequence, and
@@ -35,10 +35,10 @@ import torch
 
 import fabco_envs  # noqa: F401  (registers the env ids)
 from fabco_demonstrators.scripted import scripted_demonstrations
+from fabco_dynamics.models import DynamicsModels
+from fabco_dynamics.online import OnlineFeasibility
+from fabco_dynamics.training import DEFAULT_IDM_INPUT, DEFAULT_IDM_PAST, DEFAULT_IDM_TARGET
 from fabco_envs.tasks import task_spec
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_training import DEFAULT_IDM_INPUT, DEFAULT_IDM_PAST, DEFAULT_IDM_TARGET
-from fabco_policies.online import OnlineFeasibility
 
 
 def _poses(n: int, seed: int = 0) -> np.ndarray:

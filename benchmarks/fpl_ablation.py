@@ -30,12 +30,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fabco_dynamics.models import DynamicsModels
 from fabco_envs.tasks import task_spec
 from fabco_pipelines.recording import record_session
 from fabco_pipelines.workflows import reference_paths, train_policy_from_dataset
-from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.evaluation import evaluate_policy
-from fabco_policies.policy_training import LABEL_SOURCES, PolicyTrainingConfig
+from fabco_policies.training import LABEL_SOURCES, PolicyTrainingConfig
 
 TASKS = {"peg": {"feasible": 30, "rollouts": 10}, "circle": {"feasible": 8, "rollouts": 5}}
 TASKS |= {"peg_arm": TASKS["peg"], "circle_arm": TASKS["circle"]}

@@ -3,7 +3,7 @@
 Demonstrations come from ``fabco_demonstrators.families`` (feasible shapes the scripted
 demonstrator does not make, with 0.3 mm motion-capture noise). The true label of a frame is
 the twist that makes the robot reproduce the noise-free demonstration: the lag-inverted
-finite-difference twist (:func:`fabco_policies.robot_prior.lag_inverted_twist`, time
+finite-difference twist (:func:`fabco_feasibility.robot_prior.lag_inverted_twist`, time
 constant = command lag + servo); replayed open loop on the robot env it stays within
 0.07 mm of the demonstration.
 
@@ -39,21 +39,21 @@ from scipy.signal import savgol_filter
 
 from fabco_demonstrators.families import FAMILIES, clean_family, family
 from fabco_demonstrators.scripted import scripted_demonstrations
+from fabco_dynamics.models import DynamicsModels
+from fabco_dynamics.training import train_dynamics
 from fabco_envs.tasks import task_spec
-from fabco_pipelines.recording import label_demonstration
-from fabco_pipelines.workflows import robot_episodes
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_training import train_dynamics
-from fabco_policies.evaluation import evaluate_policy
-from fabco_policies.policy_training import (
-    LABEL_SOURCES,
-    PolicyTrainingConfig,
-    train_policy,
-)
-from fabco_policies.robot_prior import (
+from fabco_feasibility.robot_prior import (
     lag_inverted_twist,
     lag_lead,
     response_time_constant,
+)
+from fabco_pipelines.recording import label_demonstration
+from fabco_pipelines.workflows import robot_episodes
+from fabco_policies.evaluation import evaluate_policy
+from fabco_policies.training import (
+    LABEL_SOURCES,
+    PolicyTrainingConfig,
+    train_policy,
 )
 
 PEG, CIRCLE = "fabco/PegInsertion-v0", "fabco/CircleTracing-v0"

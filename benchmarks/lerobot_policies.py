@@ -6,7 +6,7 @@ The dataset is the FPL ablation's contaminated peg mix (``benchmarks/fpl_ablatio
 without feedback (``--per-subject`` each), labelled by the dynamics models of
 ``--dynamics-dir`` (trained here with ``train.py dynamics``'s defaults when missing). On it:
 
-- ``train.py policy``: :func:`fabco_policies.policy_training.train_policy` with FPL,
+- ``train.py policy``: :func:`fabco_policies.training.train_policy` with FPL,
 - ``lerobot-train --policy.type=fabco_chunking`` (the plugin, FPL),
 - ``lerobot-train --policy.type=act_fpl`` (ACT, L1 weighted by FPL),
 - ``lerobot-train --policy.type=act`` (LeRobot's ACT as it is).
@@ -46,7 +46,7 @@ from fabco_pipelines.workflows import policy_episodes, reference_paths, train_dy
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.lerobot_plugin.conversion import load_lerobot_chunking_policy
 from fabco_policies.lerobot_plugin.rollout import LeRobotRunner
-from fabco_policies.policy_training import make_chunks, train_policy
+from fabco_policies.training import make_chunks, train_policy
 
 ENV_ID = "fabco/PegInsertion-v0"
 PLUGIN = "fabco_policies.lerobot_plugin"

@@ -5,7 +5,7 @@ Run: ``.venv/bin/python benchmarks/policy_step.py [--calls 5000] [--threads 1]``
 Latency: one control step = a new chunk from the network plus temporal ensembling, timed per
 call with ``time.perf_counter`` after a warm-up. Training: ``train_policy`` with its default
 settings on 30 synthetic demonstrations of 200 steps (smooth reaches towards a goal, with
-feasibility dips turned into weights by :func:`fabco_policies.feasibility.training_weights`).
+feasibility dips turned into weights by :func:`fabco_feasibility.scores.training_weights`).
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ import time
 import numpy as np
 import torch
 
-from fabco_policies.feasibility import training_weights
+from fabco_feasibility.scores import training_weights
 from fabco_policies.policy import ChunkingPolicy
-from fabco_policies.policy_training import train_policy
+from fabco_policies.training import train_policy
 
 DT = 0.05  # s, 20 Hz
 

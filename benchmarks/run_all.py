@@ -26,8 +26,8 @@ import env_step  # noqa: E402
 import feasibility_latency  # noqa: E402
 import policy_step  # noqa: E402
 
-from fabco_policies.dynamics import DynamicsModels  # noqa: E402
-from fabco_policies.policy_training import train_policy  # noqa: E402
+from fabco_dynamics.models import DynamicsModels  # noqa: E402
+from fabco_policies.training import train_policy  # noqa: E402
 
 
 def study_cell_times(root: Path) -> dict[str, float]:

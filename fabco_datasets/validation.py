@@ -53,7 +53,7 @@ from fabco_envs.pose_checks import MAX_SPEED
 from fabco_envs.robot import RobotLimits, wrap_angle
 from fabco_envs.task_env import OBSERVATION_MARGIN
 from fabco_envs.tasks import TASKS
-from fabco_policies.feasibility import haptic_pwm, training_weights
+from fabco_feasibility.scores import haptic_pwm, training_weights
 
 KIND_NAMES = {"demonstrations": "demonstrations", "robot": "robot data"}
 UNIT_INTERVAL_COLUMNS = ("feasibility", "feasibility.pose", "haptic.pwm")

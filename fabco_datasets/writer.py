@@ -20,7 +20,7 @@ For demonstrations they hold ``condition`` (feedback condition), ``subject``,
 ``demonstrator``, ``demonstration_index``, ``sigma_f``, ``kappa``, ``gamma``, ``tau``,
 ``aggregation`` and ``dynamics`` (path or repo id of the dynamics models); the writer requires
 the keys :data:`fabco_datasets.validation.DEMO_EPISODE_KEYS` checks. Robot-data entries hold
-what reproduces the episode (see :mod:`fabco_datasets.robot_data`).
+what reproduces the episode (see :mod:`fabco_datasets.robot_recording`).
 
 Crash safety. lerobot 0.6.1 keeps a ``pyarrow.ParquetWriter`` open on the current data file
 and on the current ``meta/episodes`` file until ``finalize()``; a parquet file without its

@@ -17,7 +17,7 @@ dense (motion capture runs at 100-360 Hz) and pitch stays away from +-pi/2 (gimb
 Every source states its ``pose_noise``: the std (m) of the white noise on the positions it
 delivers (the capture system's, plus the hand's tremor: the jitter no robot should follow).
 The feasibility estimator is calibrated for it
-(:meth:`fabco_policies.dynamics.DynamicsModels.at_pose_noise`) and a recorded dataset keeps
+(:meth:`fabco_dynamics.models.DynamicsModels.at_pose_noise`) and a recorded dataset keeps
 it in its sidecar. Unless told, a motion-capture source is taken to have
 :data:`DEFAULT_CAPTURE_NOISE`.
 """

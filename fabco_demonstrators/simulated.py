@@ -120,29 +120,31 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from fabco_envs import circle_tracing, peg_insertion
-from fabco_envs.circle_tracing import CIRCLE_CENTER, CIRCLE_RADIUS, LAPS_REQUIRED, CircleTracingEnv
-from fabco_envs.peg_insertion import (
-    LEFT_VIAL,
-    OBSTACLE_HEIGHT,
-    RIGHT_VIAL,
-    VIAL_HEIGHT,
-    PegInsertionEnv,
+from fabco_demonstrators.motion_plans import (
+    MIN_APEX,
+    PLANS,
+    TREMOR_FREQUENCY_SD,
+    WOBBLE_TIME,
+    _CirclePlan,
+    _PegPlan,
+    _SmoothNoise,
+)
+from fabco_demonstrators.subjects import (
+    CIRCLE,
+    PEG,
+    SubjectParams,
+    _check_index,
+    task_name,
 )
 from fabco_envs.robot import RobotLimits
 from fabco_envs.tasks import task_spec
-from fabco_envs.tracking import minimum_jerk
 
-PEG = peg_insertion.SPEC.name
-CIRCLE = circle_tracing.SPEC.name
 MOTION_TAG = 0x6D6F74
 """Third seed word of the per-demonstration generators (keeps them apart from the draws)."""
-POPULATION_TAG = 0x706F70
-"""Third seed word of the subject draws of populations other than 0."""
 
 FEASIBLE = 0.7
 """Steps with f_t below this are what the subject notices in the visual review."""
@@ -156,40 +158,9 @@ HOLD_FRAMES = 4
 """Frames the hand holds still at the end (peg inserted; circle lifted off)."""
 PRACTICE_DEMOS = 8.0
 """Time constant (demonstrations) of the practice speed-up."""
-WOBBLE_TIME = 1.0
-"""Time constant (s) of the orientation wobble."""
 MIN_SPEED_FRACTION = 0.5
 """Feedback never slows a preferred speed below this fraction of the natural speed."""
-MIN_SEGMENT = 0.3
-"""Shortest duration (s) of a minimum-jerk segment."""
 
-# Per-demonstration draws that are not subject parameters (uniform unless noted).
-START_DWELL = (0.1, 0.3)
-"""Rest before moving (s)."""
-VIA_PAUSE = (0.05, 0.2)
-"""Pause above each vial (s), peg."""
-LIFT_SPEED_FRACTION = 0.5
-"""Peak speed of the lift out of the vial, as a fraction of the transport speed."""
-LIFT_HEIGHT_SD = 0.005
-"""Demo-to-demo sd (m) of the via-point height above the vials, kept in [0.075, 0.13] m."""
-MIN_APEX = OBSTACLE_HEIGHT + 0.02
-"""Nobody passes the wall with the tip less than 20 mm above it (m)."""
-ALIGN_HEIGHT = VIAL_HEIGHT + 0.006
-"""Tip height (m) at which the peg is aligned over the goal bore before going in."""
-ALIGN_ERROR = 0.001
-"""Bound (m) of the alignment error per axis (normal, sd 0.7 mm, clipped)."""
-FINAL_HEIGHT = (0.015, 0.025)
-"""Final tip height in the goal vial (m)."""
-RAMP_TIME = (0.4, 0.6)
-"""Speed-up at the start and slow-down at the end of the tracing (s), circle."""
-LIFT_OFF_HEIGHT = (0.03, 0.05)
-"""Tip height after the tracing (m), circle."""
-OVERSHOOT = (0.1, 0.4)
-"""Angle (rad) past five laps at which the slow-down and lift-off begin, circle."""
-TREMOR_FREQUENCY_SD = 0.3
-"""Demo-to-demo sd (Hz) of the tremor frequency."""
-APPROACH_SPEED = 0.08
-"""Peak speed (m/s) of the calm move from a requested start pose to the usual motion."""
 
 # The feedback model (docs/study.md, "What the simulated subjects know").
 SUBJECT_MODELS = ("feedback", "oracle")
@@ -213,291 +184,6 @@ EXTREME_SHARE = 0.25
 distance from the start) as "the path is red where it is highest / widest"."""
 
 
-def task_name(task: str) -> str:
-    """The task's short name (``"peg"`` or ``"circle"``) for a short name or env id.
-
-    Raises:
-        ValueError: an unknown task, or one that has no simulated subjects (a task of your
-            own: use the scripted or replay demonstrators).
-    """
-    spec = task_spec(task)
-    name = spec.subjects_of or spec.name
-    if name not in SUBJECT_PRIORS:
-        raise ValueError(
-            f"no simulated subjects for task {task!r} (they exist for {sorted(SUBJECT_PRIORS)});"
-            " use the scripted or replay demonstrators"
-        )
-    return name
-
-
-@dataclass(frozen=True)
-class Prior:
-    """A documented distribution of one subject parameter.
-
-    ``kind``: ``"uniform"`` on ``[low, high]``; ``"normal"`` with mean ``a`` and sd ``b``,
-    truncated to ``[low, high]`` (redrawn until inside); ``"lognormal"``: ``a * exp(N(0, b))``
-    (median ``a``, log-sd ``b``), truncated likewise; ``"sign"``: -1 or +1 with equal odds.
-    """
-
-    kind: str
-    low: float
-    high: float
-    unit: str
-    models: str
-    a: float = 0.0
-    b: float = 0.0
-
-    def draw(self, rng: np.random.Generator) -> float:
-        """One value from the distribution."""
-        if self.kind == "sign":
-            return -1.0 if rng.random() < 0.5 else 1.0
-        if self.kind == "uniform":
-            return float(rng.uniform(self.low, self.high))
-        while True:
-            z = rng.standard_normal()
-            x = self.a + self.b * z if self.kind == "normal" else self.a * math.exp(self.b * z)
-            if self.low <= x <= self.high:
-                return float(x)
-
-
-def _uniform(low: float, high: float, unit: str, models: str) -> Prior:
-    return Prior("uniform", low, high, unit, models)
-
-
-_COMMON_PRIORS: dict[str, Prior] = {
-    "speed_variability": _uniform(0.03, 0.08, "log-sd", "demo-to-demo spread of the speed"),
-    "practice_speedup": _uniform(
-        0.0, 0.08, "fraction", "speed x (1 + p (1 - exp(-demo / 8))): faster with practice"
-    ),
-    "tremor_amplitude": _uniform(0.0001, 0.0005, "m", "physiological tremor, per axis"),
-    "tremor_frequency": _uniform(8.0, 12.0, "Hz", "physiological tremor frequency"),
-    "drift_std": _uniform(0.001, 0.003, "m", "slow drift of the hand (stationary sd per axis)"),
-    "drift_time": _uniform(0.5, 1.5, "s", "time constant of the drift"),
-    "wobble_std": _uniform(0.005, 0.025, "rad", "orientation wobble (stationary sd per angle)"),
-    "reaction_delay": _uniform(0.15, 0.40, "s", "delay from vibration to reaction"),
-    "haptic_slowing": _uniform(
-        1.5, 4.0, "1/s per unit PWM", "how fast vibration brings the time-scaling rate down"
-    ),
-    "recovery_time": _uniform(2.0, 6.0, "s", "time constant of speeding up again"),
-    "haptic_memory": _uniform(
-        0.3, 0.7, "fraction", "share of a demo's haptic corrections kept for the next demos"
-    ),
-    "learning_rate": _uniform(
-        0.3, 0.8, "fraction", "oracle model: share of the visual correction adopted"
-    ),
-    "adaptation_noise": _uniform(
-        0.05, 0.25, "relative sd", "noise on each adaptation step (x (1 + sd N(0, 1)))"
-    ),
-    "speed_margin": _uniform(
-        0.05,
-        0.15,
-        "fraction",
-        "oracle model: how far under the speed limit the subject aims after review",
-    ),
-    "pace_return": _uniform(
-        0.02, 0.1, "fraction", "return toward the natural speed after a demo without feedback"
-    ),
-    "clearance": Prior(
-        "normal",
-        0.19,
-        0.32,
-        "m",
-        "peg: preferred apex tip height over the wall (workspace top 0.23, wall 0.15)",
-        a=0.255,
-        b=0.025,
-    ),
-    "clearance_variability": _uniform(0.004, 0.012, "m", "peg: demo-to-demo sd of the apex"),
-    "lateral_offset": _uniform(
-        -0.22, 0.22, "m", "peg: lateral swing at the wall (|y| > 0.15 leaves the workspace)"
-    ),
-    "lateral_variability": _uniform(0.005, 0.015, "m", "peg: demo-to-demo sd of the lateral swing"),
-    "lift_height": _uniform(0.08, 0.11, "m", "peg: tip height of the via points above the vials"),
-    "precision_speed": _uniform(0.05, 0.10, "m/s", "peg: peak speed of aligning and inserting"),
-    "placement_error": _uniform(
-        0.002, 0.006, "m", "peg: sd of where the transport ends relative to the goal vial"
-    ),
-    "safe_clearance": _uniform(
-        0.18, 0.21, "m", "peg, oracle model: apex height the subject lowers toward under vibration"
-    ),
-    "haptic_correction": _uniform(
-        1.0, 3.0, "1/s per unit PWM", "peg: rate of lowering / pulling in under vibration"
-    ),
-    "margin": _uniform(
-        0.005, 0.025, "m", "peg: distance inside the workspace the subject aims for after feedback"
-    ),
-    "radius_error": _uniform(0.001, 0.003, "m", "circle: demo-to-demo sd of the traced radius"),
-    "ellipse": _uniform(
-        0.01, 0.04, "fraction", "circle: largest relative ellipticity (per demo U(0, ellipse))"
-    ),
-    "centre_error": _uniform(0.001, 0.003, "m", "circle: demo-to-demo sd of the centre, per axis"),
-    "trace_height": _uniform(0.0003, 0.0015, "m", "circle: tip height above the table"),
-    "direction": Prior("sign", -1.0, 1.0, "", "circle: +1 counter-clockwise, -1 clockwise"),
-    # The "feedback" model's own parameters (docs/study.md gives their grounding); drawn after
-    # the others, so the earlier fields of every population keep their values.
-    "speed_fluctuation": _uniform(
-        0.03, 0.08, "relative sd", "feedback model: speed fluctuation within a demonstration"
-    ),
-    "motor_noise": _uniform(
-        0.005, 0.02, "m per m/s", "feedback model: path noise sd per unit of hand speed"
-    ),
-    "probe_time": _uniform(
-        0.4, 1.0, "s", "feedback model: how long one correction is tried under vibration"
-    ),
-    "wrong_choice": _uniform(
-        0.1, 0.3, "probability", "feedback model: a review picks a wrong correction"
-    ),
-    "correction_step": _uniform(
-        0.05, 0.2, "fraction", "feedback model: size of one correction after a review"
-    ),
-}
-
-SUBJECT_PRIORS: dict[str, dict[str, Prior]] = {
-    PEG: {
-        "speed": Prior(
-            "lognormal",
-            0.16,
-            0.55,
-            "m/s",
-            "peg: preferred peak tip speed of the transport (robot limit 0.25)",
-            a=0.28,
-            b=0.25,
-        ),
-        **_COMMON_PRIORS,
-    },
-    CIRCLE: {
-        "speed": Prior(
-            "normal",
-            0.23,
-            0.46,
-            "m/s",
-            "circle: preferred tracing speed; lap period 2 pi 0.08 / speed: mean 1.5 s, "
-            "1.09-2.19 s (robot limit 0.25 m/s = 2.0 s per lap)",
-            a=0.335,
-            b=0.045,
-        ),
-        **_COMMON_PRIORS,
-    },
-}
-"""Distribution of every :class:`SubjectParams` field, per task.
-
-All fields are drawn for both tasks (fields marked "peg:" / "circle:" are used only there);
-only ``speed`` has a task-specific distribution. Summary (m, s, rad):
-
-====================== ======================================== =====================
-field                  distribution                             unit
-====================== ======================================== =====================
-speed (peg)            lognormal median 0.28, log-sd 0.25,      m/s (peak, transport)
-                       truncated [0.16, 0.55]
-speed (circle)         normal 0.335 sd 0.045, truncated         m/s (tracing)
-                       [0.23, 0.46] (lap 1.09-2.19 s)
-speed_variability      U(0.03, 0.08)                            log-sd
-practice_speedup       U(0, 0.08)                               fraction
-tremor_amplitude       U(0.1, 0.5) mm                           m
-tremor_frequency       U(8, 12)                                 Hz
-drift_std              U(1, 3) mm                               m
-drift_time             U(0.5, 1.5)                              s
-wobble_std             U(0.005, 0.025)                          rad
-reaction_delay         U(0.15, 0.40)                            s
-haptic_slowing         U(1.5, 4.0)                              1/s per unit PWM
-recovery_time          U(2, 6)                                  s
-haptic_memory          U(0.3, 0.7)                              fraction
-learning_rate          U(0.3, 0.8)                              fraction
-adaptation_noise       U(0.05, 0.25)                            relative sd
-speed_margin           U(0.05, 0.15)                            fraction
-pace_return            U(0.02, 0.10)                            fraction
-clearance              normal 0.255 sd 0.025, truncated         m
-                       [0.19, 0.32]
-clearance_variability  U(4, 12) mm                              m
-lateral_offset         U(-0.22, 0.22)                           m
-lateral_variability    U(5, 15) mm                              m
-lift_height            U(0.08, 0.11)                            m
-precision_speed        U(0.05, 0.10)                            m/s
-placement_error        U(2, 6) mm                               m
-safe_clearance         U(0.18, 0.21)                            m
-haptic_correction      U(1, 3)                                  1/s per unit PWM
-margin                 U(5, 25) mm                              m
-radius_error           U(1, 3) mm                               m
-ellipse                U(0.01, 0.04)                            fraction
-centre_error           U(1, 3) mm                               m
-trace_height           U(0.3, 1.5) mm                           m
-direction              -1 or +1, equal odds                     -
-speed_fluctuation      U(0.03, 0.08)                            relative sd
-motor_noise            U(0.005, 0.02)                           m per m/s
-probe_time             U(0.4, 1.0)                              s
-wrong_choice           U(0.1, 0.3)                              probability
-correction_step        U(0.05, 0.2)                             fraction
-====================== ======================================== =====================
-"""
-
-
-@dataclass(frozen=True)
-class SubjectParams:
-    """Every parameter of one simulated subject; see :data:`SUBJECT_PRIORS` for their
-    distributions, units and meaning."""
-
-    speed: float
-    speed_variability: float
-    practice_speedup: float
-    tremor_amplitude: float
-    tremor_frequency: float
-    drift_std: float
-    drift_time: float
-    wobble_std: float
-    reaction_delay: float
-    haptic_slowing: float
-    recovery_time: float
-    haptic_memory: float
-    learning_rate: float
-    adaptation_noise: float
-    speed_margin: float
-    pace_return: float
-    clearance: float
-    clearance_variability: float
-    lateral_offset: float
-    lateral_variability: float
-    lift_height: float
-    precision_speed: float
-    placement_error: float
-    safe_clearance: float
-    haptic_correction: float
-    margin: float
-    radius_error: float
-    ellipse: float
-    centre_error: float
-    trace_height: float
-    direction: float
-    speed_fluctuation: float
-    motor_noise: float
-    probe_time: float
-    wrong_choice: float
-    correction_step: float
-
-    @classmethod
-    def draw(cls, task: str, subject: int, population: int = 0) -> SubjectParams:
-        """Draw subject ``subject`` (>= 0) of population ``population`` (>= 0) of ``task``
-        (short name or env id) from :data:`SUBJECT_PRIORS`.
-
-        Population 0 is ``SeedSequence([subject, seed_code])`` (the task spec's
-        ``seed_code``): the population every earlier study used, so their results
-        reproduce; population n > 0 is ``SeedSequence([subject, seed_code,
-        POPULATION_TAG, n])``, another draw of people from the same distributions.
-        """
-        name = task_name(task)
-        _check_index(subject, "subject")
-        _check_index(population, "population")
-        words = [subject, task_spec(name).seed_code]
-        if population:
-            words += [POPULATION_TAG, population]
-        rng = np.random.default_rng(np.random.SeedSequence(words))
-        priors = SUBJECT_PRIORS[name]
-        return cls(**{f.name: priors[f.name].draw(rng) for f in fields(cls)})
-
-
-def _check_index(value: int, name: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-        raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
-
-
 @dataclass
 class _Trial:
     """One correction a subject tries under vibration: which, the felt intensity when it
@@ -519,208 +205,6 @@ def _extreme(values: np.ndarray) -> np.ndarray:
     """Steps (bool (T,)) in the top :data:`EXTREME_SHARE` of ``values``' range."""
     low, high = float(values.min()), float(values.max())
     return values >= high - EXTREME_SHARE * (high - low)
-
-
-def _min_jerk_integral(u: float) -> float:
-    """Integral of :func:`~fabco_envs.tracking.minimum_jerk` from 0 to u (u in [0, 1]):
-    u^4 (2.5 - 3u + u^2)."""
-    return u**4 * (2.5 + u * (-3.0 + u))
-
-
-def _segment_time(distance: float, peak_speed: float) -> float:
-    """Duration (s) of a straight minimum-jerk segment with the given peak speed."""
-    return max(MIN_SEGMENT, 1.875 * distance / peak_speed)
-
-
-class _SmoothNoise:
-    """Smooth random drift: white noise through two first-order low-passes in series.
-
-    ``y <- a y + e``, ``x <- a x + (1 - a) y`` with ``a = exp(-dt / time)``; ``e`` is scaled
-    so that ``x`` has the stationary sd ``std``. Unlike a plain Ornstein-Uhlenbeck process
-    ``x`` has a finite velocity, as a drifting hand has. Starts in the stationary state.
-    """
-
-    def __init__(
-        self, std: float, time: float, dt: float, size: int, rng: np.random.Generator
-    ) -> None:
-        a = math.exp(-dt / time)
-        self._a = a
-        # Stationary variances: Var(y) = e^2 / (1 - a^2), Var(x) = e^2 (1 + a^2) / ((1 - a^2)
-        # (1 + a)^2), Cov(x, y) = Var(y) / (1 + a).
-        self._e = std * (1 + a) * math.sqrt((1 - a * a) / (1 + a * a))
-        y_std = self._e / math.sqrt(1 - a * a)
-        self.y = y_std * rng.standard_normal(size)
-        self.value = self.y / (1 + a) + a * y_std / (1 + a) * rng.standard_normal(size)
-
-    def step(self, rng: np.random.Generator) -> np.ndarray:
-        """Advance one step; return the new value."""
-        a = self._a
-        self.y = a * self.y + self._e * rng.standard_normal(len(self.y))
-        self.value = a * self.value + (1 - a) * self.y
-        return self.value
-
-
-class _PegPlan:
-    """One planned peg demonstration: segments in phase time (s) and their via points."""
-
-    on_table = False
-
-    def __init__(self, p: SubjectParams, speed: float, rng: np.random.Generator) -> None:
-        self.clearance = max(MIN_APEX, p.clearance + p.clearance_variability * rng.normal())
-        self.lateral = p.lateral_offset + p.lateral_variability * rng.normal()
-        self.via_height = float(np.clip(p.lift_height + LIFT_HEIGHT_SD * rng.normal(), 0.075, 0.13))
-        precision = p.precision_speed * math.exp(p.speed_variability * rng.normal())
-        self.start = np.array([RIGHT_VIAL[0], RIGHT_VIAL[1], PegInsertionEnv.initial_pose[2]])
-        self.above_start = np.array([RIGHT_VIAL[0], RIGHT_VIAL[1], self.via_height])
-        self.transport_end = np.array(
-            [*(LEFT_VIAL + p.placement_error * rng.normal(size=2)), self.via_height]
-        )
-        aligned = LEFT_VIAL + np.clip(0.0007 * rng.normal(size=2), -ALIGN_ERROR, ALIGN_ERROR)
-        self.aligned = np.array([*aligned, ALIGN_HEIGHT])
-        self.bottom = np.array([*aligned, rng.uniform(*FINAL_HEIGHT)])
-        dwell, pause1, pause2 = rng.uniform(*START_DWELL), *rng.uniform(*VIA_PAUSE, size=2)
-        lift = _segment_time(self.via_height - self.start[2], LIFT_SPEED_FRACTION * speed)
-        align = _segment_time(float(np.linalg.norm(self.aligned - self.transport_end)), precision)
-        insert = _segment_time(ALIGN_HEIGHT - self.bottom[2], precision)
-        transport = self._transport_unit_peak() / speed
-        # (duration, kind, from, to); "hold" does not move, "transport" follows the arc.
-        segments = [
-            (dwell, "hold", self.start, self.start),
-            (lift, "line", self.start, self.above_start),
-            (pause1, "hold", self.above_start, self.above_start),
-            (transport, "transport", self.above_start, self.transport_end),
-            (pause2, "hold", self.transport_end, self.transport_end),
-            (align, "line", self.transport_end, self.aligned),
-            (insert, "line", self.aligned, self.bottom),
-        ]
-        self.segments: list[tuple[float, float, str, np.ndarray, np.ndarray]] = []
-        t = 0.0
-        for duration, kind, a, b in segments:
-            self.segments.append((t, float(duration), kind, a, b))
-            t += float(duration)
-        self.end = t
-
-    def start_from(self, position: np.ndarray) -> None:
-        """Start at ``position`` (3,) (m) instead of in the right vial: a straight move to
-        the via point above it replaces the rest and the lift (the rest of the plan stays)."""
-        self.start = np.asarray(position, dtype=float).copy()
-        approach = _segment_time(
-            float(np.linalg.norm(self.above_start - self.start)), APPROACH_SPEED
-        )
-        kept = [(d, kind, a, b) for _, d, kind, a, b in self.segments[2:]]
-        segments = [(approach, "line", self.start, self.above_start), *kept]
-        self.segments = []
-        t = 0.0
-        for duration, kind, a, b in segments:
-            self.segments.append((t, float(duration), kind, a, b))
-            t += float(duration)
-        self.end = t
-
-    def _arc(self, s: float, lowering: float, lateral_scale: float) -> np.ndarray:
-        """Transport arc at path parameter s in [0, 1] (m): straight in x, lateral swing
-        ``lateral sin(pi s)``, height profile ``1 - (2s - 1)^4`` up to the (lowered) apex."""
-        a, b = self.above_start, self.transport_end
-        apex = self.clearance - lowering
-        position = a + (b - a) * s
-        position[1] += self.lateral * lateral_scale * math.sin(math.pi * s)
-        position[2] += (apex - self.via_height) * (1.0 - (2.0 * s - 1.0) ** 4)
-        return position
-
-    def _transport_unit_peak(self) -> float:
-        """Peak tip speed (m/s) of the arc if the transport took 1 s."""
-        u = np.linspace(0.0, 1.0, 401)
-        s = u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
-        s_rate = 30.0 * u**2 * (1.0 - u) ** 2
-        a, b = self.above_start, self.transport_end
-        d_ds = np.empty((len(u), 3))
-        d_ds[:] = b - a
-        d_ds[:, 1] += self.lateral * math.pi * np.cos(np.pi * s)
-        d_ds[:, 2] += (self.clearance - self.via_height) * -8.0 * (2.0 * s - 1.0) ** 3
-        return float(np.max(np.linalg.norm(d_ds, axis=1) * s_rate))
-
-    def position(
-        self, tau: float, lowering: float, lateral_scale: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Planned tip position (3,) at phase time ``tau`` (s) and the drift weights (3,) in
-        [0, 1] (drift shows only mid-transport), with the haptic ``lowering`` of the apex (m)
-        and ``lateral_scale`` of the swing (1 = as planned)."""
-        for start, duration, kind, a, b in self.segments:
-            if tau >= start + duration:
-                continue
-            u = max(tau - start, 0.0) / duration
-            if kind == "transport":
-                s = minimum_jerk(u)
-                return self._arc(s, lowering, lateral_scale), np.full(3, math.sin(math.pi * s))
-            return a + (b - a) * minimum_jerk(u), np.zeros(3)
-        return self.bottom.copy(), np.zeros(3)
-
-
-class _CirclePlan:
-    """One planned circle demonstration in phase time (s)."""
-
-    on_table = True
-    """The tip slides on the table, which stops it."""
-
-    def __init__(self, p: SubjectParams, speed: float, rng: np.random.Generator) -> None:
-        self.radius = CIRCLE_RADIUS + p.radius_error * rng.normal()
-        self.centre = CIRCLE_CENTER + p.centre_error * rng.normal(size=2)
-        self.ellipse = rng.uniform(0.0, p.ellipse)
-        self.ellipse_angle = rng.uniform(0.0, math.pi)
-        self.direction = p.direction
-        self.height = p.trace_height
-        self.start_height = float(CircleTracingEnv.initial_pose[2])
-        self.lift_height = rng.uniform(*LIFT_OFF_HEIGHT)
-        self.dwell = rng.uniform(*START_DWELL)
-        self.ramp = rng.uniform(*RAMP_TIME)
-        self.omega = speed / CIRCLE_RADIUS
-        slow_down_angle = 2.0 * math.pi * LAPS_REQUIRED + rng.uniform(*OVERSHOOT)
-        self.cruise = max(slow_down_angle / self.omega - self.ramp / 2.0, 0.0)
-        self.end = self.dwell + 2.0 * self.ramp + self.cruise
-        self.approach_from: np.ndarray | None = None
-
-    def start_from(self, position: np.ndarray) -> None:
-        """Start at ``position`` (3,) (m): a straight move to the usual start point replaces
-        the rest before the tracing."""
-        self.approach_from = np.asarray(position, dtype=float).copy()
-        first, _ = self.position(self.dwell, 0.0, 1.0)
-        approach = _segment_time(float(np.linalg.norm(first - self.approach_from)), APPROACH_SPEED)
-        self.end += approach - self.dwell
-        self.dwell = approach
-
-    def _angle_and_height(self, tau: float) -> tuple[float, float]:
-        t = tau - self.dwell
-        ramp, cruise, omega = self.ramp, self.cruise, self.omega
-        if t < ramp:
-            u = max(t, 0.0) / ramp
-            z = self.start_height + (self.height - self.start_height) * minimum_jerk(u)
-            return omega * ramp * _min_jerk_integral(u), z
-        if t < ramp + cruise:
-            return omega * (ramp / 2.0 + t - ramp), self.height
-        u = min((t - ramp - cruise) / ramp, 1.0)
-        angle = omega * (ramp / 2.0 + cruise + ramp * (u - _min_jerk_integral(u)))
-        return angle, self.height + (self.lift_height - self.height) * minimum_jerk(u)
-
-    def position(
-        self, tau: float, lowering: float, lateral_scale: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Planned tip position (3,) at phase time ``tau`` (s) and the drift weights (3,) in
-        [0, 1]: none vertically, the tip slides on the table (``lowering`` and
-        ``lateral_scale`` are peg corrections, unused here)."""
-        if self.approach_from is not None and tau < self.dwell:
-            start, _ = self.position(self.dwell, lowering, lateral_scale)
-            u = minimum_jerk(tau / self.dwell)
-            return self.approach_from + (start - self.approach_from) * u, np.zeros(3)
-        angle, z = self._angle_and_height(tau)
-        theta = self.direction * angle
-        r = self.radius * (1.0 + self.ellipse * math.cos(2.0 * (theta - self.ellipse_angle)))
-        x = self.centre[0] + r * math.cos(theta)
-        y = self.centre[1] + r * math.sin(theta)
-        weight = minimum_jerk((tau - self.dwell) / self.ramp)
-        return np.array([x, y, z]), np.array([weight, weight, 0.0])
-
-
-PLANS: dict[str, type[_PegPlan | _CirclePlan]] = {PEG: _PegPlan, CIRCLE: _CirclePlan}
-"""How a simulated subject plans a demonstration, per task (short name)."""
 
 
 class SimulatedDemonstrator:
@@ -794,7 +278,7 @@ class SimulatedDemonstrator:
         """The std (m) of the position jitter in this subject's poses that no robot should
         follow: its tremor's rms per axis, ``tremor_amplitude / sqrt(2)`` (the simulated
         capture adds none), for the estimator's calibration
-        (:meth:`fabco_policies.dynamics.DynamicsModels.at_pose_noise`)."""
+        (:meth:`fabco_dynamics.models.DynamicsModels.at_pose_noise`)."""
         return self.params.tremor_amplitude / math.sqrt(2.0)
 
     @property

@@ -59,11 +59,11 @@ class TaskSpec:
             one (the same people, drawn with that task's seed code), or None for its own;
             e.g. the arm's peg insertion is demonstrated by the peg insertion's subjects.
         estimator: the feasibility estimator dynamics models of this task are trained with
-            (:class:`fabco_policies.dynamics.DynamicsModels`): ``"fabco"`` (box and norm
+            (:class:`fabco_dynamics.models.DynamicsModels`): ``"fabco"`` (box and norm
             priors, the floating v0 robot) or ``"kinematic"`` (the arm's own model, v1).
         response_time_constant: the time constant (s) of the robot's first-order response
             from a commanded twist to motion, for commands computed from poses
-            (:func:`fabco_policies.robot_prior.demonstration_commands`); None: the robot
+            (:func:`fabco_feasibility.robot_prior.demonstration_commands`); None: the robot
             limits' command lag plus the servo's (the floating v0 robot).
         start_region: ``((x, y, z) low, (x, y, z) high)`` (m): the box that suggested start
             poses and wide evaluations draw tip positions from (a person can start there);

@@ -16,10 +16,10 @@ Subcommands (``fabco-dataset SUBCOMMAND --help`` for each one's options)::
 Exit status (:func:`fabco_pipelines.cli_support.run_cli`): 0 success, 1 a problem with the
 data, the Hub or the files (one line on stderr, or one line per problem for ``validate``;
 ``--debug`` adds the traceback), 2 a usage error (bad arguments, an invalid repo id or
-revision). The commands are thin: the work is done by :mod:`fabco_datasets.hub`,
-:mod:`fabco_datasets.validation`, :mod:`fabco_datasets.episodes`, :mod:`fabco_datasets.plots`
-and :mod:`fabco_pipelines.recording`; lerobot (slow to import) is imported only by the
-subcommands that talk to a Hub or record.
+revision). The commands are thin: the work is done by :mod:`fabco_hub.datasets`,
+:mod:`fabco_datasets.validation`, :mod:`fabco_datasets.episodes`,
+:mod:`fabco_datasets.feedback_figure` and :mod:`fabco_pipelines.recording`; lerobot (slow to
+import) is imported only by the subcommands that talk to a Hub or record.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ from fabco_pipelines.cli_support import (
 def _push(args: argparse.Namespace) -> int:
     _check_repo_id(args.repo_id)
     root = _existing_dir(args.root)
-    from fabco_datasets.hub import push_dataset
+    from fabco_hub.datasets import push_dataset
 
     sha = push_dataset(root, args.repo_id, private=args.private, endpoint=args.endpoint)
     print(f"pushed {root} ({_size(root)}) to dataset repo {args.repo_id}")
@@ -62,7 +62,7 @@ def _pull(args: argparse.Namespace) -> int:
     _check_repo_id(args.repo_id, args.revision)
     from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
-    from fabco_datasets.hub import pull_dataset
+    from fabco_hub.datasets import pull_dataset
 
     ds = pull_dataset(args.repo_id, args.root, revision=args.revision, endpoint=args.endpoint)
     revision = args.revision or CODEBASE_VERSION
@@ -81,7 +81,7 @@ def _validate(args: argparse.Namespace) -> int:
     from huggingface_hub import snapshot_download
     from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
-    from fabco_datasets.hub import DATASET_FILE_PATTERNS
+    from fabco_hub.datasets import DATASET_FILE_PATTERNS
 
     revision = args.revision or CODEBASE_VERSION
     with tempfile.TemporaryDirectory(prefix="fabco-validate-") as tmp:
@@ -148,9 +148,9 @@ def _inspect(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from fabco_datasets.plots import plot_feedback
+    from fabco_datasets.feedback_figure import plot_feedback
     from fabco_envs.tasks import TASKS
-    from fabco_policies.feasibility import DEFAULT_KAPPA
+    from fabco_feasibility.scores import DEFAULT_KAPPA
 
     root = _existing_dir(args.root)
     sidecar = read_sidecar(root)
@@ -258,10 +258,10 @@ def _record(args: argparse.Namespace) -> int:
 
 
 def _suggest_starts(args: argparse.Namespace) -> int:
+    from fabco_dynamics.models import DynamicsModels
     from fabco_envs.start_poses import FORMATS, write_start_poses
+    from fabco_hub.models import load_model
     from fabco_pipelines.workflows import reference_paths
-    from fabco_policies.dynamics import DynamicsModels
-    from fabco_policies.hub_models import load_model
     from fabco_policies.model_rollouts import check_models_fit
     from fabco_policies.policy import ChunkingPolicy
     from fabco_policies.start_suggestions import SuggestionConfig, suggest_starts
@@ -335,7 +335,7 @@ def _check_repo_id(repo_id: str, revision: str | None = None, hint: str = "") ->
     except HFValidationError as err:
         raise UsageError(f"{repo_id!r}: {hint or 'invalid repo id'} ({err})") from err
     if revision is not None:
-        from fabco_datasets.hub import validate_revision
+        from fabco_hub.datasets import validate_revision
 
         try:
             validate_revision(revision)

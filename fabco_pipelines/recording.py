@@ -3,7 +3,7 @@
 A session is one demonstrator performing M demonstrations of a task in the env's
 demonstration mode under one feedback condition (:data:`CONDITIONS`):
 
-- every pose goes through the online estimator (:class:`fabco_policies.online.OnlineFeasibility`);
+- every pose goes through the online estimator (:class:`fabco_dynamics.online.OnlineFeasibility`);
   under ``haptic`` and ``visuo-haptic`` its PWM value drives the haptic device while the
   motion is performed (one step late: step t is scored when pose t+1 arrives);
 - after each demonstration, under ``visual`` and ``visuo-haptic``, the visual feedback
@@ -50,7 +50,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
-from fabco_datasets.plots import plot_feedback
+from fabco_datasets.feedback_figure import plot_feedback
 from fabco_datasets.validation import INFO_PATH, MIN_EPISODE_LENGTH
 from fabco_datasets.writer import FabcoDatasetWriter
 from fabco_demonstrators.haptics import HapticDevice, open_haptics
@@ -62,18 +62,18 @@ from fabco_demonstrators.pose_sources import (
 )
 from fabco_demonstrators.scripted import POSITION_NOISE, scripted_demonstration
 from fabco_demonstrators.simulated import DEFAULT_MODEL, SimulatedDemonstrator
+from fabco_dynamics.models import DynamicsModels
+from fabco_dynamics.online import OnlineFeasibility
 from fabco_envs.start_poses import check_start_poses
 from fabco_envs.tasks import task_spec
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.feasibility import (
+from fabco_feasibility.scores import (
     DEFAULT_GAMMA,
     DEFAULT_KAPPA,
     DEFAULT_TAU,
     haptic_pwm,
     training_weights,
 )
-from fabco_policies.hub_models import load_model
-from fabco_policies.online import OnlineFeasibility
+from fabco_hub.models import load_model
 
 CONDITIONS = ("none", "visual", "haptic", "visuo-haptic")
 HAPTIC_CONDITIONS = ("haptic", "visuo-haptic")
@@ -86,7 +86,7 @@ DEMONSTRATION_STEPS = 600
 class SessionConfig:
     """How a session is recorded and labelled: the one home of these defaults
     (:func:`record_session` and ``fabco-dataset record`` read them from here; kappa, gamma
-    and tau are :mod:`fabco_policies.feasibility`'s)."""
+    and tau are :mod:`fabco_feasibility.scores`'s)."""
 
     haptics: str = field(
         default="record", metadata={"help": "record (no device) or serial:PORT[@BAUD]"}
@@ -419,7 +419,7 @@ def record_session(
             sidecar as ``start_pose``. Scripted and replayed demonstrations cannot take them.
         pose_noise: std (m) of the pose source's position noise; the online and offline
             labels use the models calibrated for it
-            (:meth:`fabco_policies.dynamics.DynamicsModels.at_pose_noise`), and the sidecar
+            (:meth:`fabco_dynamics.models.DynamicsModels.at_pose_noise`), and the sidecar
             keeps it as ``pose_noise``. None: the source's own (:class:`SessionConfig`).
 
     Under the visual conditions the feedback figure also shows the subject's earlier

@@ -199,7 +199,7 @@ ARM_SETS = {
     "singular_fast": "fast near singularity",
     "joint_limit": "joint past limit",
 }
-"""The arm's infeasible held-out sets (:mod:`fabco_policies.arm_evaluation`) and their names."""
+"""The arm's infeasible held-out sets (:mod:`fabco_dynamics.arm_sets`) and their names."""
 ARM_REPLICATES = tuple(
     f"arm_feasibility{'' if seed == 0 else f'_seed{seed}'}.json" for seed in range(3)
 )

@@ -4,9 +4,9 @@
     python train.py policy --dataset-root outputs/demos/peg --output-dir outputs/policy/peg
 
 Everything here is a thin layer over :mod:`fabco_pipelines.workflows`; the tuning flags and
-their defaults come from :class:`fabco_envs.robot_data.RobotDataConfig`,
-:class:`fabco_policies.dynamics_training.DynamicsTrainingConfig` and
-:class:`fabco_policies.policy_training.PolicyTrainingConfig`. Exit status 0 / 1 (a failure,
+their defaults come from :class:`fabco_envs.robot_episodes.RobotDataConfig`,
+:class:`fabco_dynamics.training.DynamicsTrainingConfig` and
+:class:`fabco_policies.training.PolicyTrainingConfig`. Exit status 0 / 1 (a failure,
 one line on stderr) / 2 (a usage error), as every FABCO CLI
 (:func:`fabco_pipelines.cli_support.run_cli`).
 """
@@ -18,16 +18,16 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import fabco_envs
-from fabco_datasets.hub import pull_dataset
-from fabco_envs.robot_data import RobotDataConfig
+from fabco_dynamics.training import DynamicsTrainingConfig
+from fabco_envs.robot_episodes import RobotDataConfig
+from fabco_hub.datasets import pull_dataset
 from fabco_pipelines.cli_support import add_config_arguments, run_cli
 from fabco_pipelines.workflows import (
     EpisodeSelection,
     train_dynamics_models,
     train_policy_from_dataset,
 )
-from fabco_policies.dynamics_training import DynamicsTrainingConfig
-from fabco_policies.policy_training import PolicyTrainingConfig
+from fabco_policies.training import PolicyTrainingConfig
 
 
 def _dynamics(args: argparse.Namespace) -> None:

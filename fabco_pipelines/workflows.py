@@ -19,28 +19,28 @@ from typing import Any, Literal
 import numpy as np
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
-from fabco_datasets.robot_data import record_robot_data
+from fabco_datasets.robot_recording import record_robot_data
 from fabco_datasets.validation import validate_dataset
-from fabco_envs.robot import RobotLimits
-from fabco_envs.robot_data import RobotDataConfig
-from fabco_pipelines.cli_support import check_output_dir
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_evaluation import dynamics_report
-from fabco_policies.dynamics_training import (
+from fabco_dynamics.evaluation import dynamics_report
+from fabco_dynamics.models import DynamicsModels
+from fabco_dynamics.training import (
     DynamicsTrainingConfig,
     RobotEpisode,
     paper_sigma_f,
     torch_threads,
     train_dynamics,
 )
+from fabco_envs.robot import RobotLimits
+from fabco_envs.robot_episodes import RobotDataConfig
+from fabco_hub.models import load_model
+from fabco_pipelines.cli_support import check_output_dir
 from fabco_policies.evaluation import EvaluationConfig, evaluate_policy
-from fabco_policies.hub_models import load_model
 from fabco_policies.lerobot_plugin.conversion import (
     lerobot_policy_type,
     load_lerobot_chunking_policy,
 )
 from fabco_policies.policy import ChunkingPolicy
-from fabco_policies.policy_training import (
+from fabco_policies.training import (
     NoFeasibleStepsError,
     PolicyTrainingConfig,
     plot_loss_curve,

@@ -1,4 +1,4 @@
-"""FABCO's learning side (torch): the FABCO math as pure functions (``feasibility``,
-``ensembling``), the robot's dynamics models and the feasibility estimator (``dynamics``,
-``robot_prior``, ``online``), and the action-chunking policy (``policy``,
-``policy_training``, ``evaluation``)."""
+"""The action-chunking policy (torch): the network (``policy``), temporal ensembling
+(``ensembling``), the FPL loss (``fpl_loss``), training (``training``), evaluation in the env
+(``evaluation``), rollouts of the learned models and start suggestions (``model_rollouts``,
+``start_suggestions``, ``rollout_plots``) and the LeRobot plugins (``lerobot_plugin``)."""

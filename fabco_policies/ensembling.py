@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fabco_policies.feasibility import check_positive_int
+from fabco_feasibility.scores import check_positive_int
 
 __all__ = [
     "DEFAULT_CHUNK_LENGTH",

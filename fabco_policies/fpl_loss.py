@@ -1,6 +1,6 @@
 """The loss of feasibility-aware policy learning (FPL) and its corrective augmentation (torch).
 
-One implementation for every trainer: :func:`fabco_policies.policy_training.train_policy`
+One implementation for every trainer: :func:`fabco_policies.training.train_policy`
 (``train.py policy``), the LeRobot plugin policy ``fabco_chunking`` and LeRobot's ACT with FPL
 (``act_fpl``, :mod:`fabco_policies.lerobot_plugin`) all compute their action loss with
 :func:`weighted_chunk_l1`.

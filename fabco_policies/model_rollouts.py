@@ -37,12 +37,12 @@ import gymnasium as gym
 import numpy as np
 from scipy.spatial import cKDTree
 
+from fabco_dynamics.models import DynamicsModels
 from fabco_envs.robot import clip_norm, wrap_angle
 from fabco_envs.task_env import ACTION_BOUND_FACTOR
 from fabco_envs.tasks import task_spec
-from fabco_policies.dynamics import DynamicsModels
+from fabco_feasibility.scores import DEFAULT_GAMMA, DEFAULT_KAPPA
 from fabco_policies.ensembling import BatchTemporalEnsembler
-from fabco_policies.feasibility import DEFAULT_GAMMA, DEFAULT_KAPPA
 from fabco_policies.policy import ChunkingPolicy
 
 FLAGS = ("workspace", "obstacle_contact", "no_goal", "low_feasibility", "drift")

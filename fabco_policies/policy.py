@@ -21,7 +21,7 @@ given the recent velocity, a policy learns to copy it (a robot that slows down i
 where the demonstrations stop), and the pose no longer sets where the motion ends.
 ``history = 0`` is the paper's input, the pose alone (this class's default, so policies saved
 without a history load as they were); the trainer's default is three steps
-(:data:`fabco_policies.policy_training.HISTORY`; ``train.py policy --history 0`` for the
+(:data:`fabco_policies.training.HISTORY`; ``train.py policy --history 0`` for the
 pose alone).
 """
 
@@ -35,9 +35,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from fabco_policies.checkpoint import SafetensorsModelMixin, check_task_rate
+from fabco_dynamics.networks import five_layer_mlp
+from fabco_hub.checkpoint import SafetensorsModelMixin, check_task_rate
 from fabco_policies.ensembling import TemporalEnsembler
-from fabco_policies.networks import five_layer_mlp
 
 DIRECTION_SPEED = 0.02
 """Speed (m/s) below which the direction of travel shrinks towards 0 (the robot at rest)."""

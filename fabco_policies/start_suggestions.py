@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fabco_dynamics.models import DynamicsModels
 from fabco_envs.start_poses import check_start_poses, sample_start_poses
-from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.model_rollouts import ModelRolloutConfig, ModelRollouts, model_rollouts
 from fabco_policies.policy import ChunkingPolicy
 

@@ -38,6 +38,7 @@ from tqdm.auto import tqdm
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_demonstrators.simulated import SimulatedDemonstrator
+from fabco_dynamics.models import DynamicsModels
 from fabco_envs.metrics import dtw_distance
 from fabco_envs.robot import RobotLimits
 from fabco_pipelines.recording import record_session
@@ -46,8 +47,7 @@ from fabco_pipelines.workflows import (
     train_dynamics_models,
     train_policy_from_dataset,
 )
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.policy_training import (
+from fabco_policies.training import (
     CORRECTIVE_NOISE,
     NoFeasibleStepsError,
     PolicyTrainingConfig,

@@ -20,7 +20,8 @@ from fabco_pipelines.cli_support import add_config_arguments, non_negative_int, 
 from fabco_study.cells import EXECUTORS, run_stages
 from fabco_study.config import TASKS, StudyConfig
 from fabco_study.populations import check_seeds, run_populations
-from fabco_study.report import headline_decidable, write_report
+from fabco_study.report import write_report
+from fabco_study.results import headline_decidable
 
 
 def _tasks(text: str) -> tuple[str, ...]:

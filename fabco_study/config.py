@@ -14,9 +14,9 @@ from typing import Any
 
 import fabco_envs
 from fabco_demonstrators.simulated import DEFAULT_MODEL, SUBJECT_MODELS
-from fabco_envs.robot_data import RobotDataConfig
-from fabco_policies.dynamics_training import DynamicsTrainingConfig
-from fabco_policies.policy_training import LABEL_SOURCES, PolicyTrainingConfig
+from fabco_dynamics.training import DynamicsTrainingConfig
+from fabco_envs.robot_episodes import RobotDataConfig
+from fabco_policies.training import LABEL_SOURCES, PolicyTrainingConfig
 
 TASKS = {spec.name: spec.env_id for spec in fabco_envs.TASKS.values()}
 """Short task names (the tasks' specs: CLI, folder names) -> env ids of the shipped tasks."""

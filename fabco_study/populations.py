@@ -22,15 +22,8 @@ from typing import Any
 
 from fabco_study.cells import run_stages
 from fabco_study.config import FEEDBACK_CONDITIONS, TASKS, StudyConfig, paper_task
-from fabco_study.report import (
-    ALPHA,
-    LABELS,
-    PAPER_FPL,
-    PAPER_SUCCESS,
-    REPORT_DIR,
-    headline_decidable,
-    write_report,
-)
+from fabco_study.report import REPORT_DIR, write_report
+from fabco_study.results import ALPHA, LABELS, PAPER_FPL, PAPER_SUCCESS, headline_decidable
 from fabco_study.statistics import across_seeds
 from fabco_study.verdicts import combine_verdicts
 

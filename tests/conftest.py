@@ -13,8 +13,8 @@ os.environ.setdefault("HF_HOME", tempfile.mkdtemp(prefix="fabco-tests-hf-"))
 import pytest  # noqa: E402
 
 import fabco_envs  # noqa: E402,F401  (registers the env ids)
-from fabco_envs.robot_data import RobotEpisode, robot_data_episodes  # noqa: E402
-from fabco_policies.dynamics_training import TrainingResult, train_dynamics  # noqa: E402
+from fabco_dynamics.training import TrainingResult, train_dynamics  # noqa: E402
+from fabco_envs.robot_episodes import RobotEpisode, robot_data_episodes  # noqa: E402
 
 SMALL_DYNAMICS = {"episodes": 100, "epochs": 40}
 """Robot references and epochs of the small-scale dynamics models the tests share

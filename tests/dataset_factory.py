@@ -24,7 +24,7 @@ from fabco_datasets.schema import (
     SIDECAR_PATH,
 )
 from fabco_envs.tasks import task_spec
-from fabco_policies.feasibility import haptic_pwm, training_weights
+from fabco_feasibility.scores import haptic_pwm, training_weights
 
 TASK = "fabco/PegInsertion-v0"
 FPS = 20

@@ -412,7 +412,7 @@ def test_arm_limits_round_trip_through_a_dict() -> None:
 
 
 def test_robot_data_records_what_the_arm_did() -> None:
-    from fabco_envs.robot_data import robot_data_episodes
+    from fabco_envs.robot_episodes import robot_data_episodes
 
     env = _make(PEG)
     unreachable = [0.0, -1.2, 0.1, 0, 0, 0]
@@ -428,7 +428,7 @@ def test_robot_data_records_what_the_arm_did() -> None:
 def test_robot_data_never_moves_faster_than_the_cartesian_limits() -> None:
     # Random references: translation and rotation together at full speed, where the IK's
     # first-order twist and the tool's actual motion over a step differ most.
-    from fabco_envs.robot_data import robot_data_episodes
+    from fabco_envs.robot_episodes import robot_data_episodes
 
     limits = RobotLimits()
     for episode in robot_data_episodes(CIRCLE, 8, seed=1):

@@ -22,14 +22,15 @@ from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.validation import validate_dataset
 from fabco_demonstrators.scripted import scripted_demonstration
 from fabco_demonstrators.simulated import SimulatedDemonstrator
+from fabco_dynamics.models import DynamicsModels
 from fabco_envs import peg_insertion
 from fabco_envs.preview import preview
 from fabco_pipelines import dataset_cli, eval_cli, train_cli
-from fabco_policies.dynamics import DynamicsModels
 from fabco_study import cli as study_cli
 from fabco_study.cells import run_stages
 from fabco_study.config import StudyConfig
-from fabco_study.report import collect_results, write_report
+from fabco_study.report import write_report
+from fabco_study.results import collect_results
 
 PEG = fabco_envs.PEG_INSERTION_ARM_ID
 CIRCLE = fabco_envs.CIRCLE_TRACING_ARM_ID

@@ -11,15 +11,15 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from fabco_demonstrators.scripted import scripted_demonstrations
-from fabco_envs.robot_data import make_robot_env, robot_data_episodes
-from fabco_policies.arm_chain import euler_matrices
-from fabco_policies.arm_placement import (
+from fabco_envs.robot_episodes import make_robot_env, robot_data_episodes
+from fabco_feasibility.arm_chain import euler_matrices
+from fabco_feasibility.arm_kinematics import ArmKinematics
+from fabco_feasibility.arm_placement import (
     MINK_BELOW,
     box_qp,
     se3_left_jacobian_inverse,
     se3_log,
 )
-from fabco_policies.kinematic_feasibility import ArmKinematics
 
 TASKS = ("fabco/PegInsertion-v1", "fabco/CircleTracing-v1")
 # Angles from 0 (the series) through small to near a half turn.

@@ -12,7 +12,7 @@ from dataset_factory import make_fabco_dataset
 from test_model_rollouts import constant_step_models, random_policy
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
-from fabco_datasets.plots import feedback_figure
+from fabco_datasets.feedback_figure import feedback_figure
 from fabco_demonstrators.simulated import SimulatedDemonstrator
 from fabco_envs.start_poses import read_start_poses, sample_start_poses, write_start_poses
 from fabco_envs.tasks import task_spec

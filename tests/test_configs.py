@@ -10,8 +10,11 @@ import json
 
 import pytest
 
-from fabco_datasets.robot_data import record_robot_data
-from fabco_envs.robot_data import RobotDataConfig, robot_data_episodes
+from fabco_datasets.robot_recording import record_robot_data
+from fabco_dynamics.models import DynamicsModels
+from fabco_dynamics.training import DynamicsTrainingConfig, train_dynamics
+from fabco_envs.robot_episodes import RobotDataConfig, robot_data_episodes
+from fabco_feasibility.scores import DEFAULT_GAMMA, DEFAULT_KAPPA, DEFAULT_TAU
 from fabco_pipelines import dataset_cli, eval_cli, train_cli
 from fabco_pipelines.cli_support import add_config_arguments, config_from_args
 from fabco_pipelines.recording import SessionConfig, record_session
@@ -20,12 +23,9 @@ from fabco_pipelines.workflows import (
     train_dynamics_models,
     train_policy_from_dataset,
 )
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_training import DynamicsTrainingConfig, train_dynamics
 from fabco_policies.evaluation import EvaluationConfig, evaluate_policy
-from fabco_policies.feasibility import DEFAULT_GAMMA, DEFAULT_KAPPA, DEFAULT_TAU
 from fabco_policies.policy import ChunkingPolicy
-from fabco_policies.policy_training import PolicyTrainingConfig, train_policy
+from fabco_policies.training import PolicyTrainingConfig, train_policy
 from fabco_study.config import StudyConfig
 
 PEG = "fabco/PegInsertion-v0"

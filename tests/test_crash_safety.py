@@ -21,7 +21,7 @@ import pytest
 from lerobot.datasets import LeRobotDataset
 
 from fabco_datasets.episodes import load_episodes
-from fabco_datasets.robot_data import COMMIT_EVERY, record_robot_data
+from fabco_datasets.robot_recording import COMMIT_EVERY, record_robot_data
 from fabco_datasets.schema import SIDECAR_PATH
 from fabco_datasets.validation import validate_dataset
 from fabco_datasets.writer import STAGING_DIR, FabcoDatasetWriter
@@ -56,7 +56,7 @@ def _data_hashes(root: Path) -> dict[str, str]:
 def test_sigkill_during_recording_keeps_episodes_and_resumes(tmp_path: Path) -> None:
     root = tmp_path / "robot"
     code = (
-        "from fabco_datasets.robot_data import record_robot_data\n"
+        "from fabco_datasets.robot_recording import record_robot_data\n"
         f"record_robot_data({CIRCLE_TRACING_ID!r}, {str(root)!r}, episodes=200, seed=3,"
         f" repo_id={REPO_ID!r}, progress=False)\n"
     )

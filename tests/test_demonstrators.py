@@ -16,12 +16,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from fabco_demonstrators.simulated import (
-    CORRECTIONS,
-    SUBJECT_PRIORS,
-    SimulatedDemonstrator,
-    SubjectParams,
-)
+from fabco_demonstrators.simulated import CORRECTIONS, SimulatedDemonstrator
+from fabco_demonstrators.subjects import SUBJECT_PRIORS, SubjectParams
 from fabco_envs.peg_insertion import LEFT_VIAL
 from fabco_envs.robot import RobotLimits
 from fabco_envs.tasks import task_spec

@@ -14,17 +14,14 @@ import pytest
 import torch
 
 from fabco_demonstrators.families import FAMILIES, JITTER, family
+from fabco_dynamics.evaluation import evaluate_feasibility
+from fabco_dynamics.held_out import excursion_path, overspeed_replay
+from fabco_dynamics.models import DynamicsModels
+from fabco_dynamics.online import OnlineFeasibility
+from fabco_dynamics.training import noisy_poses, paper_sigma_f, train_dynamics
 from fabco_envs import PegInsertionEnv, RobotLimits
-from fabco_envs.robot_data import robot_data_episodes
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_evaluation import (
-    evaluate_feasibility,
-    excursion_path,
-    overspeed_replay,
-)
-from fabco_policies.dynamics_training import noisy_poses, paper_sigma_f, train_dynamics
-from fabco_policies.feasibility import pose_difference
-from fabco_policies.online import OnlineFeasibility
+from fabco_envs.robot_episodes import robot_data_episodes
+from fabco_feasibility.scores import pose_difference
 
 TASK = "fabco/PegInsertion-v0"
 

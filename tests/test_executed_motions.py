@@ -6,9 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fabco_envs.robot_data import make_robot_env
-from fabco_envs.tracking import minimum_jerk
-from fabco_policies.executed_motions import (
+from fabco_dynamics.executed_motions import (
     MOTION_KINDS,
     CandidateMotion,
     candidate_motions,
@@ -16,6 +14,8 @@ from fabco_policies.executed_motions import (
     execute_all,
     ground_truth_figures,
 )
+from fabco_envs.robot_episodes import make_robot_env
+from fabco_envs.tracking import minimum_jerk
 
 PEG = "fabco/PegInsertion-v0"
 START = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from fabco_envs.robot import RobotLimits, euler_rate_matrix
-from fabco_policies.feasibility import (
+from fabco_feasibility.robot_prior import project_onto_limits
+from fabco_feasibility.scores import (
     DEFAULT_GAMMA,
     DEFAULT_KAPPA,
     DEFAULT_TAU,
@@ -28,7 +29,6 @@ from fabco_policies.feasibility import (
     training_weights,
     wrap_angle,
 )
-from fabco_policies.robot_prior import project_onto_limits
 
 SETTINGS = settings(max_examples=60, deadline=None)
 finite = st.floats(-50.0, 50.0, allow_nan=False, allow_infinity=False)

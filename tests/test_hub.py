@@ -18,8 +18,8 @@ from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import HfApi, hf_hub_download
 from lerobot.datasets import LeRobotDataset
 
-from fabco_datasets.hub import HubPushError, dataset_card, pull_dataset, push_dataset
 from fabco_datasets.schema import SIDECAR_PATH
+from fabco_hub.datasets import HubPushError, dataset_card, pull_dataset, push_dataset
 
 REPO = "fabco/peg-demos"
 
@@ -230,7 +230,7 @@ def test_offline_pull_is_served_from_the_cache(
 
     out = _run_python(
         f"""
-        from fabco_datasets.hub import pull_dataset
+        from fabco_hub.datasets import pull_dataset
         ds = pull_dataset({REPO!r}, {str(tmp_path / "offline")!r})
         print(len(ds), ds.meta.total_episodes)
         """,

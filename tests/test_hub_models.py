@@ -15,10 +15,10 @@ import torch
 from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import HfApi
 
+from fabco_dynamics.models import DynamicsModels
 from fabco_envs import CIRCLE_TRACING_ID, PEG_INSERTION_ID, RobotLimits
-from fabco_policies.checkpoint import CLASS_KEY
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.hub_models import MODEL_FILES, load_model, push_model
+from fabco_hub.checkpoint import CLASS_KEY
+from fabco_hub.models import MODEL_FILES, load_model, push_model
 from fabco_policies.policy import ChunkingPolicy
 
 REPO = "fabco/peg-model"
@@ -227,7 +227,7 @@ def test_offline_load_is_served_from_the_cache(hub_server: HubServer, cache_dir:
     code = textwrap.dedent(
         f"""
         import numpy as np
-        from fabco_policies.hub_models import load_model
+        from fabco_hub.models import load_model
         from fabco_policies.policy import ChunkingPolicy
         policy = load_model(ChunkingPolicy, {REPO!r})
         np.save("chunk.npy", policy.predict_chunk(np.ones(6)))

@@ -14,9 +14,9 @@ from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import CommitOperationAdd, HfApi
 from test_hub_models import downloaded, make_policy
 
-from fabco_datasets.hub import pull_dataset, push_dataset
+from fabco_hub.datasets import pull_dataset, push_dataset
+from fabco_hub.models import MODEL_FILES, load_model, push_model
 from fabco_pipelines.dataset_cli import main
-from fabco_policies.hub_models import MODEL_FILES, load_model, push_model
 from fabco_policies.policy import ChunkingPolicy
 
 MODEL_REPO = "fabco/peg-policy"

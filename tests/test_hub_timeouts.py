@@ -12,9 +12,9 @@ import pytest
 from dataset_factory import make_fabco_dataset
 from test_hub_models import make_policy
 
-from fabco_datasets.hub import HubPushError, pull_dataset, push_dataset
-from fabco_policies.hub_http import HubTimeouts, HubUnavailableError
-from fabco_policies.hub_models import load_model, push_model
+from fabco_hub.datasets import HubPushError, pull_dataset, push_dataset
+from fabco_hub.http import HubTimeouts, HubUnavailableError
+from fabco_hub.models import load_model, push_model
 from fabco_policies.policy import ChunkingPolicy
 
 REPO = "fabco/silent"

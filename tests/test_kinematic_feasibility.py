@@ -17,13 +17,8 @@ from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
 from fabco_demonstrators.families import FAMILIES, family
-from fabco_envs.arm import ARM_JOINTS
-from fabco_envs.robot_data import make_robot_env, robot_data_episodes
-from fabco_envs.tasks import task_spec
-from fabco_envs.workspace import workspace_excess
-from fabco_policies.active_robot_data import active_robot_data, disagreement, reference_poses
-from fabco_policies.arm_chain import MUJOCO_ROTATIONS, KinematicChain
-from fabco_policies.arm_evaluation import (
+from fabco_dynamics.active_data import active_robot_data, disagreement, reference_poses
+from fabco_dynamics.arm_sets import (
     arm_evaluation_sets,
     controller_joint_rates,
     evaluate_arm_feasibility,
@@ -31,29 +26,35 @@ from fabco_policies.arm_evaluation import (
     past_reach_motion,
     reachable,
 )
-from fabco_policies.dynamics import DEFAULT_SIGMA_LIMIT, DynamicsModels
-from fabco_policies.dynamics_training import train_dynamics
-from fabco_policies.executed_motions import CandidateMotion, execute
-from fabco_policies.feasibility import haptic_pwm, step_weights
-from fabco_policies.hub_models import load_model
-from fabco_policies.kinematic_feasibility import (
-    ARM_SLACK,
+from fabco_dynamics.executed_motions import CandidateMotion, execute
+from fabco_dynamics.models import DEFAULT_SIGMA_LIMIT, DynamicsModels
+from fabco_dynamics.online import OnlineFeasibility
+from fabco_dynamics.training import train_dynamics
+from fabco_envs.arm import ARM_JOINTS, joint_speed_caps
+from fabco_envs.robot_episodes import make_robot_env, robot_data_episodes
+from fabco_envs.tasks import task_spec
+from fabco_envs.workspace import workspace_excess
+from fabco_feasibility.arm_chain import MUJOCO_ROTATIONS, KinematicChain
+from fabco_feasibility.arm_kinematics import (
     MUJOCO_BATCH,
     ArmKinematics,
+    euler_matrices,
+    rotation_vectors,
+)
+from fabco_feasibility.arm_scores import (
+    ARM_SLACK,
     KinematicTrace,
     acceleration_scale,
-    euler_matrices,
     joint_rates,
-    joint_speed_caps,
     null_directions,
     pose_twists,
     reach_excess_pose,
-    rotation_vectors,
     self_motion_scale,
     unmade_step,
     velocity_scale,
 )
-from fabco_policies.online import OnlineFeasibility
+from fabco_feasibility.scores import haptic_pwm, step_weights
+from fabco_hub.models import load_model
 
 PEG_V1 = "fabco/PegInsertion-v1"
 PEG_V0 = "fabco/PegInsertion-v0"

@@ -13,20 +13,20 @@ import numpy as np
 import pytest
 
 from fabco_demonstrators.families import FAMILIES, clean_family, family
+from fabco_dynamics.training import RobotEpisode, train_dynamics
 from fabco_envs import RobotLimits
-from fabco_envs.robot_data import make_robot_env, robot_data_episodes
+from fabco_envs.robot_episodes import make_robot_env, robot_data_episodes
 from fabco_envs.tasks import task_spec
-from fabco_pipelines.recording import label_demonstration
-from fabco_policies.dynamics_training import RobotEpisode, train_dynamics
-from fabco_policies.evaluation import evaluate_policy
-from fabco_policies.policy_training import DIRECTION_HISTORY, train_policy
-from fabco_policies.robot_prior import (
+from fabco_feasibility.robot_prior import (
     SERVO_TIME_CONSTANT,
     demonstration_commands,
     lag_inverted_twist,
     lag_lead,
     retime_to_limits,
 )
+from fabco_pipelines.recording import label_demonstration
+from fabco_policies.evaluation import evaluate_policy
+from fabco_policies.training import DIRECTION_HISTORY, train_policy
 
 PEG, CIRCLE = "fabco/PegInsertion-v0", "fabco/CircleTracing-v0"
 LIMITS = RobotLimits()

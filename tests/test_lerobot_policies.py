@@ -219,7 +219,7 @@ def test_act_fpl_with_unit_weights_is_lerobot_act(tmp_path: Path) -> None:
 def test_the_plugin_and_train_py_share_the_loss_and_the_statistics(demos: Path) -> None:
     from fabco_pipelines.workflows import policy_episodes
     from fabco_policies.fpl_loss import weighted_chunk_l1
-    from fabco_policies.policy_training import make_chunks, weighted_stats
+    from fabco_policies.training import make_chunks, weighted_stats
 
     policy, preprocessor, dataset = build(
         "fabco_chunking", demos, **POLICY_OVERRIDES["fabco_chunking"]

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
+from fabco_dynamics.models import DynamicsModels
 from fabco_envs.peg_insertion import PegInsertionEnv
 from fabco_envs.start_poses import check_start_poses, sample_start_poses
 from fabco_envs.tasks import task_spec
-from fabco_policies.dynamics import DynamicsModels
 from fabco_policies.ensembling import BatchTemporalEnsembler, TemporalEnsembler
 from fabco_policies.model_rollouts import (
     FLAGS,

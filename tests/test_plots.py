@@ -8,7 +8,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 
-from fabco_datasets.plots import feedback_figure, plot_feedback
+from fabco_datasets.feedback_figure import feedback_figure, plot_feedback
 
 
 def demonstration(length: int = 60) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 
+from fabco_feasibility.robot_prior import lag_lead
 from fabco_policies.policy import ChunkingPolicy, history_features, window_features
-from fabco_policies.policy_training import make_chunks, plot_loss_curve, train_policy
-from fabco_policies.robot_prior import lag_lead
+from fabco_policies.training import make_chunks, plot_loss_curve, train_policy
 
 torch.set_num_threads(1)
 

@@ -25,7 +25,7 @@ from fabco_pipelines.workflows import (
 )
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.policy import ChunkingPolicy
-from fabco_policies.policy_training import NoFeasibleStepsError
+from fabco_policies.training import NoFeasibleStepsError
 
 PEG = "fabco/PegInsertion-v0"
 CIRCLE = "fabco/CircleTracing-v0"

@@ -10,7 +10,7 @@ import pytest
 from lerobot.datasets import LeRobotDataset
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
-from fabco_datasets.robot_data import record_robot_data
+from fabco_datasets.robot_recording import record_robot_data
 from fabco_datasets.validation import validate_dataset
 from fabco_envs import CIRCLE_TRACING_ID, CircleTracingEnv
 

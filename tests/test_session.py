@@ -15,14 +15,14 @@ import pytest
 from lerobot.datasets import LeRobotDataset
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
-from fabco_datasets.robot_data import record_robot_data
+from fabco_datasets.robot_recording import record_robot_data
 from fabco_datasets.validation import validate_dataset
 from fabco_demonstrators.pose_sources import DEFAULT_CAPTURE_NOISE
 from fabco_demonstrators.simulated import SimulatedDemonstrator
+from fabco_dynamics.models import DynamicsModels
 from fabco_envs import peg_insertion
 from fabco_pipelines.recording import record_session
 from fabco_pipelines.workflows import reference_paths
-from fabco_policies.dynamics import DynamicsModels
 
 PEG = "fabco/PegInsertion-v0"
 CIRCLE = "fabco/CircleTracing-v0"

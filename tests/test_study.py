@@ -23,7 +23,8 @@ from fabco_study.config import (
     condition_order,
 )
 from fabco_study.populations import run_populations, seed_folder
-from fabco_study.report import collect_results, headline_decidable, write_report
+from fabco_study.report import write_report
+from fabco_study.results import collect_results, headline_decidable
 from fabco_study.verdicts import combine_verdicts
 
 TINY = StudyConfig(

@@ -18,7 +18,7 @@ from fabco_datasets.schema import SIDECAR_PATH
 from fabco_datasets.validation import validate_dataset
 from fabco_datasets.writer import JOURNAL, STAGING_DIR, FabcoDatasetWriter
 from fabco_envs import PEG_INSERTION_ID, PegInsertionEnv, RobotLimits
-from fabco_policies.feasibility import haptic_pwm, training_weights
+from fabco_feasibility.scores import haptic_pwm, training_weights
 
 TASK = PEG_INSERTION_ID
 LIMITS = RobotLimits().to_dict()

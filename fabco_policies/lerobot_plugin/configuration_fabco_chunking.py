@@ -6,7 +6,7 @@ ensembling; the defaults are ``train.py policy``'s (k = 8, width 256, Adam at 1e
 decay to 0, batch 256 via ``--batch_size=256``, the corrective augmentation on), on the pose
 alone and the dataset's labels as they are (``train.py policy --history 0 --labels idm``).
 ``train.py policy``'s defaults, the direction of travel on the demonstrations' commands
-retimed to the robot's speed (:mod:`fabco_policies.policy_training`), are not in this
+retimed to the robot's speed (:mod:`fabco_policies.training`), are not in this
 plugin yet.
 """
 
@@ -18,7 +18,7 @@ from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig, CosineDecayWithWarmupSchedulerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-from fabco_policies.policy_training import CORRECTION_GAIN, CORRECTIVE_NOISE
+from fabco_policies.training import CORRECTION_GAIN, CORRECTIVE_NOISE
 
 
 @PreTrainedConfig.register_subclass("fabco_chunking")

@@ -21,7 +21,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import torch
 
-from fabco_policies.policy_training import weighted_stats
+from fabco_policies.training import weighted_stats
 
 SIDECAR = "meta/fabco.json"
 """FABCO's sidecar in a dataset root (task, fps, robot limits, per-episode labels)."""
@@ -112,7 +112,7 @@ def chunk_weights(table: torch.Tensor, index: torch.Tensor, is_pad: torch.Tensor
 
 def normalization_stats(columns: DatasetColumns, fpl: bool) -> dict[str, dict[str, np.ndarray]]:
     """``{"observation.state": {"mean", "std"}, "action": {...}}`` as ``train.py policy`` computes
-    them (:func:`fabco_policies.policy_training.weighted_stats`): from the steps with weight
+    them (:func:`fabco_policies.training.weighted_stats`): from the steps with weight
     > 0, weighted, when ``fpl``, from every step otherwise; std floored in physical units."""
     if fpl:
         if columns.weight is None:

@@ -1,10 +1,10 @@
 """Record robot data (the robot tracking random references) into a LeRobot dataset.
 
-Episode ``i`` of a recording with seed ``s`` is :func:`fabco_envs.robot_data.track_episode`
-with its own generator :func:`fabco_envs.robot_data.episode_rng` ``(s, i)``, so every episode
+Episode ``i`` of a recording with seed ``s`` is :func:`fabco_envs.robot_episodes.track_episode`
+with its own generator :func:`fabco_envs.robot_episodes.episode_rng` ``(s, i)``, so every episode
 is reproducible on its own: an interrupted recording resumed with the same arguments gives the
 same data, bit for bit, as an uninterrupted one (and the same as
-``fabco_envs.robot_data.robot_data_episodes``). Its sidecar entry is
+``fabco_envs.robot_episodes.robot_data_episodes``). Its sidecar entry is
 ``{"reference": "random spline", "seed": [s, i]}``.
 """
 
@@ -18,7 +18,7 @@ from tqdm.auto import tqdm
 from fabco_datasets.episodes import read_sidecar
 from fabco_datasets.writer import FabcoDatasetWriter
 from fabco_envs.robot import RobotLimits
-from fabco_envs.robot_data import RobotDataConfig, episode_rng, make_robot_env, track_episode
+from fabco_envs.robot_episodes import RobotDataConfig, episode_rng, make_robot_env, track_episode
 from fabco_envs.tasks import task_spec
 
 TASK_TEXT = "track random reference"

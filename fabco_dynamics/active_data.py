@@ -9,7 +9,7 @@ of ``max_d std_m(p~_{t+1,d}^m) / sigma_{f,d}`` (the spread across members m, on 
 component's feasibility scale). The highest-scoring candidates are recorded, and the loop
 repeats at the next data size.
 
-A candidate is the reference episode ``i`` of :func:`fabco_envs.robot_data.episode_rng`
+A candidate is the reference episode ``i`` of :func:`fabco_envs.robot_episodes.episode_rng`
 ``(seed, i)``: scoring draws its reference exactly as recording it will, so the robot runs
 the reference that was scored.
 """
@@ -21,12 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fabco_dynamics.models import DynamicsModels
+from fabco_dynamics.training import train_dynamics
 from fabco_envs.robot import RobotLimits
-from fabco_envs.robot_data import RobotEpisode, episode_rng, make_robot_env, track_episode
+from fabco_envs.robot_episodes import RobotEpisode, episode_rng, make_robot_env, track_episode
 from fabco_envs.tasks import task_spec
 from fabco_envs.tracking import random_reference
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_training import train_dynamics
 
 
 @dataclass
@@ -40,7 +40,7 @@ class ActiveRound:
 
 def reference_poses(task: str, seed: int, index: int) -> np.ndarray:
     """The poses (T, 6) of candidate reference ``index``, sampled at the task's rate: the
-    reference :func:`fabco_envs.robot_data.track_episode` draws first from the same generator
+    reference :func:`fabco_envs.robot_episodes.track_episode` draws first from the same generator
     (the robot env's default limits)."""
     spec = task_spec(task)
     low, high = spec.workspace

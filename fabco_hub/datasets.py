@@ -24,7 +24,7 @@ commit; ``push_dataset`` retries transient failures (connection errors, timeouts
 bounded number of times and then raises ``HubPushError``. A retried commit is idempotent: files
 already on the remote with the same content are skipped. Every request of ``push_dataset`` and
 ``pull_dataset`` has connect and read timeouts (``timeout``, see
-:mod:`fabco_policies.hub_http`), so a Hub that accepts connections and never answers ends in a
+:mod:`fabco_hub.http`), so a Hub that accepts connections and never answers ends in a
 one-line error naming the endpoint instead of a hang.
 
 ``pull_dataset`` downloads through the ``huggingface_hub`` cache (``HF_HOME``), so with
@@ -57,15 +57,15 @@ from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
 from fabco_datasets.schema import DATA_DIR, INFO_PATH, SIDECAR_PATH
 from fabco_datasets.validation import validate_dataset
-from fabco_policies.hub_http import (
+from fabco_hub.http import (
     DEFAULT_MAX_ATTEMPTS,
     HubTimeouts,
     HubUnavailableError,
     bounded,
     endpoint_of,
     retry,
+    validate_revision,
 )
-from fabco_policies.hub_models import validate_revision
 
 logger = logging.getLogger(__name__)
 
@@ -281,7 +281,7 @@ def dataset_card(root: str | Path, repo_id: str, license: str = "apache-2.0") ->
         f"format {info['codebase_version']}. Per-episode facts that LeRobot has no column for are "
         f"in the sidecar [`{SIDECAR_PATH}`]({SIDECAR_PATH}).",
         "## Loading\n\n```python\n"
-        "from fabco_datasets.hub import pull_dataset\n\n"
+        "from fabco_hub.datasets import pull_dataset\n\n"
         f'ds = pull_dataset("{repo_id}", root="data/{repo_id.split("/")[-1]}")\n\n'
         "# or with plain LeRobot (the v3.0 tag):\n"
         "from lerobot.datasets import LeRobotDataset\n\n"

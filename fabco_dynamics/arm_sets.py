@@ -34,7 +34,7 @@ construction, from ground truth that does not use the estimator's warm-started I
   past its range (less the controller's 0.01 rad margin). The env's controller lets the
   other joints take over once joint 7 is at its range's end, and often the arm follows the
   spin all the same: each motion is executed in the env
-  (:func:`fabco_policies.executed_motions.execute`) and kept only where the arm did not
+  (:func:`fabco_dynamics.executed_motions.execute`) and kept only where the arm did not
   follow it.
 
 Note on the ``singular_fast`` labels: they come from the arm's controller
@@ -46,7 +46,7 @@ at the simulated arm's configuration then, solves for the joint velocities of th
 demonstrated step ``p_t -> p_{t+1}`` without the QP's limits (``joint_velocities(...,
 with_limits=False)``, what libfranka's joint-velocity check of the abort mode judges), and the
 step is infeasible when one of them exceeds its joint's speed limit by more than
-:data:`fabco_policies.kinematic_feasibility.ARM_SLACK` (20 %: the servos' own overshoot).
+:data:`fabco_feasibility.arm_kinematics.ARM_SLACK` (20 %: the servos' own overshoot).
 Earlier labels came from a converged multi-step IK per pose that let other joints take over
 at a range end; on the circle it sat in a stretched, near-singular branch the arm does not
 take and labelled slow steps the arm follows as infeasible.
@@ -61,22 +61,17 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from fabco_dynamics.executed_motions import CandidateMotion, execute_all
+from fabco_dynamics.held_out import auroc, overspeed_replay, step_summary
+from fabco_dynamics.models import DynamicsModels
 from fabco_envs.robot import RobotLimits
-from fabco_envs.robot_data import RobotEpisode, make_robot_env
+from fabco_envs.robot_episodes import RobotEpisode, make_robot_env
 from fabco_envs.tasks import task_spec
 from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy, minimum_jerk
 from fabco_envs.workspace import workspace_excess
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_evaluation import _auroc, overspeed_replay, step_summary
-from fabco_policies.executed_motions import CandidateMotion, execute_all
-from fabco_policies.feasibility import DEFAULT_KAPPA, DEFAULT_TAU, wrap_angle
-from fabco_policies.kinematic_feasibility import (
-    ARM_SLACK,
-    REACH_TOLERANCE,
-    ArmKinematics,
-    pose_twists,
-    velocity_scale,
-)
+from fabco_feasibility.arm_kinematics import ArmKinematics
+from fabco_feasibility.arm_scores import ARM_SLACK, REACH_TOLERANCE, pose_twists, velocity_scale
+from fabco_feasibility.scores import DEFAULT_KAPPA, DEFAULT_TAU, wrap_angle
 
 PAST_REACH = 0.05
 """How far (m) the ``past_reach_50mm`` detour goes past the arm's reach."""
@@ -430,8 +425,8 @@ def evaluate_arm_feasibility(
         entry = step_summary(f_t, kappa, tau) if len(f_t) else {"steps": 0}
         entry["motions"] = len(sets[name])
         if name != "feasible" and len(f_t) and len(feasible):
-            entry["auroc"] = _auroc(feasible, f_t)
+            entry["auroc"] = auroc(feasible, f_t)
         figures[name] = entry
     infeasible = [f for n, f in scored.items() if n != "feasible" and len(f)]
-    figures["auroc_all"] = _auroc(feasible, np.concatenate(infeasible)) if infeasible else None
+    figures["auroc_all"] = auroc(feasible, np.concatenate(infeasible)) if infeasible else None
     return figures

@@ -32,7 +32,7 @@
 Two estimator settings (``DynamicsModels.estimator``):
 
 - ``"fabco"`` (default): what is known about the robot is added as structure
-  (:mod:`fabco_policies.robot_prior`), because learned models extrapolate smoothly and call
+  (:mod:`fabco_feasibility.robot_prior`), because learned models extrapolate smoothly and call
   the impossible feasible:
 
       f_{t,d} = exp(-e_{t,d} / sigma_{f,d} - v_{t,d} / sigma_limit - r_{t,d} / sigma_reach)
@@ -53,7 +53,7 @@ Two estimator settings (``DynamicsModels.estimator``):
   term stays): the pose
   sequence is followed by warm-started IK and scored from the joint velocities and
   accelerations it needs, the twist the arm can reach at each configuration and the
-  distance to the closest pose it reaches (:mod:`fabco_policies.kinematic_feasibility`);
+  distance to the closest pose it reaches (:mod:`fabco_feasibility.arm_kinematics`);
 - ``"paper"``: the paper's formula as written: no prior, ``f_t`` the mean over components.
 
 Boundaries: the demonstrator is taken to be at rest before the first and after the last
@@ -78,25 +78,21 @@ import numpy as np
 import torch
 from torch import nn
 
+from fabco_dynamics.networks import IndependentMLPs, five_layer_mlp, numpy_forward, numpy_layers
 from fabco_envs.pose_checks import pose_range_problems, pose_step_problem
 from fabco_envs.robot import RobotLimits
+from fabco_envs.robot_identity import robot_description, robot_mismatch
 from fabco_envs.tasks import task_spec
 from fabco_envs.workspace import workspace_excess
-from fabco_policies.checkpoint import SafetensorsModelMixin, check_task_rate
-from fabco_policies.feasibility import (
+from fabco_feasibility.arm_kinematics import DEFAULT_SIGMA_REACH_ARM, ArmKinematics
+from fabco_feasibility.arm_scores import ARM_SLACK
+from fabco_feasibility.robot_prior import DEFAULT_SLACK, project_onto_limits, reach_excess
+from fabco_feasibility.scores import (
     check_finite_poses,
     overall_feasibility,
     pose_difference,
 )
-from fabco_policies.kinematic_feasibility import (
-    ARM_SLACK,
-    DEFAULT_SIGMA_REACH_ARM,
-    ArmKinematics,
-    robot_description,
-    robot_mismatch,
-)
-from fabco_policies.networks import IndependentMLPs, five_layer_mlp, numpy_forward, numpy_layers
-from fabco_policies.robot_prior import DEFAULT_SLACK, project_onto_limits, reach_excess
+from fabco_hub.checkpoint import SafetensorsModelMixin, check_task_rate
 
 ESTIMATORS = ("fabco", "kinematic", "paper")
 IDM_INPUTS = ("paper", "delta", "motion")
@@ -205,7 +201,7 @@ class DynamicsModels(
             ``sigma_f`` is known (models calibrated on exact poses only).
         pose_noise: std (m) of the white position noise of the poses these models score
             (the pose source's, recorded in a dataset's sidecar); ``sigma_f`` belongs to it.
-        robot: :func:`fabco_policies.kinematic_feasibility.robot_description` of the robot
+        robot: :func:`fabco_feasibility.arm_kinematics.robot_description` of the robot
             the data came from (MJCF, its hash, the arm's limits); None: this installation's
             robot for ``task``. A description of another robot (another MJCF, tool
             attachment, limits or env) is refused with a ``ValueError``.
@@ -321,7 +317,7 @@ class DynamicsModels(
     def check_saved_config(cls, config: dict[str, Any], source: str) -> None:
         """Refuse (one-line ``ValueError``) a saved ``config.json`` whose robot is not this
         installation's robot for its task (another MJCF, tool attachment, arm limits or env);
-        :func:`fabco_policies.hub_models.load_model` calls it before fetching any weights."""
+        :func:`fabco_hub.models.load_model` calls it before fetching any weights."""
         robot, task = config.get("robot"), config.get("task")
         if robot is None or not isinstance(task, str):
             return
@@ -363,7 +359,7 @@ class DynamicsModels(
     def arm_penalty(self, sequences: Sequence[np.ndarray]) -> np.ndarray:
         """The arm's terms of ``-ln f_{t,d}`` for the steps of pose sequences (T_i, 6), all
         followed by the IK at once, end to end (sum T_i, 6)
-        (:meth:`fabco_policies.kinematic_feasibility.ArmKinematics.penalty_many`)."""
+        (:meth:`fabco_feasibility.arm_kinematics.ArmKinematics.penalty_many`)."""
         if self._kinematics is None:
             raise ValueError(f"estimator {self.estimator!r} has no arm model")
         k = self._kinematics
@@ -624,7 +620,7 @@ class DynamicsModels(
     def feasibility_many(self, sequences: Sequence[np.ndarray]) -> list[Feasibility]:
         """:meth:`feasibility` of each pose sequence (T_i, 6), all labelled together: the
         kinematic estimator's IK follows every sequence at once
-        (:meth:`fabco_policies.kinematic_feasibility.ArmKinematics.follow_many`) and the
+        (:meth:`fabco_feasibility.arm_kinematics.ArmKinematics.follow_many`) and the
         networks see all transitions in one batch. Each result is that sequence's own (the
         networks' float32 arithmetic may differ by ~1e-7 between batch sizes)."""
         checked = [self._checked_poses(p) for p in sequences]
@@ -692,7 +688,7 @@ class DynamicsModels(
 
 class _NumpyNetworks:
     """A float32 numpy snapshot of the trained networks and their normalisation, for small
-    batches: the layers of :func:`fabco_policies.networks.numpy_layers`, the inputs of
+    batches: the layers of :func:`fabco_dynamics.networks.numpy_layers`, the inputs of
     :meth:`DynamicsModels._inputs`. numpy's per-call cost is a fraction of torch's, which
     matters when the online estimator scores one pose per call (a test checks both agree).
     """

@@ -21,92 +21,23 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.stats import mannwhitneyu
 
-from fabco_envs.robot_data import RobotEpisode
+from fabco_dynamics.held_out import (
+    auroc,
+    excursion_path,
+    overspeed_replay,
+    step_summary,
+)
+from fabco_dynamics.models import DynamicsModels
+from fabco_dynamics.training import transitions
+from fabco_envs.robot_episodes import RobotEpisode
 from fabco_envs.tasks import task_spec
-from fabco_envs.tracking import minimum_jerk
 from fabco_envs.workspace import workspace_excess
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_training import transitions
-from fabco_policies.feasibility import (
+from fabco_feasibility.scores import (
     DEFAULT_KAPPA,
     DEFAULT_TAU,
-    haptic_pwm,
     pose_difference,
-    wrap_angle,
 )
-
-EXCURSION = 0.05
-"""How far (m) the excursion goes past the workspace."""
-
-
-def overspeed_replay(poses: np.ndarray, speed: float, dt: float) -> np.ndarray:
-    """The path of ``poses`` (T, 6) re-timed to move at ``speed`` (m/s) throughout.
-
-    Positions are resampled by arc length every ``speed * dt``; orientations follow the
-    arc length (unwrapped, then re-wrapped). Returns (T', 6); T' >= 2 unless the path has
-    no length.
-    """
-    positions = poses[:, :3]
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(positions, axis=0), axis=1))])
-    keep = np.concatenate([[True], np.diff(arc) > 1e-9])
-    arc, path = arc[keep], poses[keep]
-    if arc[-1] <= speed * dt:
-        return np.zeros((0, 6))
-    samples = np.arange(0.0, arc[-1], speed * dt)
-    angles = np.unwrap(path[:, 3:], axis=0)
-    out = np.column_stack(
-        [np.interp(samples, arc, path[:, i]) for i in range(3)]
-        + [np.interp(samples, arc, angles[:, i]) for i in range(3)]
-    )
-    out[:, 3:] = wrap_angle(out[:, 3:])
-    return out
-
-
-def excursion_path(
-    poses: np.ndarray,
-    workspace_low: np.ndarray,
-    workspace_high: np.ndarray,
-    rng: np.random.Generator,
-    dt: float,
-    speed: float = 0.1,
-    hold: float = 0.5,
-) -> np.ndarray:
-    """``poses`` (T, 6) with a detour from a random step out to ``EXCURSION`` beyond a random
-    workspace face (not the table) and back, at about ``speed`` (m/s) with a ``hold`` (s)."""
-    start = int(rng.integers(len(poses)))
-    origin = poses[start]
-    face = int(rng.integers(5))  # x-, x+, y-, y+, z+
-    axis, side = (face // 2, face % 2) if face < 4 else (2, 1)
-    target = origin.copy()
-    target[axis] = (workspace_high[axis] if side else workspace_low[axis]) + (
-        EXCURSION if side else -EXCURSION
-    )
-    distance = abs(target[axis] - origin[axis])
-    # Minimum-jerk peak speed is 1.875x its mean: time the move by the peak.
-    steps = max(3, int(np.ceil(1.875 * distance / (speed * dt))))
-    s = minimum_jerk(np.linspace(0.0, 1.0, steps))[:, None]
-    out_leg = origin + s * (target - origin)
-    held = np.repeat(target[None], max(1, int(hold / dt)), axis=0)
-    return np.vstack([poses[:start], out_leg, held, out_leg[::-1], poses[start + 1 :]])
-
-
-def _auroc(feasible: np.ndarray, infeasible: np.ndarray) -> float:
-    """P(f_t of a feasible step > f_t of an infeasible step), ties counted half."""
-    statistic = mannwhitneyu(feasible, infeasible, alternative="greater").statistic
-    return float(statistic / (len(feasible) * len(infeasible)))
-
-
-def step_summary(f_t: np.ndarray, kappa: float, tau: float) -> dict[str, float]:
-    """Steps, median f_t, share at weight 1 (``f_t >= kappa``) and share vibrating (haptic
-    PWM > 0 at ``tau``) of step feasibilities (T,)."""
-    return {
-        "steps": int(len(f_t)),
-        "median_f": float(np.median(f_t)),
-        "weight_one_share": float(np.mean(f_t >= kappa)),
-        "vibration_share": float(np.mean(haptic_pwm(f_t, tau) > 0)),
-    }
 
 
 def evaluate_feasibility(
@@ -144,9 +75,9 @@ def evaluate_feasibility(
         "feasible": step_summary(feasible_f, kappa, tau),
         "overspeed_2x": step_summary(overspeed_f, kappa, tau),
         "excursion_50mm": step_summary(excursion_f, kappa, tau),
-        "auroc": _auroc(feasible_f, np.concatenate([overspeed_f, excursion_f])),
-        "auroc_overspeed": _auroc(feasible_f, overspeed_f),
-        "auroc_excursion": _auroc(feasible_f, excursion_f),
+        "auroc": auroc(feasible_f, np.concatenate([overspeed_f, excursion_f])),
+        "auroc_overspeed": auroc(feasible_f, overspeed_f),
+        "auroc_excursion": auroc(feasible_f, excursion_f),
     }
 
 
@@ -182,7 +113,7 @@ def dynamics_report(
     """The ``report.json`` content: held-out model errors and the feasibility figures of the
     default estimator and of the paper's formula (mean over components, one sigma_f); for the
     v1 arm (kinematic estimator) also ``arm_sets``: the figures of ``paper``, ``fabco`` and
-    ``kinematic`` on the arm's held-out sets (:mod:`fabco_policies.arm_evaluation`)."""
+    ``kinematic`` on the arm's held-out sets (:mod:`fabco_dynamics.arm_sets`)."""
     paper = models.with_estimator("paper", paper_sigma)
     report = {
         "task": models.task,
@@ -208,8 +139,8 @@ def dynamics_report(
         },
     }
     if models.kinematics is not None:
-        # The arm's held-out sets (fabco_policies.arm_evaluation), for the three estimators.
-        from fabco_policies.arm_evaluation import arm_evaluation_sets, evaluate_arm_feasibility
+        # The arm's held-out sets (fabco_dynamics.arm_sets), for the three estimators.
+        from fabco_dynamics.arm_sets import arm_evaluation_sets, evaluate_arm_feasibility
 
         sets = arm_evaluation_sets(models.task, test_episodes, seed)
         variants = {

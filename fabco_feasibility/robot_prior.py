@@ -12,7 +12,7 @@ demonstrated step is also compared with the nearest step the robot could make
 
 Where the robot can go is checked explicitly (:func:`reach_excess`): a pose past the box the
 robot operates in is infeasible however the networks extrapolate, scored on its own scale
-``sigma_reach`` (see :mod:`fabco_policies.dynamics`).
+``sigma_reach`` (see :mod:`fabco_dynamics.models`).
 
 Angular motion is handled as the world-frame rotation ``w dt ~= E(euler) d_euler``
 (:func:`fabco_envs.robot.euler_rate_matrix`; back with
@@ -149,7 +149,7 @@ def lag_inverted_twist(poses: np.ndarray, dt: float, time_constant: float) -> np
         p_{t+1} - p_t = c_t (dt - b) + v_t b,        v_{t+1} = c_t + (v_t - c_t) a,
 
     solved for ``c_t`` step by step. After the last pose the robot is at rest
-    (``p_T = p_{T-1}``), as in :meth:`fabco_policies.dynamics.DynamicsModels.feasibility`.
+    (``p_T = p_{T-1}``), as in :meth:`fabco_dynamics.models.DynamicsModels.feasibility`.
     Rotations use the world-frame increments ``E(euler) d_euler``. Noise on the poses is
     amplified by about ``1 / (dt - b)`` (x62 at 20 Hz and 60 ms): smooth noisy poses first.
 

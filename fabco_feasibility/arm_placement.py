@@ -32,7 +32,7 @@ from collections.abc import Callable
 import numpy as np
 
 from fabco_envs.arm import LIMIT_GAIN, POSTURE_COST
-from fabco_policies.arm_chain import ChainPose, rotation_vectors
+from fabco_feasibility.arm_chain import ChainPose, rotation_vectors
 
 PLACEMENT_DAMPING = 1e-3
 """Levenberg-Marquardt damping of :meth:`fabco_envs.arm.ArmController.solve_pose`'s QP."""

@@ -1,7 +1,7 @@
 """FABCO models (``DynamicsModels``, ``ChunkingPolicy``) on the Hugging Face Hub, or any Hub.
 
 A model repo holds what ``save_pretrained`` writes: ``config.json`` (constructor arguments plus
-``"fabco_class"``, see :mod:`fabco_policies.checkpoint`), ``model.safetensors`` and the model
+``"fabco_class"``, see :mod:`fabco_hub.checkpoint`), ``model.safetensors`` and the model
 card ``README.md``. :func:`load_model` downloads those three files only (``MODEL_FILES``), and
 ``config.json`` first: a config that names another class or task is refused before any weights
 are fetched, and nothing executable (``*.py``, pickles such as ``pytorch_model.bin``) is ever
@@ -11,55 +11,31 @@ Both functions take ``endpoint``: the mixin's own ``push_to_hub`` and ``from_pre
 their Hub clients without one (they talk to ``HF_ENDPOINT`` as read when ``huggingface_hub``
 was imported), so a self-hosted Hub or a test server is reached through these instead. Every
 request has connect and read timeouts (``timeout``) and transient failures are retried
-(:mod:`fabco_policies.hub_http`), so an unresponsive Hub ends in a one-line
+(:mod:`fabco_hub.http`), so an unresponsive Hub ends in a one-line
 ``HubUnavailableError`` naming the endpoint.
 """
 
 from __future__ import annotations
 
 import json
-import re
 import tempfile
 from pathlib import Path
 
 from huggingface_hub import HfApi, constants, hf_hub_download, snapshot_download
 from huggingface_hub.utils import validate_repo_id
 
-from fabco_policies.checkpoint import SafetensorsModelMixin, check_config
-from fabco_policies.hub_http import DEFAULT_MAX_ATTEMPTS, HubTimeouts, bounded, retry
+from fabco_hub.checkpoint import SafetensorsModelMixin, check_config
+from fabco_hub.http import (
+    DEFAULT_MAX_ATTEMPTS,
+    HubTimeouts,
+    bounded,
+    retry,
+    validate_revision,
+)
 
 CARD_NAME = "README.md"
 MODEL_FILES = (constants.CONFIG_NAME, constants.SAFETENSORS_SINGLE_FILE, CARD_NAME)
 """The only files :func:`load_model` downloads."""
-
-_SHA_RE = re.compile(r"^[0-9a-f]{40}$")
-_BAD_REF_CHARS = re.compile(r"[\x00-\x20\x7f~^:?*\[\\]")
-
-
-def validate_revision(revision: str) -> None:
-    """Raise ``ValueError`` unless ``revision`` is a 40-hex commit sha or a valid git ref name.
-
-    Ref names follow ``git check-ref-format``: no spaces, control characters, ``~^:?*[\\``,
-    ``..``, ``@{`` or ``//``; no leading ``/``, ``-`` or ``.``; no trailing ``/``, ``.`` or
-    ``.lock``; at most 255 characters.
-    """
-    if not isinstance(revision, str) or not revision:
-        raise ValueError(f"invalid revision {revision!r}: expected a non-empty string")
-    if _SHA_RE.match(revision):
-        return
-    if (
-        len(revision) > 255
-        or _BAD_REF_CHARS.search(revision)
-        or ".." in revision
-        or "@{" in revision
-        or revision == "@"
-        or revision.startswith("-")
-        or revision.endswith(".lock")
-        or any(not c or c.startswith(".") or c.endswith(".") for c in revision.split("/"))
-    ):
-        raise ValueError(
-            f"invalid revision {revision!r}: expected a branch, a tag or a 40-hex commit sha"
-        )
 
 
 def load_model[M: SafetensorsModelMixin](

@@ -29,11 +29,11 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from fabco_dynamics.models import DynamicsModels
 from fabco_envs.robot import RobotLimits
-from fabco_envs.robot_data import RobotEpisode, executed_twists
+from fabco_envs.robot_episodes import RobotEpisode, executed_twists
 from fabco_envs.tasks import task_spec
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.feasibility import calibrate_sigma_f, pose_difference
+from fabco_feasibility.scores import calibrate_sigma_f, pose_difference
 
 CALIBRATION_MEDIAN = 0.94
 """Calibration target: feasible held-out motion has at least this median f_t ..."""
@@ -321,7 +321,7 @@ def calibrate(
     :meth:`DynamicsModels.at_pose_noise` picks the source's level when scoring.
 
     Per level (:func:`sigma_f_for`): the shape across components is each component's
-    90th-percentile error (:func:`fabco_policies.feasibility.calibrate_sigma_f`); one common
+    90th-percentile error (:func:`fabco_feasibility.scores.calibrate_sigma_f`); one common
     factor then scales all components to the smallest sigma_f (the most sensitive estimator)
     under which these episodes have a median f_t of :data:`CALIBRATION_MEDIAN` and at most 5 %
     of steps below 0.75. With the minimum over components, ``f_t = exp(-max_d e_d / sigma_d)``

@@ -15,7 +15,7 @@ A candidate motion is a pose sequence (T, 6) at the task's rate, of one of the k
   face of the workspace (a side or the top; negative: that far inside it), a 0.3 s hold,
   and back.
 
-Each motion is executed in the task's robot env (:func:`fabco_envs.robot_data.make_robot_env`:
+Each motion is executed in the task's robot env (:func:`fabco_envs.robot_episodes.make_robot_env`:
 robot mode, the obstacles out of collision, no time limit) from its first pose by a tracker
 that feeds forward the commands reproducing the motion through the robot's response lag
 plus pose feedback (:func:`execute`), and held :data:`SETTLE_STEPS` steps at its last pose.
@@ -36,14 +36,14 @@ import gymnasium as gym
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from fabco_dynamics.held_out import auroc
+from fabco_dynamics.models import DynamicsModels
+from fabco_dynamics.training import noisy_poses
 from fabco_envs.robot import RobotLimits
-from fabco_envs.robot_data import make_robot_env
+from fabco_envs.robot_episodes import make_robot_env
 from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_envs.tracking import minimum_jerk
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.dynamics_evaluation import _auroc
-from fabco_policies.dynamics_training import noisy_poses
-from fabco_policies.robot_prior import lag_inverted_twist, response_time_constant
+from fabco_feasibility.robot_prior import lag_inverted_twist, response_time_constant
 
 MOTION_KINDS = ("translation", "rotation", "workspace_exit")
 VOLUME_MARGIN = 0.03
@@ -181,7 +181,7 @@ def execute(env: gym.Env, motion: CandidateMotion) -> Execution:
     The tracker commands ``c_t + TRACKING_GAIN * (p_t - pose_t)`` (the orientation error as
     the rotation vector of ``R(p_t) R(pose_t)^T``), with ``c_t`` the commands that make the
     robot's first-order response reproduce the motion
-    (:func:`fabco_policies.robot_prior.lag_inverted_twist`, the task's response time
+    (:func:`fabco_feasibility.robot_prior.lag_inverted_twist`, the task's response time
     constant): a motion the robot can make is followed closely, one it cannot make falls
     behind. A first pose the robot cannot start at is a ``ValueError``."""
     base = env.unwrapped
@@ -268,12 +268,10 @@ def ground_truth_figures(
             "followed": int((mine & followed).sum()),
             "median_score_followed": float(np.median(good_own)) if len(good_own) else None,
             "median_score_not_followed": float(np.median(bad)) if len(bad) else None,
-            "auroc": _auroc(scores[followed], bad) if len(bad) and followed.any() else None,
-            "auroc_within": _auroc(good_own, bad) if len(bad) and len(good_own) else None,
+            "auroc": auroc(scores[followed], bad) if len(bad) and followed.any() else None,
+            "auroc_within": auroc(good_own, bad) if len(bad) and len(good_own) else None,
         }
     figures["auroc"] = (
-        _auroc(scores[followed], scores[~followed])
-        if followed.any() and (~followed).any()
-        else None
+        auroc(scores[followed], scores[~followed]) if followed.any() and (~followed).any() else None
     )
     return figures

@@ -7,7 +7,7 @@ class, and refuse to load a config that lacks the key, names another class or ha
 class does not take (the mixin would silently ignore them). The mixin's loader falls back to
 a pickled ``pytorch_model.bin`` and loads non-strictly; FABCO models read ``model.safetensors``
 only, with strict key checking, so loading a model from a Hub never runs code. For a Hub other
-than the default endpoint, see :mod:`fabco_policies.hub_models`.
+than the default endpoint, see :mod:`fabco_hub.models`.
 """
 
 from __future__ import annotations
@@ -108,7 +108,7 @@ class SafetensorsModelMixin(PyTorchModelHubMixin):
     ) -> str | None:
         """As the mixin's; ``config.json`` also gets ``CLASS_KEY``, after any rewrite of it by a
         subclass's ``_save_pretrained``. ``push_to_hub`` uses the default endpoint (see
-        :func:`fabco_policies.hub_models.push_model` for another)."""
+        :func:`fabco_hub.models.push_model` for another)."""
         save_directory = Path(save_directory)
         super().save_pretrained(save_directory, config=config, model_card_kwargs=model_card_kwargs)
         path = save_directory / constants.CONFIG_NAME

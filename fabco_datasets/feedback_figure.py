@@ -24,7 +24,7 @@ from matplotlib.ticker import MaxNLocator
 
 from fabco_datasets.schema import POSE_NAMES
 from fabco_envs.scene import workspace_patch
-from fabco_policies.feasibility import DEFAULT_KAPPA
+from fabco_feasibility.scores import DEFAULT_KAPPA
 
 CMAP = "RdYlGn"
 """Colour map of f_t: 0 red, 0.5 yellow, 1 green."""

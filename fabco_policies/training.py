@@ -2,7 +2,7 @@
 
 Paper Eq. (policy1): J = Σ_t ‖w_t ⊙ (ã_t^ch − π(s_t))‖₁ with ã_t^ch = [ã_t … ã_{t+k-1}] the IDM
 actions of the next k steps and w_t = [w_t … w_{t+k-1}] their training weights
-(:func:`fabco_policies.feasibility.training_weights`). Chunk steps past the end of an episode
+(:func:`fabco_feasibility.scores.training_weights`). Chunk steps past the end of an episode
 are masked out (weight 0), never padded with made-up actions, so every step t of an episode is
 a training input (the paper sums t = 1 … T−k only). The BCO baseline (``fpl=False``) is the
 same trainer with every weight 1.
@@ -25,13 +25,13 @@ direction of travel (``history``) the whole window of past poses is offset by th
 Label lead (``label_lead``): the IDM's labels follow the demonstrated motion and trail the
 commands that reproduce it by about the robot's command lag (``docs/labels.md``); the
 trainer turns them into commands with the lag's inverse
-(:func:`fabco_policies.robot_prior.lag_lead`) before chunking. Labels that already are
-commands (e.g. :func:`fabco_policies.robot_prior.lag_inverted_twist`) take ``label_lead=0``.
+(:func:`fabco_feasibility.robot_prior.lag_lead`) before chunking. Labels that already are
+commands (e.g. :func:`fabco_feasibility.robot_prior.lag_inverted_twist`) take ``label_lead=0``.
 
 Label source (``labels``): ``"idm"`` learns the dataset's actions, the IDM's labels (the
 paper's). ``"commands"`` (the default) learns, without a learned model, the commands that
 make the robot trace each demonstrated path at the speed it can reach
-(:func:`fabco_policies.robot_prior.demonstration_commands`: the positions smoothed, the path
+(:func:`fabco_feasibility.robot_prior.demonstration_commands`: the positions smoothed, the path
 retimed so that no step is faster than the speed limits, the robot's lag inverted); the
 states are the smoothed, retimed poses and each keeps the weight of the demonstrated step it comes
 from. A feasible demonstration is not retimed; a too-fast one keeps its path
@@ -55,9 +55,9 @@ from tqdm.auto import tqdm
 
 from fabco_envs.robot import RobotLimits
 from fabco_envs.tasks import task_spec
+from fabco_feasibility.robot_prior import demonstration_commands, lag_lead, response_time_constant
 from fabco_policies.fpl_loss import corrective_perturbation, weighted_chunk_l1
 from fabco_policies.policy import ChunkingPolicy, history_features
-from fabco_policies.robot_prior import demonstration_commands, lag_lead, response_time_constant
 
 STD_FLOOR = 1e-3
 """Smallest normalisation std of components without a physical floor below."""
@@ -86,7 +86,7 @@ def _task_response_time_constant(task: str | None, limits: RobotLimits) -> float
     """The time constant (s) of the robot's response from command to motion: the task's
     (:attr:`fabco_envs.tasks.TaskSpec.response_time_constant`; the arm has no command lag),
     else the v0 robot's for ``limits``
-    (:func:`fabco_policies.robot_prior.response_time_constant`)."""
+    (:func:`fabco_feasibility.robot_prior.response_time_constant`)."""
     own = None if task is None else task_spec(task).response_time_constant
     return response_time_constant(limits) if own is None else own
 
@@ -267,11 +267,11 @@ def train_policy(
             0 turns it off.
         label_lead: time constant (s) of the lag inverted on the actions before training
             (module docstring); None: the robot's response time constant (``task``'s, else
-            :func:`~fabco_policies.robot_prior.response_time_constant` of ``robot_limits``,
+            :func:`~fabco_feasibility.robot_prior.response_time_constant` of ``robot_limits``,
             the default limits' without them); 0: the actions as they are.
         labels: ``"idm"``: learn each episode's ``actions``; ``"commands"``: learn the
             commands that trace its demonstrated path at the speed the robot reaches
-            (:func:`fabco_policies.robot_prior.demonstration_commands`, from ``states``,
+            (:func:`fabco_feasibility.robot_prior.demonstration_commands`, from ``states``,
             ``robot_limits`` at ``fps`` and ``task``'s response time constant; module
             docstring): the states become the smoothed path
             retimed to the speed limits, each retimed step takes the weight of the step it

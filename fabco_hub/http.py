@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import re
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -209,3 +210,35 @@ def retry[T](
             )
             time.sleep(RETRY_DELAY_S * 2 ** (attempt - 1))
             attempt += 1
+
+
+_SHA_RE = re.compile(r"^[0-9a-f]{40}$")
+
+
+_BAD_REF_CHARS = re.compile(r"[\x00-\x20\x7f~^:?*\[\\]")
+
+
+def validate_revision(revision: str) -> None:
+    """Raise ``ValueError`` unless ``revision`` is a 40-hex commit sha or a valid git ref name.
+
+    Ref names follow ``git check-ref-format``: no spaces, control characters, ``~^:?*[\\``,
+    ``..``, ``@{`` or ``//``; no leading ``/``, ``-`` or ``.``; no trailing ``/``, ``.`` or
+    ``.lock``; at most 255 characters.
+    """
+    if not isinstance(revision, str) or not revision:
+        raise ValueError(f"invalid revision {revision!r}: expected a non-empty string")
+    if _SHA_RE.match(revision):
+        return
+    if (
+        len(revision) > 255
+        or _BAD_REF_CHARS.search(revision)
+        or ".." in revision
+        or "@{" in revision
+        or revision == "@"
+        or revision.startswith("-")
+        or revision.endswith(".lock")
+        or any(not c or c.startswith(".") or c.endswith(".") for c in revision.split("/"))
+    ):
+        raise ValueError(
+            f"invalid revision {revision!r}: expected a branch, a tag or a 40-hex commit sha"
+        )

@@ -5,7 +5,7 @@ haptic PWM value of the *previous* step; that is the one-step (50 ms at 20 Hz) l
 the feedback. :meth:`OnlineFeasibility.finish` scores the last step, with the demonstrator
 at rest after it — exactly what :meth:`DynamicsModels.feasibility` gives offline. With the
 ``"kinematic"`` estimator (the v1 arm) each pose is also followed by the arm's IK as it
-arrives (:class:`fabco_policies.kinematic_feasibility.ArmFollower`).
+arrives (:class:`fabco_feasibility.arm_kinematics.ArmFollower`).
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fabco_policies.dynamics import DynamicsModels
-from fabco_policies.feasibility import DEFAULT_TAU, check_finite_poses, haptic_pwm
-from fabco_policies.kinematic_feasibility import DEFAULT_SIGMA_REACH_ARM, ArmFollower
+from fabco_dynamics.models import DynamicsModels
+from fabco_feasibility.arm_kinematics import DEFAULT_SIGMA_REACH_ARM, ArmFollower
+from fabco_feasibility.scores import DEFAULT_TAU, check_finite_poses, haptic_pwm
 
 
 @dataclass(frozen=True)
