@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 import torch
 
-from fabco_dynamics.models import DynamicsModels
 from fabco_envs.peg_insertion import PegInsertionEnv
 from fabco_envs.start_poses import check_start_poses, sample_start_poses
 from fabco_envs.tasks import task_spec
@@ -23,29 +22,13 @@ from fabco_policies.model_rollouts import (
 from fabco_policies.policy import ChunkingPolicy
 from fabco_policies.start_suggestions import spread_by_risk, suggest_starts
 
+from support.models import (
+    constant_step_models,
+    random_policy,
+)
+
 PEG = "fabco/PegInsertion-v0"
 CIRCLE = "fabco/CircleTracing-v0"
-
-
-def constant_step_models(task: str, step: np.ndarray) -> DynamicsModels:
-    """Models whose FDM predicts the same pose change ``step`` (6,) from every state and
-    action, and whose IDM predicts zero: the last layers are zero, the output means are set."""
-    models = DynamicsModels(task, idm_hidden=8, fdm_hidden=8)
-    with torch.no_grad():
-        models.fdm.weights[-1].zero_()
-        models.fdm.biases[-1].zero_()
-        last = [m for m in models.idm if isinstance(m, torch.nn.Linear)][-1]
-        last.weight.zero_()
-        last.bias.zero_()
-    models.set_normalization(
-        {"delta": (np.asarray(step, dtype=float), np.ones(6)), "action": (np.zeros(6), np.ones(6))}
-    )
-    return models.eval()
-
-
-def random_policy(task: str, seed: int = 0) -> ChunkingPolicy:
-    torch.manual_seed(seed)
-    return ChunkingPolicy(k=4, hidden=16, task=task).eval()
 
 
 def test_a_policy_with_a_direction_of_travel_sees_its_predicted_motion() -> None:

@@ -7,11 +7,12 @@ import sys
 from pathlib import Path
 
 import pytest
-from dataset_factory import make_fabco_dataset, make_plain_dataset
 
 import fabco_envs
 from fabco_pipelines import dataset_cli, eval_cli, preview_cli, train_cli
 from fabco_study import cli as study_cli
+
+from support.dataset_factory import make_fabco_dataset, make_plain_dataset
 
 PEG = "fabco/PegInsertion-v0"
 CIRCLE = "fabco/CircleTracing-v0"
@@ -87,7 +88,7 @@ def test_fabco_eval_exit_codes(datasets, policy_dir, tmp_path, capsys) -> None:
 
 
 def test_fabco_study_exit_codes(tmp_path, capsys, monkeypatch) -> None:
-    # Exit 0 of a real study takes minutes (tests/test_study.py runs one); here: --help.
+    # Exit 0 of a real study takes minutes (tests/fabco_study/test_study.py runs one); here: --help.
     assert study_cli.main(["--help"]) == 0
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     argv = ["--quick", "--tasks", "peg", "--output-dir", str(tmp_path), "--executor", "ray"]

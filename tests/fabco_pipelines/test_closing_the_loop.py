@@ -8,8 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dataset_factory import make_fabco_dataset
-from test_model_rollouts import constant_step_models, random_policy
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.feedback_figure import feedback_figure
@@ -18,6 +16,9 @@ from fabco_envs.start_poses import read_start_poses, sample_start_poses, write_s
 from fabco_envs.tasks import task_spec
 from fabco_pipelines.dataset_cli import _session_context, main
 from fabco_pipelines.recording import session_trend
+
+from support.dataset_factory import make_fabco_dataset
+from support.models import constant_step_models, random_policy
 
 PEG = "fabco/PegInsertion-v0"
 CIRCLE = "fabco/CircleTracing-v0"

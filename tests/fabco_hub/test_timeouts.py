@@ -9,13 +9,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from dataset_factory import make_fabco_dataset
-from test_hub_models import make_policy
 
 from fabco_hub.datasets import HubPushError, pull_dataset, push_dataset
 from fabco_hub.http import HubTimeouts, HubUnavailableError
 from fabco_hub.models import load_model, push_model
 from fabco_policies.policy import ChunkingPolicy
+
+from support.dataset_factory import make_fabco_dataset
+from support.models import make_policy
 
 REPO = "fabco/silent"
 

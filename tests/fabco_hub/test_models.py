@@ -12,40 +12,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import HfApi
 
 from fabco_dynamics.models import DynamicsModels
-from fabco_envs import CIRCLE_TRACING_ID, PEG_INSERTION_ID, RobotLimits
+from fabco_envs import CIRCLE_TRACING_ID, PEG_INSERTION_ID
 from fabco_hub.checkpoint import CLASS_KEY
 from fabco_hub.models import MODEL_FILES, load_model, push_model
 from fabco_policies.policy import ChunkingPolicy
 
+from support.hub_server import HubServer, hub_server_fixture  # noqa: F401
+from support.models import (
+    downloaded,
+    make_dynamics,
+    make_policy,
+)
+
 REPO = "fabco/peg-model"
-
-
-def make_policy(seed: int = 0) -> ChunkingPolicy:
-    """A small policy with random weights and non-trivial normalisation."""
-    torch.manual_seed(seed)
-    policy = ChunkingPolicy(hidden=16, task=PEG_INSERTION_ID, robot_limits=RobotLimits().to_dict())
-    rng = np.random.default_rng(seed)
-    policy.set_normalization(
-        rng.normal(size=6), rng.uniform(0.5, 2, 6), rng.normal(size=6), rng.uniform(0.5, 2, 6)
-    )
-    return policy.eval()
-
-
-def make_dynamics(seed: int = 0) -> DynamicsModels:
-    """Small dynamics models with random weights, normalisation and a calibrated sigma_f."""
-    torch.manual_seed(seed)
-    models = DynamicsModels(PEG_INSERTION_ID, idm_hidden=16, fdm_hidden=8)
-    rng = np.random.default_rng(seed)
-    models.set_normalization(
-        {name: (rng.normal(size=6) * 0.01, rng.uniform(0.01, 0.1, 6)) for name in ("pose", "delta")}
-        | {"action": (rng.normal(size=6) * 0.1, rng.uniform(0.1, 0.3, 6))}
-    )
-    models.sigma_f = rng.uniform(0.002, 0.02, 6)  # set after construction, as calibration does
-    return models.eval()
 
 
 MAKERS = {"dynamics": make_dynamics, "policy": make_policy}
@@ -59,15 +41,6 @@ def outputs(model: DynamicsModels | ChunkingPolicy) -> list[np.ndarray]:
         result = model.feasibility(poses)
         return [result.f_t, result.f_td, result.actions]
     return [model.predict_chunk(rng.normal(size=(10, 6)))]
-
-
-def downloaded(hub: HubServer) -> set[str]:
-    """Repo paths of the files the client fetched (HEAD or GET on ``resolve``)."""
-    return {
-        path.split("/resolve/", 1)[1].split("/", 1)[1]
-        for _, path in hub.requests
-        if "/resolve/" in path
-    }
 
 
 @pytest.fixture

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +15,11 @@ from fabco_demonstrators.pose_sources import (
     wrap_angle,
 )
 
-HEADER = "t,x,y,z,roll,pitch,yaw"
+from support.pose_files import (
+    HEADER,
+    write_csv,
+    write_npz,
+)
 
 
 def trajectory(t: np.ndarray) -> np.ndarray:
@@ -31,18 +34,6 @@ def trajectory(t: np.ndarray) -> np.ndarray:
             wrap_angle(3.0 + 2.5 * t),  # 3 rad at t = 0, through pi near t = 0.06
         ]
     )
-
-
-def write_csv(path: Path, t: np.ndarray, poses: np.ndarray) -> Path:
-    rows = [",".join(repr(float(v)) for v in [ti, *p]) for ti, p in zip(t, poses, strict=True)]
-    path.write_text("\n".join([HEADER, *rows]) + "\n")
-    return path
-
-
-def write_npz(path: Path, t: np.ndarray, poses: np.ndarray) -> Path:
-    names = ["x", "y", "z", "roll", "pitch", "yaw"]
-    np.savez(path, t=t, **{n: poses[:, i] for i, n in enumerate(names)})
-    return path
 
 
 def csv_text(*rows: str, header: str = HEADER) -> str:

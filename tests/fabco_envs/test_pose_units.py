@@ -6,11 +6,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_pose_sources import write_csv, write_npz
 
 from fabco_demonstrators.pose_sources import ReplayFileError, ReplaySource
 from fabco_dynamics.models import DynamicsModels
 from fabco_envs.pose_checks import pose_unit_problems, sample_rate_problem
+
+from support.pose_files import write_csv, write_npz
 
 
 def slow_yaw_path(n: int = 200, fps: float = 20.0) -> tuple[np.ndarray, np.ndarray]:

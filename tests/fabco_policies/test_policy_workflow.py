@@ -8,7 +8,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from dataset_factory import make_sidecar, write_sidecar
 from lerobot.datasets import LeRobotDataset
 
 from fabco_datasets.episodes import read_sidecar
@@ -26,6 +25,8 @@ from fabco_pipelines.workflows import (
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.policy import ChunkingPolicy
 from fabco_policies.training import NoFeasibleStepsError
+
+from support.dataset_factory import make_sidecar, write_sidecar
 
 PEG = "fabco/PegInsertion-v0"
 CIRCLE = "fabco/CircleTracing-v0"

@@ -18,7 +18,7 @@ serves files whose names no honest Hub allows (``../x``, ``/abs/x``).
 
 Use in a test module::
 
-    from hub_server import HubServer, hub_server_fixture  # noqa: F401  (the fixture)
+    from support.hub_server import HubServer, hub_server_fixture  # noqa: F401  (the fixture)
 
     def test_x(hub_server: HubServer): ...
 

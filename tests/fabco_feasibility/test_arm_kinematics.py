@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import HfApi
 from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
@@ -55,6 +54,8 @@ from fabco_feasibility.arm_scores import (
 )
 from fabco_feasibility.scores import haptic_pwm, step_weights
 from fabco_hub.models import load_model
+
+from support.hub_server import HubServer, hub_server_fixture  # noqa: F401
 
 PEG_V1 = "fabco/PegInsertion-v1"
 PEG_V0 = "fabco/PegInsertion-v0"

@@ -6,13 +6,14 @@ import os
 from pathlib import Path
 
 import pytest
-from dataset_factory import make_fabco_dataset
 
 from fabco_hub.models import load_model
 from fabco_pipelines import dataset_cli, eval_cli, train_cli
 from fabco_pipelines.cli_support import check_output_dir
 from fabco_pipelines.workflows import train_dynamics_models
 from fabco_policies.policy import ChunkingPolicy
+
+from support.dataset_factory import make_fabco_dataset
 
 PEG = "fabco/PegInsertion-v0"
 

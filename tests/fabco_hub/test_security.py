@@ -9,15 +9,16 @@ import shutil
 from pathlib import Path
 
 import pytest
-from dataset_factory import make_fabco_dataset
-from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import CommitOperationAdd, HfApi
-from test_hub_models import downloaded, make_policy
 
 from fabco_hub.datasets import pull_dataset, push_dataset
 from fabco_hub.models import MODEL_FILES, load_model, push_model
 from fabco_pipelines.dataset_cli import main
 from fabco_policies.policy import ChunkingPolicy
+
+from support.dataset_factory import make_fabco_dataset
+from support.hub_server import HubServer, hub_server_fixture  # noqa: F401
+from support.models import downloaded, make_policy
 
 MODEL_REPO = "fabco/peg-policy"
 DATASET_REPO = "fabco/peg-demos"

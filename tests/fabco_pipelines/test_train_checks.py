@@ -6,11 +6,12 @@ import json
 from pathlib import Path
 
 import pytest
-from dataset_factory import make_fabco_dataset
 
 from fabco_datasets.schema import SIDECAR_PATH
 from fabco_pipelines import train_cli
 from fabco_pipelines.workflows import train_policy_from_dataset
+
+from support.dataset_factory import make_fabco_dataset
 
 
 def test_policy_training_refuses_a_sidecar_whose_task_was_edited(

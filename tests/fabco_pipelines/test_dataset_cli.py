@@ -11,13 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dataset_factory import make_fabco_dataset, make_plain_dataset
-from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import HfApi
 
 from fabco_datasets.episodes import load_episodes
 from fabco_datasets.schema import SIDECAR_PATH
 from fabco_pipelines.dataset_cli import main
+
+from support.dataset_factory import make_fabco_dataset, make_plain_dataset
+from support.hub_server import HubServer, hub_server_fixture  # noqa: F401
 
 REPO = "fabco/cli-demos"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

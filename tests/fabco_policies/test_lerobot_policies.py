@@ -33,9 +33,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from dataset_factory import TASK, make_fabco_dataset
-from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import HfApi
+
+from support.dataset_factory import TASK, make_fabco_dataset
+from support.hub_server import HubServer, hub_server_fixture  # noqa: F401
 
 REPO = "fabco/test-demos"
 PLUGIN = "fabco_policies.lerobot_plugin"
@@ -243,7 +244,7 @@ def test_the_plugin_and_train_py_share_the_loss_and_the_statistics(demos: Path) 
 
 
 def test_fpl_without_a_weight_column_is_refused(tmp_path: Path) -> None:
-    from dataset_factory import make_plain_dataset
+    from support.dataset_factory import make_plain_dataset
 
     plain = make_plain_dataset(tmp_path / "plain", REPO)
     with pytest.raises(ValueError, match="'weight' column"):

@@ -11,13 +11,14 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from dataset_factory import make_fabco_dataset
 
 import fabco_envs
 from fabco_datasets.episodes import load_episodes
 from fabco_datasets.schema import SIDECAR_PATH
 from fabco_datasets.validation import recording_notes, validate_dataset
 from fabco_pipelines import dataset_cli
+
+from support.dataset_factory import make_fabco_dataset
 
 DATA = "data/chunk-000/file-000.parquet"
 INFO = "meta/info.json"

@@ -3,7 +3,7 @@
 Import from a test module (``tests/`` is on ``sys.path`` under pytest; note that
 ``import tests`` resolves to a package that ``draccus`` installs, so import by module name)::
 
-    from dataset_factory import make_fabco_dataset
+    from support.dataset_factory import make_fabco_dataset
 
     root = make_fabco_dataset(tmp_path / "demos")
 """

@@ -13,13 +13,14 @@ from pathlib import Path
 import pytest
 import torch
 import yaml
-from dataset_factory import make_fabco_dataset, make_plain_dataset, write_sidecar
-from hub_server import HubServer, hub_server_fixture  # noqa: F401
 from huggingface_hub import HfApi, hf_hub_download
 from lerobot.datasets import LeRobotDataset
 
 from fabco_datasets.schema import SIDECAR_PATH
 from fabco_hub.datasets import HubPushError, dataset_card, pull_dataset, push_dataset
+
+from support.dataset_factory import make_fabco_dataset, make_plain_dataset, write_sidecar
+from support.hub_server import HubServer, hub_server_fixture  # noqa: F401
 
 REPO = "fabco/peg-demos"
 

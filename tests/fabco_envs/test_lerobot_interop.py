@@ -40,7 +40,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from dataset_factory import make_fabco_dataset
+
+from support.dataset_factory import make_fabco_dataset
 
 REPO = "fabco/test-demos"
 BIN = Path(sys.executable).parent

@@ -8,13 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_hub_models import make_dynamics, make_policy
 
 from fabco_dynamics.models import DynamicsModels
 from fabco_envs import CIRCLE_TRACING_ID, PEG_INSERTION_ID
 from fabco_hub.checkpoint import CLASS_KEY
 from fabco_hub.models import load_model
 from fabco_policies.policy import ChunkingPolicy
+
+from support.models import make_dynamics, make_policy
 
 
 @pytest.mark.parametrize(

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dataset_factory import make_fabco_dataset, make_plain_dataset
 from lerobot.datasets import LeRobotDataset
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
@@ -19,6 +18,8 @@ from fabco_datasets.validation import validate_dataset
 from fabco_datasets.writer import JOURNAL, STAGING_DIR, FabcoDatasetWriter
 from fabco_envs import PEG_INSERTION_ID, PegInsertionEnv, RobotLimits
 from fabco_feasibility.scores import haptic_pwm, training_weights
+
+from support.dataset_factory import make_fabco_dataset, make_plain_dataset
 
 TASK = PEG_INSERTION_ID
 LIMITS = RobotLimits().to_dict()

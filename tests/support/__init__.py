@@ -1,0 +1,1 @@
+"""Helpers the tests share: datasets on disk and a local Hub server."""
