@@ -13,21 +13,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
+import env_step
+import feasibility_latency
 import numpy as np
+import policy_step
 import torch
 
-sys.path.insert(0, str(Path(__file__).parent))
+from fabco_dynamics.models import DynamicsModels
+from fabco_policies.training import train_policy
 
-import env_step  # noqa: E402
-import feasibility_latency  # noqa: E402
-import policy_step  # noqa: E402
-
-from fabco_dynamics.models import DynamicsModels  # noqa: E402
-from fabco_policies.training import train_policy  # noqa: E402
+# env_step, feasibility_latency and policy_step are the sibling benchmarks: a script's folder
+# is sys.path[0].
 
 
 def study_cell_times(root: Path) -> dict[str, float]:
