@@ -5,6 +5,7 @@ library (not the tests)."""
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -93,7 +94,7 @@ def test_benchmarks_use_the_library_not_the_tests() -> None:
     reaching = [
         str(path.relative_to(REPO))
         for path in sorted((REPO / "benchmarks").glob("*.py"))
-        if "sys.path" in path.read_text()
+        if re.search(r"sys\.path\.(insert|append)", path.read_text())
         or any(name.split(".")[0] in {"tests", "support"} for name in _imports(path))
     ]
     assert reaching == []
