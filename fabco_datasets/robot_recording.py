@@ -25,7 +25,7 @@ TASK_TEXT = "track random reference"
 """LeRobot task string of robot-data episodes."""
 COMMIT_EVERY = 10
 """Episodes per commit of the writer: a commit costs about what one episode's tracking does,
-so committing one by one spent 60 % of a v1 recording writing; a crash loses at most the
+so committing one by one would spend much of a recording writing; a crash loses at most the
 uncommitted episodes, and resuming records them again, bit for bit."""
 
 

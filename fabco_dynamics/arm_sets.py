@@ -47,9 +47,9 @@ demonstrated step ``p_t -> p_{t+1}`` without the QP's limits (``joint_velocities
 with_limits=False)``, what libfranka's joint-velocity check of the abort mode judges), and the
 step is infeasible when one of them exceeds its joint's speed limit by more than
 :data:`fabco_feasibility.arm_kinematics.ARM_SLACK` (20 %: the servos' own overshoot).
-Earlier labels came from a converged multi-step IK per pose that let other joints take over
-at a range end; on the circle it sat in a stretched, near-singular branch the arm does not
-take and labelled slow steps the arm follows as infeasible.
+The labels do not come from a converged multi-step IK per pose: one that lets other joints
+take over at a range end can sit, on the circle, in a stretched, near-singular branch the
+arm does not take, and would label slow steps the arm follows as infeasible.
 """
 
 from __future__ import annotations

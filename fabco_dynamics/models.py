@@ -106,7 +106,8 @@ TORCH_BATCH = 256
 it, in a numpy snapshot of the weights (a fraction of torch's per-call cost)."""
 INFERENCE_CHUNK = 2048
 """Transitions per torch forward pass when labelling many: the activations of a chunk stay
-in the CPU's caches (a 20k-transition FDM pass is about 3.5x faster in chunks of 2048)."""
+in the CPU's caches, which one pass over every transition would not
+(``benchmarks/feasibility_latency.py`` measures the throughput)."""
 _ALL = slice(None)
 """Every column of a normalised input (see :meth:`DynamicsModels._inputs`)."""
 DEFAULT_SIGMA_REACH = 0.002

@@ -102,8 +102,7 @@ def torch_threads(threads: int) -> Iterator[None]:
 
     The dynamics networks are small (batches of 512 through 64-128-wide MLPs), so a second
     thread has little to share, and on a loaded machine torch's OpenMP threads wait for each
-    other: 200 peg references, 2 cores at a load average of 8, measured 28 s per epoch with
-    torch's default of 2 threads against 2 s per epoch with 1.
+    other, so an epoch on one thread is much faster than on torch's default.
     """
     if int(threads) != threads or threads < 1:
         raise ValueError(f"threads must be an integer >= 1, got {threads!r}")

@@ -24,8 +24,8 @@ Control (:class:`ArmController`), once per control step of ``dt``:
    the Cartesian acceleration caps of step 1 keep this from binding except where the arm's
    configuration changes fast for a small tool motion, near a singularity), and the blend
    is slowed again by step 3 if its chord breaks a speed cap (the caps come first: that can
-   leave a joint's acceleration over its limit, by 16 % on the one such step of 20 robot
-   episodes measured, ``benchmarks/arm_joint_accelerations.py``);
+   leave a joint's acceleration over its limit on rare steps, which
+   ``benchmarks/arm_joint_accelerations.py`` counts);
 5. joint servos (an integrated-velocity position servo plus a velocity feed-forward per
    joint, with Franka's torque limits on the joint) execute those velocities for ``dt``. The
    servo's setpoint restarts from the measured joints every control step, so a contact that
@@ -456,8 +456,8 @@ class ArmController:
         The IK is first order: ``J q_dot`` meets the command, but over a 50 ms step with wrist
         joints near 2 rad/s the tool's chord (the forward kinematics at ``q + q_dot dt``)
         is longer than ``J q_dot dt`` by the arm's curvature: in combined translation and
-        rotation it was measured up to 18 % over the linear cap, with the servos following
-        their setpoints within 0.6 mrad. Slowing every joint by the same factor keeps the
+        rotation it can exceed the linear cap even while the servos follow their setpoints
+        closely (``docs/arm.md``). Slowing every joint by the same factor keeps the
         joint-space direction; the second-order part shrinks faster than the first, so the
         factor found by dividing by the chord's excess is on the safe side.
         """

@@ -56,7 +56,7 @@ ROBOT_VOLUME_MARGIN = 0.1
 """How far (m) past the workspace the arm's tool goes in robot data: the random references
 stay in the workspace, and the arm, which has no box-shaped reach, overshoots a reference
 that stops at its edge by its braking distance at the Cartesian acceleration limit (31 mm from
-0.25 m/s at 1 m/s^2) plus its tracking lag (measured up to 44 mm); 0.1 m bounds both."""
+0.25 m/s at 1 m/s^2) plus its tracking lag; 0.1 m bounds both."""
 
 
 class ArmTaskMixin:
@@ -332,10 +332,8 @@ class CircleTracingArmEnv(ArmTaskMixin, CircleTracingEnv):
 # move).
 ARM_RESPONSE_TIME_CONSTANT = 0.0
 """The arm's response from a commanded twist to motion, as one first-order lag (s): none. Its
-controller has no command lag (the robot limits' ``lag`` is the v0 robot's); fitted to 10
-robot episodes of each v1 task, the one-lag model of the tool's steps is best at the
-smallest time constant tried (1 ms: 0.27 / 0.38 mm per step, against 0.79 / 1.03 mm at
-the v0 robot's 60 ms)."""
+controller has no command lag (the robot limits' ``lag`` is the v0 robot's): a one-lag model
+of the tool's steps in v1 robot data fits best with no lag, not with the v0 robot's."""
 PEG_ARM_SPEC = register_task(
     dataclasses.replace(
         peg_insertion.SPEC,

@@ -59,8 +59,8 @@ and sigma_reach = 2 mm / 10 mrad per step. The IDM still labels the actions.
 The arm is redundant, so the configuration that follows a pose sequence depends on where it
 starts: the first pose is placed exactly as the env's reset places the arm (mink's QP from
 the env's home posture, :mod:`fabco_feasibility.arm_placement`), and from there the damped
-least-norm steps stay with the simulated arm's (median 0.001 rad, at most 0.03 / 0.1 rad on
-20 held-out peg / circle robot episodes; ``docs/arm_feasibility.md``).
+least-norm steps stay with the simulated arm's (``docs/arm_feasibility.md`` gives the
+measured agreement on held-out robot episodes).
 
 What the model does not know: the controller's collision avoidance (links against the table
 and the obstacles) and its joint-velocity constraints are not part of the IK here (the

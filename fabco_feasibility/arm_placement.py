@@ -6,10 +6,10 @@ from its home posture, mink's QP on the tool's frame task and a weak posture tas
 joints' position limits, each step clipped, until the pose is reached. The arm is redundant
 (7 joints for a 6-D pose), so *which* configuration reaches the pose depends on that path;
 the estimator's follower must start where the arm starts, or it follows another elbow
-self-motion and scores joint rates the arm never needs (``docs/arm_feasibility.md``). Calling
-mink once per demonstration costs about 2 ms; :func:`place` does mink's arithmetic in numpy
-for a batch (the same configurations to ~1e-10 rad), with the QP's joint-limit constraints
-where they cut a step.
+self-motion and scores joint rates the arm never needs (``docs/arm_feasibility.md``). Rather
+than calling mink once per demonstration, :func:`place` does mink's arithmetic in numpy
+for a batch (the same configurations, to rounding, where no limit binds), with the QP's
+joint-limit constraints where they cut a step.
 
 One iteration, for the tool at ``T_b = (R, p)`` and the target ``T_t = (R_t, p_t)`` (mink's
 ``FrameTask``: body-frame error and Jacobian; SE(3) tangents are ``[v; omega]``):
@@ -43,8 +43,8 @@ PLACEMENT_ITERATIONS = 200
 PLACED = (1e-5, 1e-4)
 """Position (m) and rotation (rad) errors at which the placement stops."""
 MINK_BELOW = 4
-"""Below this many poses :func:`place` calls mink for each (about 2 ms a pose, less than the
-numpy iterations cost for so few rows)."""
+"""Below this many poses :func:`place` calls mink for each (for so few rows mink's per-pose
+cost is below that of the numpy iterations)."""
 BOX_QP_ROUNDS = 30
 """Active-set rounds of :func:`box_qp` before a row is handed to mink."""
 MINK_EPSILON = 1e-10

@@ -1,4 +1,13 @@
-"""None"""
+"""The arm's terms of the kinematic estimator, pure numpy: what a followed pose sequence asks
+of the joints.
+
+Given the configurations, residuals and Jacobians of a :class:`KinematicTrace`, the functions
+here give the tool twists of the steps, the least-norm joint rates, the share of each step the
+joint speed and acceleration limits allow (with the arm's self-motion taking over from a
+joint at its cap), the part of each step the arm cannot make and the reach excess, and
+:func:`kinematic_penalty` sums them into the arm's terms of ``-ln f_{t,d}``. The equations are
+in :mod:`fabco_feasibility.arm_kinematics`, which follows the sequences and calls these.
+"""
 
 from __future__ import annotations
 
@@ -17,8 +26,9 @@ from fabco_feasibility.scores import pose_difference
 
 ARM_SLACK = 0.2
 """Relative margin on the arm's speed and acceleration limits (Cartesian and joint): the v1
-arm's joint servos overshoot the Cartesian speed limit by up to 18 % in its own robot data
-(``docs/arm.md``, "What falls short"), so motion within 20 % of a limit is the arm's own."""
+arm's joint servos overshoot the Cartesian speed limit in its own robot data (``docs/arm.md``,
+"What falls short", gives the measured overshoot), so motion within this share of a limit is
+the arm's own."""
 
 
 REACH_TOLERANCE = (0.001, 0.01)
