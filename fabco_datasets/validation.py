@@ -398,9 +398,9 @@ def _check_sidecar(sidecar: dict, info: dict, lengths: dict[int, int] | None) ->
 
 def recording_notes(root: str | Path) -> list[str]:
     """Facts about how a (valid) dataset was recorded that are not problems: demonstration
-    episodes that end at the task's completion because they were recorded before recordings
-    kept the whole demonstration (a completed episode whose sidecar entry has no
-    ``success_frame``)."""
+    episodes that end at the task's completion, recorded under the rule that cut a
+    demonstration there rather than keep it whole (``docs/decisions/0001``; a completed
+    episode whose sidecar entry has no ``success_frame``)."""
     sidecar, _ = _read_json(Path(root) / SIDECAR_PATH, SIDECAR_PATH)
     if not isinstance(sidecar, dict) or sidecar.get("kind") != "demonstrations":
         return []

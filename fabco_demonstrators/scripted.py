@@ -7,9 +7,9 @@ peg speed ~ U(0.10, 0.16) m/s and clearance ~ U(0.17, 0.21) m; circle speed
 ~ U(0.12, 0.18) m/s), sampled at the control rate, plus sub-millimetre white noise on the
 positions (motion-capture noise).
 
-The orientation stays exactly the reference's (0): an orientation wobble was tried and
-made pose-only policies worse (their angular actions are not corrective, the robot's angles
-drift out of the demonstrated range).
+The orientation stays exactly the reference's (0): an orientation wobble makes pose-only
+policies worse (their angular actions are not corrective, so the robot's angles drift out of
+the demonstrated range).
 
 Demonstration ``index`` of ``seed`` is drawn from ``numpy.random.default_rng((seed, index))``,
 so one demonstration can be generated without the ones before it.

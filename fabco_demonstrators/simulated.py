@@ -3,8 +3,8 @@
 A :class:`SimulatedDemonstrator` produces the poses ``[x, y, z, roll, pitch, yaw]`` (m, rad) of
 the hand-held peg tip, one per ``1 / fps`` (20 Hz by default), for the task envs in
 ``mode="demonstration"``. Its behaviour comes from a subject's :class:`SubjectParams`, drawn
-from the documented distributions in :data:`SUBJECT_PRIORS`, which were fixed before any
-policy was trained and are not tuned to policy results.
+from the documented distributions in :data:`SUBJECT_PRIORS`, which are set a priori and not
+tuned to policy results.
 
 Session protocol (what a session runner does per demonstration)::
 
@@ -42,8 +42,8 @@ time constant).
 
 Two subject models (``model=``, :data:`SUBJECT_MODELS`)
 -------------------------------------------------------
-``feedback`` (the default) acts only on what the feedback shows; ``oracle`` is the earlier
-model, kept so that the two can be compared. Both share the motion model above; the
+``feedback`` (the default) acts only on what the feedback shows; ``oracle`` reads the robot's
+limits, a reference to compare it with. Both share the motion model above; the
 feedback model adds two mechanisms to it:
 
 - speed varies within a demonstration: the phase rate is multiplied by ``1 + n(t)``, ``n``
@@ -164,9 +164,9 @@ MIN_SPEED_FRACTION = 0.5
 
 # The feedback model (docs/study.md, "What the simulated subjects know").
 SUBJECT_MODELS = ("feedback", "oracle")
-"""``feedback``: acts only on what the feedback shows; ``oracle``: the earlier model, whose
+"""``feedback``: acts only on what the feedback shows; ``oracle``: a reference model whose
 review reads the robot's speed limit and workspace and whose vibration triggers every right
-correction at once (kept to compare)."""
+correction at once (to compare with)."""
 DEFAULT_MODEL = "feedback"
 CORRECTIONS = {PEG: ("slow", "lower", "in"), CIRCLE: ("slow", "steady")}
 """What a subject can change, per task: slow down, lower the arc over the wall, pull the
@@ -218,7 +218,7 @@ class SimulatedDemonstrator:
         fps: pose rate (Hz); ``next_pose`` is called once per ``1 / fps``.
         population: the population the subject is drawn from (:meth:`SubjectParams.draw`).
         model: ``"feedback"`` (acts only on what the feedback shows) or ``"oracle"`` (the
-            earlier model, which reads the robot's limit and workspace); see
+            reference model, which reads the robot's limit and workspace); see
             :data:`SUBJECT_MODELS`.
     """
 

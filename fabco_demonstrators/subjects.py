@@ -286,7 +286,7 @@ class SubjectParams:
         (short name or env id) from :data:`SUBJECT_PRIORS`.
 
         Population 0 is ``SeedSequence([subject, seed_code])`` (the task spec's
-        ``seed_code``): the population every earlier study used, so their results
+        ``seed_code``): the default population, whose draws stay fixed so that results
         reproduce; population n > 0 is ``SeedSequence([subject, seed_code,
         POPULATION_TAG, n])``, another draw of people from the same distributions.
         """

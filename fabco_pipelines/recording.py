@@ -129,7 +129,7 @@ class DemoSummary:
 
 IMPROVING_SLOPE = 0.01
 """Least-squares slope of mean f_t per demonstration beyond which a session counts as
-improving (or, below its negative, as getting worse); fixed before any session was run."""
+improving (or, below its negative, as getting worse); set a priori, not fitted to sessions."""
 MIN_TREND_DEMOS = 3
 """Demonstrations a session needs before :func:`session_trend` calls a trend."""
 

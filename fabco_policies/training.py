@@ -74,9 +74,8 @@ DIRECTION_HISTORY = 3
 HISTORY = DIRECTION_HISTORY
 """Default direction-of-travel window of a trained policy (control steps; 0: the pose alone,
 the paper's input). The direction of travel tells apart demonstrations that pass the same
-pose both ways; with the default ``labels="commands"`` it passes every demonstration family,
-the scripted sanity check and the study's simulated subjects' circles (``docs/labels.md``;
-with the IDM's labels led by the lag it failed the last)."""
+pose both ways; it goes with the default ``labels="commands"`` (``benchmarks/labels.py``
+measures both on the demonstration families and the sanity check, ``docs/labels.md``)."""
 LABEL_SOURCES = ("idm", "commands")
 """What a policy learns (``labels``): the dataset's IDM actions, or the commands that trace
 each demonstration's path at the speed the robot reaches (module docstring)."""
@@ -250,8 +249,8 @@ def train_policy(
         fpl: feasibility-aware policy learning; ``False`` = BCO / no FPL, all weights 1
             (steps past an episode's end stay masked).
         epochs, batch_size, lr: Adam with a cosine-decayed learning rate. The defaults give
-            about 3.5k steps for 30 demonstrations of 200 steps (20-30 s on one CPU core);
-            longer training lowered the training loss but not the error on held-out demos.
+            about 3.5k steps for 30 demonstrations of 200 steps (``benchmarks/policy_step.py``
+            times them).
         hidden, newest_first, task, fps, robot_limits: stored in the policy's config.
         seed: seeds the initial weights and the batch order (a private ``torch.Generator``
             and a forked global RNG, so the caller's RNG state is left untouched); same seed,

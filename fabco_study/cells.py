@@ -73,8 +73,8 @@ DTW_POINTS = 200
 """Points each demonstration is resampled to (uniform in time) for the DTW variability."""
 STUDY_FILE = "study.json"
 LEGACY_BUDGET = {"policy_history": 0, "policy_labels": "idm"}
-"""What a study folder made before these settings existed used (the trainer's defaults then),
-for :func:`check_study_folder`."""
+"""The budget of these settings for a study folder whose ``study.json`` does not record them
+(the pose alone as the policy's input, the IDM's labels), for :func:`check_study_folder`."""
 EXECUTORS = ("process", "ray")
 
 

@@ -28,7 +28,7 @@ ROLLOUT_START_NOISE = 0.004
 """Half-width (m, rad) of the uniform noise on each component of a rollout's start pose:
 the peg's 3 mm tip anywhere within ±4 mm of the centre of its 12 mm bore (4.5 mm is free),
 as a peg put back by hand would be; the same around the circle's start point. Twice the
-envs' default (2 mm / 2 mrad), under which every policy's rollouts had the same outcome."""
+envs' default (2 mm / 2 mrad), which is too narrow for a policy's rollouts to differ."""
 DESIGNS = ("between", "within")
 """``between``: each subject does one assigned feedback condition (the paper's design);
 ``within``: each subject does all three, in a counterbalanced order (:func:`condition_order`)."""
@@ -83,7 +83,7 @@ class StudyConfig:
             same simulated subject (what it learnt carries over), each with a FABCO policy.
         subject_model: the simulated subjects' model
             (:data:`fabco_demonstrators.simulated.SUBJECT_MODELS`): ``feedback`` acts only on
-            what the feedback shows; ``oracle`` is the earlier model, kept to compare.
+            what the feedback shows; ``oracle`` is a reference model, to compare with.
     """
 
     tasks: tuple[str, ...] = ("peg", "circle")
@@ -190,8 +190,8 @@ class StudyConfig:
     def quick(
         cls, tasks: tuple[str, ...] = ("peg", "circle"), subjects: int = 3, seed: int = 0
     ) -> StudyConfig:
-        """A smoke-sized study (one subject per condition, few demonstrations, small budgets):
-        under 15 minutes on a 2-core CPU with ``--workers 2``. Its numbers are not results."""
+        """A smoke-sized study (one subject per condition, few demonstrations, small budgets)
+        that runs in minutes on a small CPU. Its numbers are not results."""
         return cls(
             tasks=tasks,
             subjects=subjects,

@@ -1,6 +1,6 @@
 """A verdict for every claim of the paper, from a study's subject-level results.
 
-The rules were written down before any study was run with them, and are the same for every
+The rules are fixed a priori, not fitted to any study's outcome, and are the same for every
 claim with a direction: **reproduced** when the simulation shows the paper's direction and,
 where the paper reports significance, a subject-level p < alpha; **partly** when it shows
 the direction without the significance (or only some of the arms do); **not reproduced**
