@@ -1,9 +1,9 @@
 """The v1 arm's feasibility estimators on feasible demonstrations nobody tuned them on.
 
 The demonstration families of ``fabco_demonstrators.families`` (three peg shapes, three circle
-shapes, 0.3 mm motion-capture noise; made for the labels work, never used by the arm's
-estimator), scored by dynamics models of the v1 tasks (e.g. ``train.py dynamics --env
-fabco/PegInsertion-v1 --episodes 20``) with the kinematic estimator (the v1 default) and the
+shapes, 0.3 mm motion-capture noise; the arm's estimator is not tuned on them), scored by
+dynamics models of the v1 tasks (e.g. ``train.py dynamics --env fabco/PegInsertion-v1
+--episodes 20``) with the kinematic estimator (the v1 default) and the
 box-prior one (``fabco``) sharing the same networks, at the models' calibration for the
 families' 0.3 mm capture noise. Per family: median f_t, the shares of
 steps at weight 0 (f_t < kappa) and vibrating (1 - f_t >= tau), the lowest f_t; and, as the
@@ -34,7 +34,7 @@ from fabco_feasibility.scores import DEFAULT_KAPPA, DEFAULT_TAU
 from fabco_pipelines.provenance import provenance
 
 DEMO_SEED = 100
-"""The families' demonstration seed (the labels work's held-out seed)."""
+"""The families' demonstration seed (the held-out seed of ``benchmarks/labels.py``)."""
 
 
 def shares(f_t: np.ndarray) -> dict[str, float]:

@@ -10,16 +10,16 @@ success and Hausdorff distance. Run the one before in a git worktree of that com
 ``--commit NAME=SHA`` records where each was made.
 
     python benchmarks/before_after.py study \\
-        --run cut=outputs/qs_before --commit cut=f696c08 \\
-        --run whole=outputs/qs_after --commit whole=2d1d36e \\
+        --run cut=outputs/qs_before --commit cut=BEFORE_SHA \\
+        --run whole=outputs/qs_after --commit whole=AFTER_SHA \\
         --output results/quick_study_recording.json
     python benchmarks/before_after.py fpl \\
-        --run before=outputs/study_before --commit before=eed652d \\
+        --run before=outputs/study_before --commit before=BEFORE_SHA \\
         --run after=outputs/study_after --commit after=HEAD \\
         --output results/fpl_study_feasibility.json
     python benchmarks/before_after.py sanity \\
-        --run cut=outputs/sanity_before/sanity.json --commit cut=f696c08 \\
-        --run whole=outputs/sanity_after/sanity.json --commit whole=2d1d36e \\
+        --run cut=outputs/sanity_before/sanity.json --commit cut=BEFORE_SHA \\
+        --run whole=outputs/sanity_after/sanity.json --commit whole=AFTER_SHA \\
         --output results/sanity_recording.json
 """
 

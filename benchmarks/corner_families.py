@@ -9,8 +9,8 @@ from the env's start noise. Printed and saved: success rate, the final tip's dis
 the goal's axis (mm), the failures.
 
 ``--recording cut`` trains on each demonstration cut at the first frame the task counts as
-complete, as recordings were made before they kept the whole demonstration; ``whole`` (the
-default) on the whole demonstration. ``--variant`` changes one part of the trainer at a time
+complete, the recording rule ``docs/decisions/0001`` replaced; ``whole`` (the default) on the
+whole demonstration. ``--variant`` changes one part of the trainer at a time
 (:data:`VARIANTS`: the corrective augmentation, the chunk length and with it the temporal
 ensembling, the direction of travel, the ensembling order, the labels' source), to see what
 each contributes to where the policy turns at the corner.

@@ -63,7 +63,7 @@ TASKS = (
 NOISE = JITTER
 """The motion-capture noise (std, m) of the noisy figures: the families' own."""
 FAMILY_SEED = 100
-"""The families' demonstration seed (the labels work's held-out seed)."""
+"""The families' demonstration seed (the held-out seed of ``benchmarks/labels.py``)."""
 
 
 def family_weights(models: DynamicsModels, per_family: int) -> dict[str, float]:

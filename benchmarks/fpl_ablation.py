@@ -9,7 +9,7 @@ success rate (%) and mean Hausdorff distance (mm, executed tip path vs the demon
 positions) per condition and seed. Also run with ``--sanity``: trained on feasible scripted
 demonstrations only (30 peg / 8 circle), the policy must succeed.
 
-    python benchmarks/fpl_ablation.py                      # both tasks, seeds 0 1 (~10 min)
+    python benchmarks/fpl_ablation.py                      # both tasks, seeds 0 1
     python benchmarks/fpl_ablation.py --sanity --seeds 0
     python benchmarks/fpl_ablation.py --sanity --seeds 0 --history 3 --label-lead 0.06  # option
     python benchmarks/fpl_ablation.py --sanity --seeds 0 --tasks peg_arm circle_arm --rollouts 10
@@ -50,7 +50,7 @@ without feedback (subjects 1 and 2: 10 each for the peg, 4 each for the circle).
 
 
 def _dynamics(source: Path, out: Path) -> Path:
-    """The dynamics models re-saved with the class tag (folders saved before it existed)."""
+    """The dynamics models re-saved with the class tag (for folders whose config.json has none)."""
     if not (out / "config.json").is_file():
         if not (source / "config.json").is_file():
             raise SystemExit(

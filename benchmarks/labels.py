@@ -4,8 +4,8 @@ Demonstrations come from ``fabco_demonstrators.families`` (feasible shapes the s
 demonstrator does not make, with 0.3 mm motion-capture noise). The true label of a frame is
 the twist that makes the robot reproduce the noise-free demonstration: the lag-inverted
 finite-difference twist (:func:`fabco_feasibility.robot_prior.lag_inverted_twist`, time
-constant = command lag + servo); replayed open loop on the robot env it stays within
-0.07 mm of the demonstration.
+constant = command lag + servo); replayed open loop on the robot env it reproduces the
+demonstration (``docs/labels.md`` gives how closely).
 
     # IDM variants on one robot-data recording (train.py dynamics writes OUT/robot_data);
     # they go to OUTPUT_DIR/models/NAME
@@ -15,7 +15,7 @@ constant = command lag + servo); replayed open loop on the robot env it stays wi
     # the same policy trained on the same demonstrations with different labels
     python benchmarks/labels.py ablation \\
         --models fixed=outputs/labels/models/motion3-executed-noise \\
-        paper=outputs/labels/models/paper former=outputs/labels/models/delta-commanded
+        paper=outputs/labels/models/paper delta=outputs/labels/models/delta-commanded
     # per-family success (both tasks) with the default labels, FPL and the default trainer
     # (the pose alone); add --history 3 --label-lead 0.06 for the direction-of-travel option
     python benchmarks/labels.py families --peg-models DIR --circle-models DIR
@@ -82,8 +82,8 @@ VARIANTS = {
         "idm_input": "motion", "idm_past": 3, "idm_target": "executed", "pose_noise": 0.0003
     },
 }  # fmt: skip
-"""IDM parametrisations compared on the same robot data (``delta-commanded`` is the
-project's former default, ``paper`` the paper's IDM input and target)."""
+"""IDM parametrisations compared on the same robot data (``delta-commanded``: the ``"delta"``
+input with the commanded target; ``paper``: the paper's IDM input and target)."""
 TRAINER_VARIANTS = {
     "default": {},
     "no-corrective": {"corrective_noise": None},

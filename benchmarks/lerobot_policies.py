@@ -19,7 +19,7 @@ demonstrations; the ``fabco_chunking`` checkpoint is loaded as ``eval.py`` loads
 through their own LeRobot processors (:class:`fabco_policies.lerobot_plugin.rollout.LeRobotRunner`).
 Printed: one row per policy (success %, mean Hausdorff mm, failures, training time).
 
-    python benchmarks/lerobot_policies.py                 # ~25 min on 2 shared cores
+    python benchmarks/lerobot_policies.py
 
 A small budget, sized for a shared CPU: LeRobot's data loader reads each sample's 8-step action
 chunk from the dataset, which dominates training time here.

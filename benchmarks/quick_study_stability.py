@@ -1,10 +1,10 @@
-"""How stable is the main job's headline? The quick study over several seeds (populations).
+"""How stable is the study's headline? The quick study over several seeds (populations).
 
 Runs ``fabco-study --quick --seeds …`` (each seed a quick study in ``OUTPUT_DIR/seed_<n>``;
 finished seeds are reused) and prints, per seed and task, whether FABCO with visuo-haptic
 feedback is above BCO at the level of the subject: the mean over subjects of each policy's
 success fraction, strictly greater (a tie is not "above"), then the fraction of seeds that
-give the headline direction per task. The rule was fixed before any seed beyond 0 ran. The
+give the headline direction per task. The rule is fixed a priori, the same for every seed. The
 report across the seeds is ``OUTPUT_DIR/report/report.md``.
 
     python benchmarks/quick_study_stability.py --seeds 0 1 2 3 4
