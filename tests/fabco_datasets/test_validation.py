@@ -390,8 +390,9 @@ def test_a_wrong_success_frame_is_named(demo: Path, frame, success, problem) -> 
 
 
 def test_episodes_cut_at_completion_are_noted_not_refused(demo: Path, capsys) -> None:
-    """A dataset recorded before recordings kept the whole demonstration (a completed
-    episode without ``success_frame``) is valid, and ``validate`` says it was cut."""
+    """A dataset recorded under the rule that cut a demonstration at completion
+    (``docs/decisions/0001``; a completed episode without ``success_frame``) is valid, and
+    ``validate`` says it was cut."""
 
     def edit(sidecar: dict) -> None:
         sidecar["episodes"]["0"] |= {"success": True, "success_frame": 5}

@@ -310,7 +310,7 @@ def _assert_same_trace(arm: ArmKinematics, a: KinematicTrace, b: KinematicTrace)
 
 @settings(deadline=None, max_examples=15)
 @given(st.integers(0, 2**31 - 1))
-@example(685634746)  # a walk that scrapes joint 4's range end (found by CI)
+@example(685634746)  # a walk that scrapes joint 4's range end
 def test_following_many_sequences_at_once_is_following_each_alone(seed: int) -> None:
     sequences = _random_walks(seed, MUJOCO_BATCH + 3)
     arm = _arm()
@@ -470,9 +470,10 @@ def test_kinematic_estimator_separates_every_arm_set(
 def test_feasible_demonstrations_of_unseen_shapes_score_feasible_on_the_arm(
     arm_models: DynamicsModels, kinematics: ArmKinematics
 ) -> None:
-    """Demonstrations of shapes the arm's estimator was never shown (the labels work's peg
-    families, with motion-capture noise): the arm's controller makes every step, and the
-    kinematic estimator lets none vibrate and gives weight 1 to >= 90 % of them."""
+    """Demonstrations of shapes the arm's estimator is not tuned on (the peg families of
+    :mod:`fabco_demonstrators.families`, with motion-capture noise): the arm's controller
+    makes every step, and the kinematic estimator lets none vibrate and gives weight 1 to
+    >= 90 % of them."""
     demos = [d for name in FAMILIES[PEG_V0] for d in family(PEG_V0, name, 2, seed=100)]
     caps = kinematics.max_velocity[None]
     for poses in demos:

@@ -90,7 +90,8 @@ def test_batched_placement_is_the_envs(arm: tuple[str, ArmKinematics]) -> None:
     assert len(poses) >= MINK_BELOW  # the numpy path
     q, reached = kinematics.place(poses, euler_matrices(poses[:, 3:]))
     minks = [kinematics._placer.solve_pose(kinematics.data, p, kinematics.home)[0] for p in poses]
-    # ~1e-10 rad measured; the margin leaves room for daqp's tolerance where limits bind.
+    # The same arithmetic as mink's; the margin leaves room for daqp's tolerance where limits
+    # bind.
     np.testing.assert_allclose(q, minks, atol=1e-4)
     np.testing.assert_allclose(reached.position, kinematics.forward_kinematics(q).position)
 

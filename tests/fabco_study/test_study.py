@@ -115,7 +115,7 @@ def test_a_folder_from_before_the_policy_settings_holds_what_it_used(tmp_path) -
     saved = json.loads(study.read_text())
     del saved["budget"]["policy_labels"], saved["budget"]["policy_history"]
     study.write_text(json.dumps(saved))
-    check_study_folder(former, tmp_path)  # made before them: the pose alone, the IDM's labels
+    check_study_folder(former, tmp_path)  # without them: the pose alone, the IDM's labels
     with pytest.raises(ValueError, match="another budget"):
         check_study_folder(StudyConfig.quick(tasks=("peg",)), tmp_path)
 
