@@ -360,6 +360,101 @@ def arm_families() -> str:
     return "\n".join(lines)
 
 
+STUDIES = {
+    "v1 (arm)": "v1",
+    "v0 (tool point)": "v0",
+    "v1, paper-faithful": "v1_paper",
+    "v0, paper-faithful": "v0_paper",
+}
+"""The committed full studies (``results/study/<folder>/report/results.json``) and their
+names in the study table."""
+STUDY_METHODS = {
+    "fabco-visuo-haptic": "visuo-haptic",
+    "fabco-haptic": "haptic",
+    "fabco-visual": "visual",
+    "bco": "BCO",
+}
+
+
+def _means(by_key: dict, scale: float = 100, fmt: str = "{:.0f}") -> dict[str, str]:
+    return {k: fmt.format(scale * v["mean"]) for k, v in by_key.items() if isinstance(v, dict)}
+
+
+def _study_figure(claim: str, figures: dict) -> str:
+    """The simulation's figure beside one verdict of the paper's claims."""
+    success = _means(figures["success"])
+    fpl = figures["fpl_visuo_haptic"]
+    feedback = ("visual", "haptic", "visuo-haptic")
+    if claim.startswith("feedback raises the feasibility"):
+        f = figures["last_demo_feasibility"]
+        arms = [f[c]["mean"] for c in feedback]
+        return f"No FB {f['none']['mean']:.2f}, feedback {min(arms):.2f}-{max(arms):.2f}"
+    if claim.startswith("with feedback the tracing speed"):
+        v = figures["last_demo_speed"]
+        arms = [v[c]["mean"] for c in feedback]
+        return f"No FB {v['none']['mean']:.2f} m/s, feedback {min(arms):.2f}-{max(arms):.2f}"
+    if claim.startswith("FABCO with visuo-haptic feedback succeeds"):
+        head = figures["headline"]
+        return (
+            f"{success['fabco-visuo-haptic']} vs {success['bco']} %, p < 0.05 in "
+            f"{head['seeds_significant']} of {head['seeds']} seed{'s' if head['seeds'] > 1 else ''}"
+        )
+    if claim.startswith("every FABCO feedback arm"):
+        return ", ".join(f"{label} {success[m]}" for m, label in STUDY_METHODS.items()) + " %"
+    if claim.startswith("order of the feedback arms"):
+        arms = [m for m in STUDY_METHODS if m != "bco"]
+        ranked = sorted(arms, key=lambda m: -figures["success"][m]["mean"])
+        return " > ".join(STUDY_METHODS[m] for m in ranked)
+    if claim.startswith("haptic feedback makes demonstrations more variable"):
+        dtw = figures["dtw"]
+        return f"haptic {dtw['haptic']['mean']:.2f} vs visual {dtw['visual']['mean']:.2f} m"
+    if claim.startswith("FPL raises success on the first half"):
+        part = _means(fpl["first-half"])
+        return f"{part['fabco']} vs {part['fabco-no-fpl']} %"
+    if claim.startswith("with the full data FPL"):
+        part = _means(fpl["full"])
+        return f"{part['fabco']} vs {part['fabco-no-fpl']} %"
+    if claim.startswith("FPL gives robot paths closer"):
+        change = [1000 * fpl[p]["hausdorff_difference"]["mean"] for p in ("first-half", "full")]
+        return f"FPL - no FPL, first half {change[0]:+.1f} mm, full {change[1]:+.1f} mm"
+    return ""
+
+
+def study_against_paper() -> str:
+    """Each claim of the paper the study checks, per task: the paper's figure, and per
+    committed study its verdict (over its seeds) beside the simulation's figure (means over
+    the seeds)."""
+    studies = {n: _load(f"study/{folder}/report/results.json") for n, folder in STUDIES.items()}
+    lines = [
+        "| task | the paper's claim | paper | "
+        + " | ".join(
+            f"{name} (seed{'s' if len(d['seeds']) > 1 else ''} "
+            + ", ".join(map(str, d["seeds"]))
+            + ")"
+            for name, d in studies.items()
+        )
+        + " |",
+        "|---|---|---|" + "---|" * len(studies),
+    ]
+    first = next(iter(studies.values()))
+    for verdict in first["verdicts"]:
+        base = verdict["task"].removesuffix("_arm")
+        cells = []
+        for data in studies.values():
+            match = next(
+                v
+                for v in data["verdicts"]
+                if v["claim"] == verdict["claim"] and v["task"].removesuffix("_arm") == base
+            )
+            task = next((t for t in data["tasks"] if t.removesuffix("_arm") == base), None)
+            figure = _study_figure(verdict["claim"], data["tasks"][task]) if task else ""
+            cells.append(f"**{match['verdict']}**" + (f": {figure}" if figure else ""))
+        lines.append(
+            f"| {base} | {verdict['claim']} | {verdict['paper']} | " + " | ".join(cells) + " |"
+        )
+    return "\n".join(lines)
+
+
 def _arm(name: str = ARM_REPLICATES[0]) -> dict:
     return _load(name)["tasks"]
 
@@ -378,6 +473,7 @@ TABLES: dict[str, Callable[[], str]] = {
         {f"seed {seed}": _arm(name) for seed, name in enumerate(ARM_REPLICATES)}
     ),
     "arm-families": arm_families,
+    "study-against-paper": study_against_paper,
 }
 
 
