@@ -342,7 +342,7 @@ def arm_families() -> str:
     data = _load("arm_families.json")["families"]
     lines = [
         "| task | family | steps | kinematic: median f_t / weight 0 / vibration / lowest f_t "
-        "| fabco (box): the same | controller over 1.2x |",
+        "| fabco: the same | controller over 1.2x |",
         "|---|---|---|---|---|---|",
     ]
     for key, figures in data.items():
