@@ -3,7 +3,7 @@
 The demonstration families of ``fabco_demonstrators.families`` (three peg shapes, three circle
 shapes, 0.3 mm motion-capture noise; made for the labels work, never used by the arm's
 estimator), scored by dynamics models of the v1 tasks (e.g. ``train.py dynamics --env
-fabco/PegInsertion-v1 --episodes 20``) with the kinematic estimator (the v1 default) and the
+fabco/PegInsertionArm-v0 --episodes 20``) with the kinematic estimator (the v1 default) and the
 box-prior one (``fabco``) sharing the same networks, at the models' calibration for the
 families' 0.3 mm capture noise. Per family: median f_t, the shares of
 steps at weight 0 (f_t < kappa) and vibrating (1 - f_t >= tau), the lowest f_t; and, as the
@@ -65,8 +65,8 @@ def family_figures(models: DynamicsModels, demos: list[np.ndarray]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--peg-models", required=True, help="dynamics models of PegInsertion-v1")
-    parser.add_argument("--circle-models", required=True, help="... of CircleTracing-v1")
+    parser.add_argument("--peg-models", required=True, help="dynamics models of PegInsertionArm-v0")
+    parser.add_argument("--circle-models", required=True, help="... of CircleTracingArm-v0")
     parser.add_argument("--demos", type=int, default=10, help="demonstrations per family")
     parser.add_argument("--output", type=Path, help="write the figures as JSON")
     args = parser.parse_args()
@@ -81,7 +81,7 @@ def main() -> None:
         models = DynamicsModels.from_pretrained(folder)
         if models.kinematics is None:
             parser.error(f"--{short}-models: {folder} holds models of {models.task}, not of v1")
-        v0 = models.task.replace("-v1", "-v0")
+        v0 = models.task.replace("Arm-v0", "-v0")
         for name in FAMILIES[v0]:
             figures = family_figures(models, family(v0, name, args.demos, seed=DEMO_SEED))
             results[f"{short}/{name}"] = figures

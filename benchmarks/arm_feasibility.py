@@ -56,7 +56,7 @@ from fabco_pipelines.results_tables import ARM_SETS as ARM_TABLE_SETS
 from fabco_pipelines.results_tables import arm_data_efficiency, arm_replicates, arm_summary
 
 ESTIMATORS = ("paper", "fabco", "kinematic")
-TASKS = {"peg": "fabco/PegInsertion-v1", "circle": "fabco/CircleTracing-v1"}
+TASKS = {"peg": "fabco/PegInsertionArm-v0", "circle": "fabco/CircleTracingArm-v0"}
 
 
 def score(

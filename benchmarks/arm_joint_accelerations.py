@@ -24,7 +24,7 @@ import fabco_envs  # noqa: F401  (registers the env ids)
 from fabco_envs.arm import ArmLimits
 from fabco_envs.robot_episodes import episode_rng, make_robot_env, track_episode
 
-TASKS = ("fabco/PegInsertion-v1", "fabco/CircleTracing-v1")
+TASKS = ("fabco/PegInsertionArm-v0", "fabco/CircleTracingArm-v0")
 LIFTED = ArmLimits(max_joint_acceleration=(1e4,) * 7)
 
 

@@ -17,7 +17,7 @@ each contributes to where the policy turns at the corner.
 
     python benchmarks/corner_families.py --env fabco/PegInsertion-v0 \\
         --models outputs/dynamics/peg --output results/corner_families_v0.json
-    python benchmarks/corner_families.py --env fabco/PegInsertion-v1 \\
+    python benchmarks/corner_families.py --env fabco/PegInsertionArm-v0 \\
         --models outputs/dynamics/peg_arm --output results/corner_families_v1.json
 """
 

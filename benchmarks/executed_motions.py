@@ -57,8 +57,8 @@ from fabco_pipelines.workflows import robot_episodes, train_dynamics_models
 TASKS = (
     "fabco/PegInsertion-v0",
     "fabco/CircleTracing-v0",
-    "fabco/PegInsertion-v1",
-    "fabco/CircleTracing-v1",
+    "fabco/PegInsertionArm-v0",
+    "fabco/CircleTracingArm-v0",
 )
 NOISE = JITTER
 """The motion-capture noise (std, m) of the noisy figures: the families' own."""
@@ -68,10 +68,10 @@ FAMILY_SEED = 100
 
 def family_weights(models: DynamicsModels, per_family: int) -> dict[str, float]:
     """Share of steps at weight 1 per family of the task's paths, and over all of them."""
-    paths = FAMILIES[models.task.replace("-v1", "-v0")]
+    paths = FAMILIES[models.task.replace("Arm-v0", "-v0")]
     shares, steps = {}, []
     for name in paths:
-        demos = family(models.task.replace("-v1", "-v0"), name, per_family, FAMILY_SEED)
+        demos = family(models.task.replace("Arm-v0", "-v0"), name, per_family, FAMILY_SEED)
         f_t = np.concatenate([r.f_t for r in models.feasibility_many(demos)])
         shares[name] = float(np.mean(f_t >= DEFAULT_KAPPA))
         steps.append(f_t)

@@ -21,7 +21,7 @@ Where the slow updates come from is shown by running the same stream ``--passes`
 code's; if they are not, the pass was slowed down while they ran.
 
     uv run python benchmarks/feasibility_latency.py [--models DIR] [--poses 5000]
-    uv run python benchmarks/feasibility_latency.py --task fabco/PegInsertion-v1 --frames 5000
+    uv run python benchmarks/feasibility_latency.py --task fabco/PegInsertionArm-v0 --frames 5000
 """
 
 from __future__ import annotations

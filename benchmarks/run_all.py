@@ -49,8 +49,8 @@ def main() -> None:
     for env_id, target in (
         ("fabco/PegInsertion-v0", ">= 0.7"),
         ("fabco/CircleTracing-v0", ">= 0.7"),
-        ("fabco/PegInsertion-v1", ">= 0.5"),
-        ("fabco/CircleTracing-v1", ">= 0.5"),
+        ("fabco/PegInsertionArm-v0", ">= 0.5"),
+        ("fabco/CircleTracingArm-v0", ">= 0.5"),
     ):
         wrapped, raw = env_step.measure(env_id, 1200)
         rows.append((f"env / raw mj_step, {env_id}", f"{wrapped / raw:.2f}", target))

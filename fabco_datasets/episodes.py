@@ -32,7 +32,8 @@ def read_sidecar(root: str | Path) -> dict:
     """The sidecar ``meta/fabco.json`` of the dataset at ``root`` (format: see ``writer``).
 
     Raises ``FileNotFoundError`` when there is none (not a FABCO dataset) and ``ValueError``
-    when it is not a JSON object of ``format_version`` 1.
+    when it is not a JSON object of ``format_version`` 1. An old ``task`` id
+    (:data:`fabco_envs.tasks.RENAMED_TASK_IDS`) is read as its new one, with a ``FutureWarning``.
     """
     path = Path(root) / SIDECAR_PATH
     if not path.is_file():
@@ -44,6 +45,10 @@ def read_sidecar(root: str | Path) -> dict:
     if not isinstance(sidecar, dict) or sidecar.get("format_version") != SIDECAR_FORMAT_VERSION:
         raise ValueError(f"{path}: expected a JSON object with format_version 1")
     sidecar.setdefault("episodes", {})
+    if isinstance(sidecar.get("task"), str):
+        from fabco_envs.tasks import current_task_id
+
+        sidecar["task"] = current_task_id(sidecar["task"], stacklevel=3)
     return sidecar
 
 

@@ -52,7 +52,7 @@ from fabco_datasets.schema import (
 from fabco_envs.pose_checks import MAX_SPEED
 from fabco_envs.robot import RobotLimits, wrap_angle
 from fabco_envs.task_env import OBSERVATION_MARGIN
-from fabco_envs.tasks import TASKS
+from fabco_envs.tasks import TASKS, current_task_id
 from fabco_feasibility.scores import haptic_pwm, training_weights
 
 KIND_NAMES = {"demonstrations": "demonstrations", "robot": "robot data"}
@@ -463,6 +463,7 @@ def _check_consistency(table: pa.Table, sidecar: dict, info: dict) -> list[str]:
     task = sidecar.get("task")
     if not isinstance(task, str) or not task:
         return []  # reported by _check_sidecar
+    task = current_task_id(task, stacklevel=4)
     if task not in TASKS:
         return [f"{SIDECAR_PATH}: task {task!r} is not a FABCO task ({', '.join(sorted(TASKS))})"]
     env = TASKS[task].env_class

@@ -82,7 +82,7 @@ from fabco_dynamics.networks import IndependentMLPs, five_layer_mlp, numpy_forwa
 from fabco_envs.pose_checks import pose_range_problems, pose_step_problem
 from fabco_envs.robot import RobotLimits
 from fabco_envs.robot_identity import robot_description, robot_mismatch
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import current_task_id, task_spec
 from fabco_envs.workspace import workspace_excess
 from fabco_feasibility.arm_kinematics import DEFAULT_SIGMA_REACH_ARM, ArmKinematics
 from fabco_feasibility.arm_scores import ARM_SLACK
@@ -229,6 +229,7 @@ class DynamicsModels(
         robot: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
+        task = current_task_id(task, stacklevel=3)
         spec = task_spec(task)
         if estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
@@ -321,6 +322,7 @@ class DynamicsModels(
         robot, task = config.get("robot"), config.get("task")
         if robot is None or not isinstance(task, str):
             return
+        task = current_task_id(task, warn=False)  # the constructor warns about an old id
         if not isinstance(robot, dict):
             raise ValueError(f"{source}: 'robot' in config.json must be an object, got {robot!r}")
         if mismatch := robot_mismatch(robot, robot_description(task)):

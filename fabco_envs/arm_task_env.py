@@ -1,7 +1,7 @@
 """The v1 task envs: the v0 tasks with a Franka Emika Panda holding the peg.
 
-``fabco/PegInsertion-v1`` and ``fabco/CircleTracing-v1`` keep the v0 tasks' observation (the
-tool pose), action (a target tool twist), reward, ``info``, success rules and demonstration
+``fabco/PegInsertionArm-v0`` and ``fabco/CircleTracingArm-v0`` keep the v0 tasks' observation
+(the tool pose), action (a target tool twist), reward, ``info``, success rules and demonstration
 mode; the task classes are reused as they are (:class:`ArmTaskMixin` replaces only the robot).
 What changes is the robot: a 7-DOF arm (:mod:`fabco_envs.arm`) whose reach is not a box,
 whose attainable tool speed depends on its configuration, and which stops at its joint
@@ -304,7 +304,7 @@ def _cartesian_fault(twist: np.ndarray, previous: np.ndarray, limits: Any, dt: f
 
 
 class PegInsertionArmEnv(ArmTaskMixin, PegInsertionEnv):
-    """``fabco/PegInsertion-v1``: :class:`fabco_envs.PegInsertionEnv` with the Franka arm.
+    """``fabco/PegInsertionArm-v0``: :class:`fabco_envs.PegInsertionEnv` with the Franka arm.
 
     Same observation, action, reward, success, termination and options as v0, plus
     ``arm_limits`` and the ``info`` entries of :mod:`fabco_envs.arm_task_env`; the episode
@@ -312,18 +312,18 @@ class PegInsertionArmEnv(ArmTaskMixin, PegInsertionEnv):
     centre (y = +0.5 m), facing the task.
     """
 
-    task_id = "fabco/PegInsertion-v1"
+    task_id = "fabco/PegInsertionArm-v0"
 
 
 class CircleTracingArmEnv(ArmTaskMixin, CircleTracingEnv):
-    """``fabco/CircleTracing-v1``: :class:`fabco_envs.CircleTracingEnv` with the Franka arm.
+    """``fabco/CircleTracingArm-v0``: :class:`fabco_envs.CircleTracingEnv` with the Franka arm.
 
     Same observation, action, reward, success, termination and options as v0, plus
     ``arm_limits`` and the ``info`` entries of :mod:`fabco_envs.arm_task_env`. The arm's base
     stands 0.5 m behind the circle's centre (y = +0.5 m), facing the task.
     """
 
-    task_id = "fabco/CircleTracing-v1"
+    task_id = "fabco/CircleTracingArm-v0"
 
 
 # The v1 tasks are the v0 tasks (same text, references, scripted demonstrations, robot-data

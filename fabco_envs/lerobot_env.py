@@ -36,7 +36,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.envs.utils import NEW_ROLLOUT_OPTION
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
-from fabco_envs.tasks import task_ids
+from fabco_envs.tasks import current_task_id, task_ids
 
 NAMESPACE = "fabco"
 CAMERA = "front"
@@ -93,6 +93,9 @@ class FabcoEnv(EnvConfig):
     )
 
     def __post_init__(self) -> None:
+        # A saved lerobot config may name an old id; the Gymnasium registry has only the new.
+        if (renamed := current_task_id(self.gym_id, stacklevel=4)) != self.gym_id:
+            self.task = renamed.removeprefix(f"{NAMESPACE}/")
         if self.gym_id not in task_ids():
             names = [env_id.removeprefix(f"{NAMESPACE}/") for env_id in task_ids()]
             raise ValueError(f"unknown FABCO task {self.task!r}; known: {names}")

@@ -11,7 +11,7 @@ from fabco_envs.arm import (
     ArmLimits,
     franka_assets_dir,
 )
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import current_task_id, task_spec
 
 
 # ----------------------------------------------------------------------------- the arm model
@@ -65,6 +65,7 @@ def robot_description(task: str, arm_limits: ArmLimits | None = None) -> dict:
 
 def robot_mismatch(saved: dict, current: dict) -> str | None:
     """One line naming how a saved :func:`robot_description` differs from ``current``, or None."""
+    saved = {**saved, "env": current_task_id(saved.get("env"), warn=False)}
     for key in ("name", "env", "mjcf_sha256", "attach", "arm_limits"):
         if saved.get(key) != current.get(key):
             if key == "mjcf_sha256":

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from fabco_envs.pose_checks import pose_range_problems
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import current_task_id, task_spec
 
 POSE_COLUMNS = ("x", "y", "z", "roll", "pitch", "yaw")
 FORMATS = (".json", ".csv")
@@ -129,6 +129,8 @@ def read_start_poses(path: str | Path, env_id: str) -> np.ndarray:
         if not isinstance(document, dict) or "start_poses" not in document:
             raise ValueError(f"{path}: expected an object with 'task' and 'start_poses'")
         task = document.get("task")
+        if isinstance(task, str):
+            task = current_task_id(task, stacklevel=3)
         if task is not None and task != env_id:
             raise ValueError(f"{path}: start poses for {task!r}, not {env_id!r}")
         poses = document["start_poses"]

@@ -11,6 +11,7 @@ tasks the package ships are in :mod:`fabco_envs.peg_insertion` and
 from __future__ import annotations
 
 import importlib
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -18,7 +19,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from gymnasium.envs.registration import register, registry
+from gymnasium.envs.registration import parse_env_id, register, registry
 
 if TYPE_CHECKING:
     from fabco_envs.robot import RobotLimits
@@ -127,13 +128,23 @@ class TaskSpec:
 _TASKS: dict[str, TaskSpec] = {}
 TASKS: Mapping[str, TaskSpec] = MappingProxyType(_TASKS)
 """Registered tasks by env id (read-only view; add with :func:`register_task`)."""
+RENAMED_TASK_IDS: Mapping[str, str] = MappingProxyType(
+    {
+        "fabco/PegInsertion-v1": "fabco/PegInsertionArm-v0",
+        "fabco/CircleTracing-v1": "fabco/CircleTracingArm-v0",
+    }
+)
+"""Old env ids -> the ids the same tasks have now. Datasets, models and results saved before
+the rename name the old ones; Gymnasium does not know them (``docs/decisions/0010``)."""
 
 
 def register_task(spec: TaskSpec) -> TaskSpec:
     """Register ``spec`` (and its Gymnasium id, unless registered); return it.
 
     Raises:
-        ValueError: another task has the same name, env id or seed code.
+        ValueError: another task has the same name, env id, seed code or Gymnasium name (the
+            id without its ``-vN``: Gymnasium takes two such ids for versions of one env and
+            warns on every make of the older).
     """
     for other in _TASKS.values():
         if other.env_id == spec.env_id:
@@ -144,6 +155,11 @@ def register_task(spec: TaskSpec) -> TaskSpec:
             raise ValueError(
                 f"task {spec.env_id!r} shares its name or seed code with {other.env_id!r}"
             )
+        if parse_env_id(other.env_id)[:2] == parse_env_id(spec.env_id)[:2]:
+            raise ValueError(
+                f"task {spec.env_id!r} would be another version of {other.env_id!r}; "
+                "give it a Gymnasium name of its own"
+            )
     _TASKS[spec.env_id] = spec
     if spec.env_id not in registry:
         register(
@@ -152,12 +168,30 @@ def register_task(spec: TaskSpec) -> TaskSpec:
     return spec
 
 
+def current_task_id(task: str, *, warn: bool = True, stacklevel: int = 2) -> str:
+    """``task``, or the env id it has now if it is an old id of :data:`RENAMED_TASK_IDS`
+    (then, with ``warn``, a ``FutureWarning`` naming both, attributed ``stacklevel`` frames
+    up). Anything that is not an old id comes back as it is."""
+    new = RENAMED_TASK_IDS.get(task) if isinstance(task, str) else None
+    if new is None or not warn:
+        return task if new is None else new
+    warnings.warn(
+        f"task id {task!r} is renamed {new!r}: read as the new id here; "
+        "gymnasium.make accepts only the new one",
+        FutureWarning,
+        stacklevel=stacklevel,
+    )
+    return new
+
+
 def task_spec(task: str) -> TaskSpec:
-    """The spec of ``task``: its env id or its short name.
+    """The spec of ``task``: its env id or its short name; an old id of
+    :data:`RENAMED_TASK_IDS` gives the renamed task's spec, with a ``FutureWarning``.
 
     Raises:
         ValueError: no such task, naming the known ones.
     """
+    task = current_task_id(task, stacklevel=3)
     if task in _TASKS:
         return _TASKS[task]
     for spec in _TASKS.values():

@@ -201,7 +201,11 @@ def _check_config(path: Path, cls: type, source: str, expected_task: str | None)
     # (DynamicsModels: models of another robot).
     if (check_saved := getattr(cls, "check_saved_config", None)) is not None:
         check_saved(config, source)
-    if expected_task is not None and config.get("task") != expected_task:
+    from fabco_envs.tasks import current_task_id
+
+    # The model's constructor warns about an old id; the comparison only reads it as the new.
+    saved_task = current_task_id(config.get("task"), warn=False)
+    if expected_task is not None and saved_task != current_task_id(expected_task, warn=False):
         raise ValueError(
             f"{source} is a {cls.__name__} for task {config.get('task')!r}, not {expected_task!r}"
         )

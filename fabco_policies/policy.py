@@ -92,6 +92,9 @@ class ChunkingPolicy(
             raise ValueError("a direction of travel (history > 0) needs 6-D pose states")
         if not isinstance(newest_first, bool):
             raise ValueError(f"newest_first must be true or false, got {newest_first!r}")
+        from fabco_envs.tasks import current_task_id
+
+        task = current_task_id(task, stacklevel=3)
         fps = check_task_rate(task, fps)
         try:
             # The mixin silently drops a non-JSON argument from config.json; refuse it here.

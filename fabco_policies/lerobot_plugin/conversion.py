@@ -54,7 +54,11 @@ def load_lerobot_chunking_policy(
         raise ValueError(
             f"{path_or_repo_id}: a LeRobot {config.get('type')!r} policy, not {POLICY_TYPE!r}"
         )
-    if expected_task is not None and config.get("task") != expected_task:
+    from fabco_envs.tasks import current_task_id
+
+    # ChunkingPolicy warns about an old id; the comparison only reads it as the new.
+    saved_task = current_task_id(config.get("task"), warn=False)
+    if expected_task is not None and saved_task != current_task_id(expected_task, warn=False):
         raise ValueError(
             f"{path_or_repo_id} was trained for task {config.get('task')!r}, not {expected_task!r}"
         )

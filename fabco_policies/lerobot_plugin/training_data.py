@@ -134,9 +134,15 @@ def normalization_stats(columns: DatasetColumns, fpl: bool) -> dict[str, dict[st
 
 
 def read_sidecar(root: str | Path) -> dict[str, Any]:
-    """The dataset's FABCO sidecar, ``{}`` for a plain LeRobot dataset."""
+    """The dataset's FABCO sidecar, ``{}`` for a plain LeRobot dataset; an old ``task`` id is
+    read as its new one (:func:`fabco_envs.tasks.current_task_id`)."""
+    from fabco_envs.tasks import current_task_id
+
     path = Path(root) / SIDECAR
-    return json.loads(path.read_text()) if path.is_file() else {}
+    sidecar = json.loads(path.read_text()) if path.is_file() else {}
+    if isinstance(sidecar.get("task"), str):
+        sidecar["task"] = current_task_id(sidecar["task"], stacklevel=3)
+    return sidecar
 
 
 def batch_chunk_weights(table: torch.Tensor, batch: dict, use_fpl: bool) -> torch.Tensor:

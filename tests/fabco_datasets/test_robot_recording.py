@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +12,10 @@ from lerobot.datasets import LeRobotDataset
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.robot_recording import record_robot_data
+from fabco_datasets.schema import SIDECAR_PATH
 from fabco_datasets.validation import validate_dataset
-from fabco_envs import CIRCLE_TRACING_ID, CircleTracingEnv
+from fabco_envs import CIRCLE_TRACING_ARM_ID, CIRCLE_TRACING_ID, RENAMED_TASK_IDS, CircleTracingEnv
+from fabco_pipelines.workflows import robot_episodes
 
 EPISODES = 3
 
@@ -91,3 +94,25 @@ def test_another_seed_differs_and_cannot_resume(recorded: Path, tmp_path: Path) 
     assert not np.array_equal(load_episodes(other)[0]["observation.state"][:10], first[:10])
     with pytest.raises(ValueError, match=r"episodes \['0'\] were not recorded with seed 7"):
         record_robot_data(CIRCLE_TRACING_ID, other, episodes=2, seed=7, progress=False)
+
+
+def test_a_dataset_of_an_old_task_id_loads_and_resumes_as_the_renamed_task(
+    tmp_path: Path,
+) -> None:
+    old, new = "fabco/CircleTracing-v1", CIRCLE_TRACING_ARM_ID
+    assert RENAMED_TASK_IDS[old] == new
+    root = record_robot_data(new, tmp_path / "arm", episodes=1, seed=7, progress=False)
+    # What a release before the rename wrote: the same recording, its sidecar naming the old id.
+    sidecar_path = root / SIDECAR_PATH
+    sidecar_path.write_text(json.dumps(json.loads(sidecar_path.read_text()) | {"task": old}))
+
+    for read in (validate_dataset, read_sidecar, lambda r: robot_episodes(r, new)):
+        with pytest.warns(FutureWarning, match=f"{old}.*{new}"):
+            read(root)
+    with pytest.warns(FutureWarning):
+        assert validate_dataset(root) == [] and read_sidecar(root)["task"] == new
+        assert len(robot_episodes(root, new)) == 1
+        # Recording on into it appends, and the sidecar written then names the new id.
+        record_robot_data(new, root, episodes=2, seed=7, progress=False)
+    assert json.loads(sidecar_path.read_text())["task"] == new
+    assert len(load_episodes(root)) == 2

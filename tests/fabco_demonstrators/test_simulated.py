@@ -301,7 +301,7 @@ def test_each_population_is_another_draw_of_people_and_population_0_is_unchanged
 
 
 def test_the_arm_tasks_are_demonstrated_by_the_same_people():
-    for v0, v1 in (("peg", "fabco/PegInsertion-v1"), ("circle", "fabco/CircleTracing-v1")):
+    for v0, v1 in (("peg", "fabco/PegInsertionArm-v0"), ("circle", "fabco/CircleTracingArm-v0")):
         assert SubjectParams.draw(v1, 4) == SubjectParams.draw(v0, 4)
         arm = SimulatedDemonstrator(v1, 4, seed=2)
         floating = SimulatedDemonstrator(v0, 4, seed=2)

@@ -132,7 +132,7 @@ def test_command_labels_are_the_lag_inverse_of_the_smoothed_demonstration() -> N
 def test_the_arms_commands_invert_no_lag() -> None:
     """The arm's controller has no command lag (its robot data fit a first-order response
     best at no lag): its commands are the demonstrated path's finite-difference twist."""
-    assert task_spec("fabco/PegInsertion-v1").response_time_constant == 0.0
+    assert task_spec("fabco/PegInsertionArm-v0").response_time_constant == 0.0
     assert task_spec(PEG).response_time_constant is None  # the v0 robot: its lag + servo
     noisy = family(PEG, "arc", 1)[0]
     states, commands, _ = demonstration_commands(noisy, LIMITS, DT, time_constant=0.0)
@@ -143,7 +143,7 @@ def test_the_arms_commands_invert_no_lag() -> None:
     episode = {"states": noisy, "actions": _true(clean_family(PEG, "arc", 1)[0])}
     policy, _ = train_policy(
         [episode], fpl=False, labels="idm", label_lead=None, epochs=1, progress=False,
-        task="fabco/PegInsertion-v1",
+        task="fabco/PegInsertionArm-v0",
     )  # fmt: skip
     raw = episode["actions"].mean(axis=0)
     np.testing.assert_allclose(policy.action_mean.numpy(), raw, rtol=1e-4, atol=1e-5)

@@ -93,7 +93,7 @@ def test_pickle_round_trip_continues_identically(env_id: str) -> None:
 
 @pytest.mark.parametrize("env_id", ARM_IDS)
 def test_v1_keeps_the_v0_spaces_and_info_and_adds_the_arm_diagnostics(env_id: str) -> None:
-    arm, floating = gym.make(env_id), gym.make(env_id.replace("-v1", "-v0"))
+    arm, floating = gym.make(env_id), gym.make(env_id.replace("Arm-v0", "-v0"))
     assert arm.observation_space == floating.observation_space
     assert arm.action_space == floating.action_space
     assert arm.spec.max_episode_steps == floating.spec.max_episode_steps
@@ -442,5 +442,5 @@ def test_robot_data_never_moves_faster_than_the_cartesian_limits() -> None:
 def test_lerobot_env_config_accepts_the_arm_tasks() -> None:
     from fabco_envs.lerobot_env import FabcoEnv
 
-    assert FabcoEnv(task="PegInsertion-v1").gym_id == PEG
-    assert FabcoEnv(task="fabco/CircleTracing-v1").gym_id == CIRCLE
+    assert FabcoEnv(task="PegInsertionArm-v0").gym_id == PEG
+    assert FabcoEnv(task="fabco/CircleTracingArm-v0").gym_id == CIRCLE

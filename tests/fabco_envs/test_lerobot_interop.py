@@ -18,7 +18,7 @@ The command lines, as run here (``OUT``, ``ROOT``, ``CKPT``, ``EVAL`` are folder
         --env.task=PegInsertion-v0 --env.episode_length=20 \\
         --eval.n_episodes=1 --eval.batch_size=1 --policy.device=cpu --output_dir=EVAL
 
-(and the same ``lerobot-eval`` with ``--env.task=PegInsertion-v1``, the arm)
+(and the same ``lerobot-eval`` with ``--env.task=PegInsertionArm-v0``, the arm)
 
 (the ``--policy.dim_*``/``n_*_layers`` flags only make the test model small; the real study
 drops them). ``lerobot-dataset-viz`` needs ``rerun-sdk`` (lerobot's ``viz`` extra) and
@@ -152,7 +152,7 @@ def test_lerobot_act_trains_on_a_fabco_dataset(act_checkpoint: Path) -> None:
 
 
 @needs_accelerate
-@pytest.mark.parametrize("task", ["PegInsertion-v0", "PegInsertion-v1"])
+@pytest.mark.parametrize("task", ["PegInsertion-v0", "PegInsertionArm-v0"])
 def test_lerobot_eval_runs_act_on_a_fabco_env(act_checkpoint: Path, workdir: Path, task) -> None:
     out = workdir / f"eval_{task}"
     lerobot(

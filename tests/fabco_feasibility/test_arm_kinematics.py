@@ -57,7 +57,7 @@ from fabco_hub.models import load_model
 
 from support.hub_server import HubServer, hub_server_fixture  # noqa: F401
 
-PEG_V1 = "fabco/PegInsertion-v1"
+PEG_V1 = "fabco/PegInsertionArm-v0"
 PEG_V0 = "fabco/PegInsertion-v0"
 SMALL = {"episodes": 12, "epochs": 10}
 """Robot references and epochs of the tests' v1 models (the kinematic terms do not depend on

@@ -21,7 +21,7 @@ from fabco_feasibility.arm_placement import (
     se3_log,
 )
 
-TASKS = ("fabco/PegInsertion-v1", "fabco/CircleTracing-v1")
+TASKS = ("fabco/PegInsertionArm-v0", "fabco/CircleTracingArm-v0")
 # Angles from 0 (the series) through small to near a half turn.
 angles = st.one_of(st.floats(-1e-5, 1e-5), st.floats(-3.0, 3.0))
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 from fabco_dynamics.models import DynamicsModels
-from fabco_envs import CIRCLE_TRACING_ID, PEG_INSERTION_ID
+from fabco_envs import CIRCLE_TRACING_ID, PEG_INSERTION_ID, RENAMED_TASK_IDS, RobotLimits
 from fabco_hub.checkpoint import CLASS_KEY
 from fabco_hub.models import load_model
 from fabco_policies.policy import ChunkingPolicy
@@ -113,3 +114,35 @@ def test_edited_policy_rate_does_not_load(tmp_path: Path) -> None:
     _edit_config(tmp_path, lambda c: c.update(fps=1000))
     with pytest.raises(ValueError, match=f"invalid config.json: fps=1000, but {PEG_INSERTION_ID}"):
         load_model(ChunkingPolicy, tmp_path)
+
+
+def _as_saved_before_the_rename(config: dict, old: str) -> None:
+    config["task"] = old
+    if isinstance(config.get("robot"), dict):
+        config["robot"]["env"] = old
+
+
+@pytest.mark.parametrize("kind", sorted(MAKERS))
+@pytest.mark.parametrize(("old", "new"), sorted(RENAMED_TASK_IDS.items()))
+def test_a_model_saved_with_an_old_task_id_loads_as_the_renamed_task(
+    kind: str, old: str, new: str, tmp_path: Path
+) -> None:
+    cls = MAKERS[kind][1]
+    if cls is DynamicsModels:
+        model = DynamicsModels(new, idm_hidden=16, fdm_hidden=8)
+    else:
+        model = ChunkingPolicy(hidden=16, task=new, robot_limits=RobotLimits().to_dict())
+    saved = tmp_path / "saved"
+    model.save_pretrained(saved)
+    _edit_config(saved, lambda c: _as_saved_before_the_rename(c, old))
+    for load in (
+        cls.from_pretrained,
+        lambda p: load_model(cls, p),
+        lambda p: load_model(cls, p, expected_task=new),
+    ):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            loaded = load(saved)
+        assert loaded.task == new
+        assert [w.category for w in caught] == [FutureWarning], [str(w.message) for w in caught]
+        assert old in str(caught[0].message) and new in str(caught[0].message)

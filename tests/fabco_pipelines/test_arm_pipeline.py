@@ -1,6 +1,6 @@
 """The whole pipeline on the v1 (arm) tasks, at a small scale.
 
-What a user relies on: ``train.py dynamics --env fabco/PegInsertion-v1`` writes its models and
+What a user relies on: ``train.py dynamics --env fabco/PegInsertionArm-v0`` writes its models and
 report from robot data that validate; ``fabco-dataset record`` on v1 takes every demonstrator
 (simulated, scripted, replay and LSL) and writes valid labelled datasets; the simulated people
 are the v0 people; ``train.py policy`` and ``eval.py`` run on them; ``fabco-study`` accepts the
@@ -40,7 +40,7 @@ SMALL = ["--episodes", "12", "--epochs", "3"]
 
 @pytest.fixture(scope="module")
 def arm_dynamics(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """``train.py dynamics --env fabco/PegInsertion-v1`` at a small scale: its output folder."""
+    """``train.py dynamics --env fabco/PegInsertionArm-v0`` at a small scale: its output folder."""
     out = tmp_path_factory.mktemp("arm") / "dynamics"
     assert train_cli.main(["dynamics", "--env", PEG, "--output-dir", str(out), *SMALL]) == 0
     return out

@@ -166,7 +166,7 @@ def test_suggested_starts_lie_in_the_start_region_failures_first() -> None:
         suggest_starts(random_policy(PEG), models, None, count=5, candidates=4)
 
 
-@pytest.mark.parametrize("task", ["fabco/PegInsertion-v1", "fabco/CircleTracing-v1"])
+@pytest.mark.parametrize("task", ["fabco/PegInsertionArm-v0", "fabco/CircleTracingArm-v0"])
 def test_the_arm_tasks_are_rolled_out_and_judged_unchanged(task: str) -> None:
     """Nothing branches on the task: the arm's reach check and its demonstration mode judge
     the predicted paths (a still rollout only misses the goal)."""
