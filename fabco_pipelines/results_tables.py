@@ -21,6 +21,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from fabco_envs.tasks import current_task_id
 from fabco_pipelines.provenance import REPO
 
 RESULTS = REPO / "results"
@@ -28,6 +29,11 @@ BLOCK = re.compile(
     r"(<!-- results-table: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end results-table -->)",
     re.DOTALL,
 )
+
+
+def _current(task: str) -> str:
+    """The id a task has now (results saved before a rename name the old one)."""
+    return current_task_id(task, warn=False)
 
 
 def _load(name: str) -> dict:
@@ -109,7 +115,7 @@ def quick_study_recording() -> str:
                 + ")"
                 for r in data["runs"]
             ]
-            lines.append(f"| {task} | {method} | " + " | ".join(cells) + " |")
+            lines.append(f"| {_current(task)} | {method} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -130,7 +136,8 @@ def fpl_study_feasibility() -> str:
                     for r in runs
                     for m in ("fpl", "no_fpl")
                 ]
-                lines.append(f"| {task} | {condition} | {part} | " + " | ".join(cells) + " |")
+                row = f"| {_current(task)} | {condition} | {part} | "
+                lines.append(row + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -147,7 +154,7 @@ def sanity_recording() -> str:
             f"{runs[r]['pc_success']:.0f} %, {runs[r]['mean_hausdorff_mm']:.1f} mm"
             for r in data["runs"]
         ]
-        lines.append(f"| {task} | " + " | ".join(cells) + " |")
+        lines.append(f"| {_current(task)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -183,7 +190,7 @@ def executed_motions() -> str:
                 f"{figures[k]['median_score_followed']:.2f}" for k in ("translation", "rotation")
             )
             lines.append(
-                f"| {task} | {'0.3 mm noise' if noisy else 'exact'} | "
+                f"| {_current(task)} | {'0.3 mm noise' if noisy else 'exact'} | "
                 + " | ".join(cells)
                 + f" | {figures['auroc']:.3f} | {medians} | {weight if noisy else '-'} | "
                 + (f"{min(held):.3f} |" if noisy and held else "- |")
@@ -256,7 +263,7 @@ def arm_data_efficiency(results: dict) -> str:
                     figures = result["estimators"][estimator]
                     cells = [_arm_cell(figures[n]) for n in ARM_SETS]
                     lines.append(
-                        f"| {task} | {mode} | {size} | {estimator} | "
+                        f"| {_current(task)} | {mode} | {size} | {estimator} | "
                         f"{_feasible_cell(figures['feasible'])} | "
                         + " | ".join(cells)
                         + f" | {mae} |"
@@ -328,7 +335,7 @@ def arm_replicates(runs: dict[str, dict], few: int = 20, many: int = 200) -> str
                 ("{:.3f}", [_lowest_auroc(p) for p in pair]),
             )
             lines.append(
-                f"| {run} | {task} | "
+                f"| {run} | {_current(task)} | "
                 + " | ".join(" / ".join(fmt.format(v) for v in values) for fmt, values in columns)
                 + " |"
             )
@@ -354,7 +361,7 @@ def arm_families() -> str:
             for e in ("kinematic", "fabco")
         ]
         lines.append(
-            f"| {task} | `{name}` | {figures['steps']:,} | {cells[0]} | {cells[1]} | "
+            f"| {_current(task)} | `{name}` | {figures['steps']:,} | {cells[0]} | {cells[1]} | "
             f"{figures['controller_over_speed']} |"
         )
     return "\n".join(lines)
