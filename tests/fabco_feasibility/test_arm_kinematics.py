@@ -170,7 +170,8 @@ def test_self_motion_scale_is_the_largest_share_any_joint_rates_allow(
         bounds=[(0.0, 1.0), (None, None)],
     )
     assert best.status == 0
-    assert scale[0] == pytest.approx(best.x[0], abs=1e-7)
+    # HiGHS holds the constraints to 1e-7 (absolute), so its optimum is only that close.
+    assert scale[0] == pytest.approx(best.x[0], abs=1e-6)
     # The rates reach that share within the bounds and make the same tool twist.
     made = scale[0] * whole[0]
     assert np.all(made <= above + 1e-7) and np.all(made >= -below - 1e-7)
