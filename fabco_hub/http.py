@@ -12,11 +12,22 @@ such as ``HF_HUB_ETAG_TIMEOUT``, is kept), and sets the caps for the calls made 
 failures (connection errors, timeouts, HTTP 5xx; huggingface_hub's "cannot reach the Hub and
 nothing cached" error when its cause is one of those) and then raises :class:`HubUnavailableError`
 with a one-line message that names the endpoint, the step and what was left behind.
+
+The toolkit is the one owner of retries: inside :func:`bounded`, huggingface_hub's own
+(``http_backoff``'s five retries with waits of 1 s to 8 s, ``http_get``'s five resumes) are
+switched off and their warning lines dropped, since wrapped in the toolkit's attempts they
+multiplied the wait (three attempts of six requests each) and printed a line per request.
+Each :func:`bounded` call also gets a wait budget, ``HubTimeouts.deadline``: the time it may
+lose to failures (failed requests, the waits between retries) is charged to it, every request's
+timeouts are capped at what is left, and once it is spent no further request is sent and the
+step fails with its one line. Transfers that succeed are not charged, so a large pull that keeps
+receiving bytes is never cut off by it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import inspect
 import logging
 import os
 import re
@@ -26,7 +37,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import httpx
-from huggingface_hub import constants, set_client_factory
+from huggingface_hub import constants, file_download, set_client_factory
 from huggingface_hub.errors import HfHubHTTPError, LocalEntryNotFoundError
 from huggingface_hub.utils import _http as hf_http
 
@@ -52,15 +63,22 @@ def _env_seconds(name: str, default: float) -> float:
 DEFAULT_MAX_ATTEMPTS = 3
 RETRY_DELAY_S = 0.5
 """Wait before the first retry (s); it doubles with each further retry."""
+DEADLINE_ENV = "FABCO_HUB_DEADLINE"
+"""Environment variable with the default wait budget of a Hub call (s)."""
 
 
 @dataclass(frozen=True)
 class HubTimeouts:
-    """Caps (s) on every Hub request: ``connect`` for the connection, ``read`` between bytes.
+    """Caps (s) on every Hub request: ``connect`` for the connection, ``read`` between bytes;
+    and ``deadline``, the wait budget of one Hub call (``push_dataset``, ``pull_dataset``,
+    ``push_model``, ``load_model``): the most time it may lose to failed requests and the
+    waits between retries before it gives up.
 
     The defaults are read when an instance is made: huggingface_hub's own variables
     ``HF_HUB_ETAG_TIMEOUT`` (connect) and ``HF_HUB_DOWNLOAD_TIMEOUT`` (read) where set, else
-    10 s and 60 s.
+    10 s and 60 s; ``deadline``: ``FABCO_HUB_DEADLINE`` where set, else
+    ``DEFAULT_MAX_ATTEMPTS`` times the longer timeout (180 s with the defaults: the time three
+    attempts take that each wait a full timeout).
     """
 
     connect: float = field(
@@ -69,13 +87,20 @@ class HubTimeouts:
     read: float = field(
         default_factory=lambda: _env_seconds("HF_HUB_DOWNLOAD_TIMEOUT", DEFAULT_READ_TIMEOUT_S)
     )
+    deadline: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("connect", "read"):
-            value = getattr(self, name)
-            number = isinstance(value, int | float) and not isinstance(value, bool)
-            if not number or not 0 < value < float("inf"):
-                raise ValueError(f"Hub {name} timeout must be seconds > 0 (finite), got {value!r}")
+            _check_seconds(f"Hub {name} timeout", getattr(self, name))
+        if self.deadline is None:
+            derived = DEFAULT_MAX_ATTEMPTS * max(self.connect, self.read)
+            object.__setattr__(self, "deadline", _env_seconds(DEADLINE_ENV, derived))
+        _check_seconds("Hub deadline", self.deadline)
+
+    @property
+    def limit(self) -> float:
+        """``deadline`` as a number (it is never ``None`` once the instance is made)."""
+        return float(self.deadline)  # type: ignore[arg-type]
 
     @classmethod
     def of(cls, timeout: HubTimeouts | float | None) -> HubTimeouts:
@@ -87,34 +112,136 @@ class HubTimeouts:
         return cls(connect=timeout, read=timeout)
 
     def __str__(self) -> str:
-        return f"timeouts {self.connect:g} s connect / {self.read:g} s read"
+        return (
+            f"timeouts {self.connect:g} s connect / {self.read:g} s read, "
+            f"deadline {self.deadline:g} s"
+        )
+
+
+def _check_seconds(what: str, value: object) -> None:
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if not number or not 0 < value < float("inf"):  # type: ignore[operator]
+        raise ValueError(f"{what} must be seconds > 0 (finite), got {value!r}")
 
 
 class HubUnavailableError(RuntimeError):
     """A Hub step that still failed after its retries; the message names the endpoint."""
 
 
+class _Budget:
+    """The seconds a Hub call may still lose to failures (``HubTimeouts.deadline``)."""
+
+    def __init__(self, total: float) -> None:
+        self.total = total
+        self._spent = 0.0
+        self._lock = threading.Lock()
+
+    def charge(self, seconds: float) -> None:
+        with self._lock:
+            self._spent += max(0.0, seconds)
+
+    def left(self) -> float:
+        with self._lock:
+            return self.total - self._spent
+
+
+class _DeadlineSpent(httpx.TimeoutException):
+    """Raised instead of sending a request once the budget is spent. A timeout, so that
+    huggingface_hub treats it as one (falls back to its cache) and :func:`retry` as transient."""
+
+
 _lock = threading.Lock()
 _installed = False
-_current = HubTimeouts(DEFAULT_CONNECT_TIMEOUT_S, DEFAULT_READ_TIMEOUT_S)
+_depth = 0
+# Outside bounded() requests keep the default caps and no budget applies.
+_current = HubTimeouts(DEFAULT_CONNECT_TIMEOUT_S, DEFAULT_READ_TIMEOUT_S, DEFAULT_READ_TIMEOUT_S)
+_budget = _Budget(float("inf"))
+
+_HF_RETRY_KNOBS = tuple(
+    (inspect.unwrap(function), knob)  # http_get is wrapped by a validator
+    for function, knob in (
+        (hf_http.http_backoff, "max_retries"),
+        (hf_http.http_stream_backoff, "max_retries"),
+        (file_download.http_get, "_nb_retries"),
+    )
+)
+"""huggingface_hub's retry counts; every caller inside it takes the default, set to 0 inside
+:func:`bounded` (the functions are shared objects, so this reaches every module using them)."""
+_HF_RETRY_DEFAULTS = tuple(function.__kwdefaults__[knob] for function, knob in _HF_RETRY_KNOBS)
+_HF_RETRY_LOGGERS = ("huggingface_hub.utils._http", "huggingface_hub.file_download")
+_HF_RETRY_LINES = ("Retrying in", "Rate limited", "Error while downloading from", "'")
+
+
+class _HfRetryLines(logging.Filter):
+    """Drops huggingface_hub's per-request retry warnings (``'<error>' thrown while
+    requesting GET <url>``, ``Retrying in 1s``): :func:`retry` reports the step in one line."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not (
+            record.levelno == logging.WARNING
+            and isinstance(record.msg, str)
+            and record.msg.startswith(_HF_RETRY_LINES)
+        )
+
+
+_hf_retry_filter = _HfRetryLines()
 
 
 class _CappedTransport(httpx.BaseTransport):
-    """An ``httpx.HTTPTransport`` that caps each request's timeouts at the current ones."""
+    """An ``httpx.HTTPTransport`` that caps each request's timeouts at the current ones and at
+    what is left of the budget, charges failed requests to it, and sends nothing once it is
+    spent."""
 
     def __init__(self) -> None:
         self._inner = httpx.HTTPTransport()
 
     def handle_request(self, request: httpx.Request) -> httpx.Response:
-        caps = _current
+        caps, budget = _current, _budget
+        left = budget.left()
+        if left <= 0:
+            raise _DeadlineSpent(f"the {budget.total:g} s Hub deadline is spent", request=request)
         asked = dict(request.extensions.get("timeout") or {})
         request.extensions["timeout"] = {
-            "connect": _cap(asked.get("connect"), caps.connect),
-            "read": _cap(asked.get("read"), caps.read),
-            "write": _cap(asked.get("write"), caps.read),
-            "pool": _cap(asked.get("pool"), caps.connect),
+            "connect": _cap(asked.get("connect"), min(caps.connect, left)),
+            "read": _cap(asked.get("read"), min(caps.read, left)),
+            "write": _cap(asked.get("write"), min(caps.read, left)),
+            "pool": _cap(asked.get("pool"), min(caps.connect, left)),
         }
-        return self._inner.handle_request(request)
+        start = time.monotonic()
+        try:
+            response = self._inner.handle_request(request)
+        except httpx.TransportError:
+            budget.charge(time.monotonic() - start)
+            raise
+        if response.status_code >= 500:
+            budget.charge(time.monotonic() - start)
+        assert isinstance(response.stream, httpx.SyncByteStream)
+        response.stream = _ChargedStream(response.stream, budget)
+        return response
+
+    def close(self) -> None:
+        self._inner.close()
+
+
+class _ChargedStream(httpx.SyncByteStream):
+    """A response body whose failed reads (a server that stalls mid-body) are charged."""
+
+    def __init__(self, inner: httpx.SyncByteStream, budget: _Budget) -> None:
+        self._inner = inner
+        self._budget = budget
+
+    def __iter__(self) -> Iterator[bytes]:
+        chunks = iter(self._inner)
+        while True:
+            start = time.monotonic()
+            try:
+                chunk = next(chunks)
+            except StopIteration:
+                return
+            except httpx.TransportError:
+                self._budget.charge(time.monotonic() - start)
+                raise
+            yield chunk
 
     def close(self) -> None:
         self._inner.close()
@@ -139,18 +266,40 @@ def _client_factory() -> httpx.Client:
 
 @contextlib.contextmanager
 def bounded(timeout: HubTimeouts | float | None = None) -> Iterator[HubTimeouts]:
-    """Cap every Hub request made inside at ``timeout`` (see :meth:`HubTimeouts.of`)."""
-    global _installed, _current
+    """Cap every Hub request made inside at ``timeout`` (see :meth:`HubTimeouts.of`), give the
+    calls inside one wait budget of ``timeout.deadline`` and switch huggingface_hub's own
+    retries off (see the module's docstring)."""
+    global _installed, _current, _budget, _depth
     timeouts = HubTimeouts.of(timeout)
     with _lock:
         if not _installed:
             set_client_factory(_client_factory)
             _installed = True
-        previous, _current = _current, timeouts
+        if _depth == 0:
+            _hf_retries(off=True)
+        _depth += 1
+        previous = _current, _budget
+        _current, _budget = timeouts, _Budget(timeouts.limit)
     try:
         yield timeouts
     finally:
-        _current = previous
+        with _lock:
+            _current, _budget = previous
+            _depth -= 1
+            if _depth == 0:
+                _hf_retries(off=False)
+
+
+def _hf_retries(*, off: bool) -> None:
+    """Switch huggingface_hub's retries and their warning lines off, or back on."""
+    for (function, knob), default in zip(_HF_RETRY_KNOBS, _HF_RETRY_DEFAULTS, strict=True):
+        function.__kwdefaults__[knob] = 0 if off else default
+    for name in _HF_RETRY_LOGGERS:
+        hf_logger = logging.getLogger(name)
+        if off:
+            hf_logger.addFilter(_hf_retry_filter)
+        else:
+            hf_logger.removeFilter(_hf_retry_filter)
 
 
 def endpoint_of(endpoint: str | None) -> str:
@@ -180,10 +329,12 @@ def retry[T](
     consequence: str = "nothing was changed",
     error: type[HubUnavailableError] = HubUnavailableError,
 ) -> T:
-    """Run ``step``, retrying transient failures (after 0.5 s, 1 s, …) up to ``max_attempts``.
+    """Run ``step``, retrying transient failures (after 0.5 s, 1 s, …) up to ``max_attempts``
+    and while the wait budget of the enclosing :func:`bounded` lasts.
 
-    Raises ``error`` with one line: the step, the endpoint, the attempts and timeouts, the last
-    failure and ``consequence``. Other exceptions propagate unchanged.
+    Raises ``error`` with one line: the step, the endpoint, the attempts and timeouts (and that
+    the deadline was spent, when it ended the retries), the last failure and ``consequence``.
+    Other exceptions propagate unchanged.
     """
     if max_attempts < 1:
         raise ValueError(f"max_attempts must be >= 1, got {max_attempts}")
@@ -194,13 +345,17 @@ def retry[T](
         except (httpx.TransportError, HfHubHTTPError, LocalEntryNotFoundError) as err:
             if not is_transient(err):
                 raise
-            if attempt >= max_attempts:
+            budget = _budget
+            delay = RETRY_DELAY_S * 2 ** (attempt - 1)
+            spent = attempt < max_attempts and budget.left() <= delay
+            if attempt >= max_attempts or spent:
                 reason = " ".join(f"{type(err).__name__}: {err}".split())
+                limit = " spent" if spent else ""
                 raise error(
-                    f"could not {what} at {endpoint_of(endpoint)} after {max_attempts} "
-                    f"attempt(s) ({timeouts}): {reason}; {consequence}"
+                    f"could not {what} at {endpoint_of(endpoint)} after {attempt} "
+                    f"attempt(s) ({timeouts}{limit}): {reason}; {consequence}"
                 ) from err
-            logger.warning(
+            logger.info(
                 "%s at %s failed (%s), retrying (%d/%d)",
                 what,
                 endpoint_of(endpoint),
@@ -208,7 +363,8 @@ def retry[T](
                 attempt,
                 max_attempts,
             )
-            time.sleep(RETRY_DELAY_S * 2 ** (attempt - 1))
+            budget.charge(delay)
+            time.sleep(delay)
             attempt += 1
 
 
