@@ -8,12 +8,20 @@ class does not take (the mixin would silently ignore them). The mixin's loader f
 a pickled ``pytorch_model.bin`` and loads non-strictly; FABCO models read ``model.safetensors``
 only, with strict key checking, so loading a model from a Hub never runs code. For a Hub other
 than the default endpoint, see :mod:`fabco_hub.models`.
+
+``save_pretrained`` also records the sha256 of ``model.safetensors`` in ``config.json``
+(``HASH_KEY``) and loading verifies it, so a weight file damaged on disk, in a cache or in
+transit is refused by name: safetensors checks only its header, and a flipped bit among the
+tensor data would otherwise load as a silently different model. Models saved before the key
+existed load unverified, with a one-line note.
 """
 
 from __future__ import annotations
 
+import hashlib
 import inspect
 import json
+import logging
 import os
 from pathlib import Path
 from typing import Any
@@ -22,8 +30,12 @@ import numpy as np
 import safetensors.torch
 from huggingface_hub import PyTorchModelHubMixin, constants, hf_hub_download
 
+logger = logging.getLogger(__name__)
+
 CLASS_KEY = "fabco_class"
 """Key of ``config.json`` naming the class that saved the checkpoint."""
+HASH_KEY = "fabco_sha256"
+"""Key of ``config.json`` mapping each weight file to its sha256 (hex) at save time."""
 
 
 def check_config(config: object, cls: type, source: str) -> None:
@@ -42,7 +54,7 @@ def check_config(config: object, cls: type, source: str) -> None:
             f"not a {cls.__name__}"
         )
     known = set(inspect.signature(cls.__init__).parameters) - {"self"}
-    unknown = sorted(set(config) - known - {CLASS_KEY})
+    unknown = sorted(set(config) - known - {CLASS_KEY, HASH_KEY})
     if unknown:
         raise ValueError(
             f"{source}: {constants.CONFIG_NAME} has key(s) {unknown} that {cls.__name__} does "
@@ -106,14 +118,19 @@ class SafetensorsModelMixin(PyTorchModelHubMixin):
         model_card_kwargs: dict[str, Any] | None = None,
         **push_to_hub_kwargs: Any,
     ) -> str | None:
-        """As the mixin's; ``config.json`` also gets ``CLASS_KEY``, after any rewrite of it by a
-        subclass's ``_save_pretrained``. ``push_to_hub`` uses the default endpoint (see
-        :func:`fabco_hub.models.push_model` for another)."""
+        """As the mixin's; ``config.json`` also gets ``CLASS_KEY`` and ``HASH_KEY``, after any
+        rewrite of it by a subclass's ``_save_pretrained``. ``push_to_hub`` uses the default
+        endpoint (see :func:`fabco_hub.models.push_model` for another)."""
         save_directory = Path(save_directory)
         super().save_pretrained(save_directory, config=config, model_card_kwargs=model_card_kwargs)
         path = save_directory / constants.CONFIG_NAME
         saved = json.loads(path.read_text()) if path.is_file() else {}
-        path.write_text(json.dumps({**saved, CLASS_KEY: type(self).__name__}, indent=2))
+        weights = constants.SAFETENSORS_SINGLE_FILE
+        tags = {
+            CLASS_KEY: type(self).__name__,
+            HASH_KEY: {weights: file_sha256(save_directory / weights)},
+        }
+        path.write_text(json.dumps({**saved, **tags}, indent=2))
         if not push_to_hub:
             return None
         return self.push_to_hub(
@@ -155,6 +172,41 @@ class SafetensorsModelMixin(PyTorchModelHubMixin):
                 token=token,
                 local_files_only=local_files_only,
             )
+        check_weights(config, model_file, model_id)
         safetensors.torch.load_model(model, model_file, strict=strict, device=map_location)
         model.eval()
         return model
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """The sha256 (hex) of the file at ``path``."""
+    with open(path, "rb") as file:
+        return hashlib.file_digest(file, "sha256").hexdigest()
+
+
+def check_weights(config: dict, model_file: str | os.PathLike, source: str) -> None:
+    """Raise ``ValueError`` unless ``model_file`` has the sha256 that ``config`` records for it
+    (``HASH_KEY``); a config without the key (saved before it existed) passes with a note."""
+    name = os.path.basename(model_file)
+    recorded = config.get(HASH_KEY)
+    if recorded is None:
+        logger.warning(
+            "%s: %s records no sha256 of %s (saved by an older version); loaded unverified",
+            source,
+            constants.CONFIG_NAME,
+            name,
+        )
+        return
+    expected = recorded.get(name) if isinstance(recorded, dict) else None
+    if not isinstance(expected, str):
+        raise ValueError(
+            f"{source}: {HASH_KEY} in {constants.CONFIG_NAME} must map {name} to its sha256, "
+            f"got {recorded!r}"
+        )
+    actual = file_sha256(model_file)
+    if actual != expected:
+        raise ValueError(
+            f"{source}: {name} does not match the sha256 recorded in {constants.CONFIG_NAME} "
+            f"({actual[:12]}… instead of {expected[:12]}…): the file is damaged or was changed "
+            "after saving; not loaded"
+        )

@@ -16,7 +16,7 @@ from huggingface_hub import HfApi
 
 from fabco_dynamics.models import DynamicsModels
 from fabco_envs import CIRCLE_TRACING_ID, PEG_INSERTION_ID
-from fabco_hub.checkpoint import CLASS_KEY
+from fabco_hub.checkpoint import CLASS_KEY, HASH_KEY, file_sha256
 from fabco_hub.models import MODEL_FILES, load_model, push_model
 from fabco_policies.policy import ChunkingPolicy
 
@@ -221,3 +221,58 @@ def test_offline_load_is_served_from_the_cache(hub_server: HubServer, cache_dir:
         np.load(cache_dir / "chunk.npy"), policy.predict_chunk(np.ones(6))
     )
     assert len(hub_server.requests) == seen  # nothing reached the server
+
+
+def _flip_a_bit_in_the_tensor_data(weights: Path) -> None:
+    """Flip one bit in the middle of the tensor data (past the header, which safetensors
+    checks itself)."""
+    data = bytearray(weights.read_bytes())
+    header = 8 + int.from_bytes(data[:8], "little")
+    data[header + (len(data) - header) // 2] ^= 0x10
+    weights.write_bytes(bytes(data))
+
+
+def test_save_records_the_sha256_of_the_weights(tmp_path: Path) -> None:
+    make_policy().save_pretrained(tmp_path)
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config[HASH_KEY] == {"model.safetensors": file_sha256(tmp_path / "model.safetensors")}
+
+
+@pytest.mark.parametrize("kind", ["dynamics", "policy"])
+def test_a_flipped_bit_in_the_weights_is_refused(tmp_path: Path, kind: str) -> None:
+    model = MAKERS[kind]()
+    model.save_pretrained(tmp_path)
+    _flip_a_bit_in_the_tensor_data(tmp_path / "model.safetensors")
+
+    for load in (
+        lambda: load_model(type(model), tmp_path),
+        lambda: type(model).from_pretrained(tmp_path),
+    ):
+        with pytest.raises(ValueError, match="model.safetensors does not match the sha256") as err:
+            load()
+        assert "\n" not in str(err.value) and str(tmp_path) in str(err.value)
+
+
+def test_weights_damaged_on_the_hub_are_refused(hub_server: HubServer, cache_dir: Path) -> None:
+    sha = push_model(make_policy(), REPO, endpoint=hub_server.url)
+    stored = hub_server.repo("model", REPO).files(sha)["model.safetensors"]
+    _flip_a_bit_in_the_tensor_data(stored)
+
+    with pytest.raises(ValueError, match="model.safetensors does not match the sha256"):
+        load_model(ChunkingPolicy, REPO, endpoint=hub_server.url, cache_dir=cache_dir)
+
+
+def test_a_model_saved_without_a_hash_loads_with_a_note(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    policy = make_policy()
+    policy.save_pretrained(tmp_path)
+    config = json.loads((tmp_path / "config.json").read_text())
+    del config[HASH_KEY]
+    (tmp_path / "config.json").write_text(json.dumps(config))
+
+    loaded = load_model(ChunkingPolicy, tmp_path)
+
+    np.testing.assert_array_equal(outputs(loaded)[0], outputs(policy)[0])
+    notes = [r.getMessage() for r in caplog.records if "loaded unverified" in r.getMessage()]
+    assert len(notes) == 1 and "no sha256 of model.safetensors" in notes[0]
