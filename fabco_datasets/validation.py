@@ -50,7 +50,7 @@ from fabco_datasets.schema import (
     SIDECAR_PATH,
 )
 from fabco_envs.pose_checks import MAX_SPEED
-from fabco_envs.robot import RobotLimits, wrap_angle
+from fabco_envs.robot import robot_limits_from_file, wrap_angle
 from fabco_envs.task_env import OBSERVATION_MARGIN
 from fabco_envs.tasks import TASKS
 from fabco_feasibility.scores import haptic_pwm, training_weights
@@ -378,6 +378,11 @@ def _check_sidecar(sidecar: dict, info: dict, lengths: dict[int, int] | None) ->
         problems.append(f"{where}: task must be a non-empty string (the env id)")
     if sidecar.get("fps") != info.get("fps"):
         problems.append(f"{where}: fps {sidecar.get('fps')!r}, {INFO_PATH} says {info.get('fps')}")
+    if "robot_limits" in sidecar:
+        try:
+            robot_limits_from_file(sidecar["robot_limits"])
+        except ValueError as err:
+            problems.append(f"{where}: {err}")
     episodes = sidecar.get("episodes")
     if not isinstance(episodes, dict):
         return [*problems, f"{where}: episodes must be an object keyed by episode index"]
@@ -529,9 +534,9 @@ def _check_states(state, episode, sidecar, env, fps, where) -> list[str]:
     problems = []
     if sidecar.get("kind") == "robot":
         try:
-            limits = RobotLimits.from_dict(sidecar.get("robot_limits") or {})
-        except (TypeError, ValueError) as err:
-            return [f"{SIDECAR_PATH}: robot_limits: {err}"]
+            limits = robot_limits_from_file(sidecar.get("robot_limits"))
+        except ValueError:
+            return []  # reported by _check_sidecar
         low, high = env.robot_volume(limits)
         low, high, volume = low - REACH_TOLERANCE, high + REACH_TOLERANCE, "reachable box"
     else:

@@ -80,7 +80,7 @@ from torch import nn
 
 from fabco_dynamics.networks import IndependentMLPs, five_layer_mlp, numpy_forward, numpy_layers
 from fabco_envs.pose_checks import pose_range_problems, pose_step_problem
-from fabco_envs.robot import RobotLimits
+from fabco_envs.robot import RobotLimits, robot_limits_from_file
 from fabco_envs.robot_identity import robot_description, robot_mismatch
 from fabco_envs.tasks import task_spec
 from fabco_envs.workspace import workspace_excess
@@ -92,7 +92,13 @@ from fabco_feasibility.scores import (
     overall_feasibility,
     pose_difference,
 )
-from fabco_hub.checkpoint import SafetensorsModelMixin, check_task_rate
+from fabco_hub.checkpoint import (
+    MAX_STEPS,
+    MAX_WIDTH,
+    SafetensorsModelMixin,
+    check_size,
+    check_task_rate,
+)
 
 ESTIMATORS = ("fabco", "kinematic", "paper")
 IDM_INPUTS = ("paper", "delta", "motion")
@@ -233,16 +239,13 @@ class DynamicsModels(
         spec = task_spec(task)
         if estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
-        if not fps > 0:
-            raise ValueError(f"fps must be > 0, got {fps!r}")
         if idm_input not in IDM_INPUTS:
             raise ValueError(f"idm_input must be one of {IDM_INPUTS}, got {idm_input!r}")
         if idm_target not in IDM_TARGETS:
             raise ValueError(f"idm_target must be one of {IDM_TARGETS}, got {idm_target!r}")
-        if int(idm_past) != idm_past or idm_past < 1 or (idm_past > 1 and idm_input != "motion"):
-            raise ValueError(
-                f"idm_past must be 1, or >= 1 with idm_input='motion', got {idm_past!r}"
-            )
+        check_size("idm_past", idm_past, MAX_STEPS)
+        if idm_past > 1 and idm_input != "motion":
+            raise ValueError(f"idm_past must be 1 unless idm_input='motion', got {idm_past!r}")
         self.idm_input, self.idm_past, self.idm_target = idm_input, int(idm_past), idm_target
         self.task = task
         installed = robot_description(task)
@@ -252,7 +255,7 @@ class DynamicsModels(
             raise ValueError(f"these dynamics models were trained for another robot: {mismatch}")
         self.robot = installed if robot is None else robot
         self.fps = check_task_rate(task, fps)
-        self.robot_limits = RobotLimits.from_dict(robot_limits or {})
+        self.robot_limits = robot_limits_from_file(robot_limits)
         self.estimator = estimator
         self._kinematics: ArmKinematics | None = None
         if estimator == "kinematic":
@@ -261,8 +264,7 @@ class DynamicsModels(
             raise ValueError(f"slack must be a relative margin in [0, 1], got {slack!r}")
         self.slack = float(slack)
         for name, size in (("idm_hidden", idm_hidden), ("fdm_hidden", fdm_hidden)):
-            if not isinstance(size, int) or isinstance(size, bool) or size < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {size!r}")
+            check_size(name, size, MAX_WIDTH)
         if not isinstance(fdm_velocity, bool):
             raise ValueError(f"fdm_velocity must be true or false, got {fdm_velocity!r}")
         if not _finite_number(sigma_reach) or not sigma_reach > 0:

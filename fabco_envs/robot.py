@@ -27,6 +27,49 @@ Box3 = tuple[tuple[float, float, float], tuple[float, float, float]]
 
 
 @dataclass(frozen=True)
+class Plausible:
+    """The largest value of a :class:`RobotLimits` field that a robot of a FABCO task can have,
+    its unit, and why."""
+
+    bound: float
+    unit: str
+    reason: str
+
+
+PLAUSIBLE_LIMITS: dict[str, Plausible] = {
+    "max_linear_speed": Plausible(
+        5.0,
+        "m/s",
+        "the pose checks' step limit: far above any tabletop arm (Franka: 1.7 m/s), far "
+        "below a value in mm/s",
+    ),
+    "max_angular_speed": Plausible(
+        30.0, "rad/s", "far above any wrist (Franka: 2.6 rad/s), below a value in deg/s"
+    ),
+    "max_linear_accel": Plausible(
+        100.0, "m/s^2", "about 10 g, far above any arm (Franka: 13 m/s^2)"
+    ),
+    "max_angular_accel": Plausible(1000.0, "rad/s^2", "far above any wrist (Franka: 25 rad/s^2)"),
+    "lag": Plausible(
+        1.0, "s", "a robot a second behind its command cannot track a 20 Hz task; catches ms"
+    ),
+    "reach_margin": Plausible(
+        1.0, "m", "more than the whole task workspace; catches a margin in mm"
+    ),
+    "max_force": Plausible(
+        1000.0, "N", "far above what a peg insertion or tracing robot presses (Franka: ~100 N)"
+    ),
+    "max_torque": Plausible(100.0, "N m", "far above any wrist servo (Franka: 12 N m)"),
+}
+"""Upper bounds on :class:`RobotLimits` fields for robot limits that come from files
+(dataset sidecars, model configs): a value beyond them is a unit mistake or a corrupted file,
+not a robot. ``RobotLimits`` itself accepts any positive value, for experiments in simulation;
+:meth:`RobotLimits.implausible` applies these."""
+MAX_REACH_M = 5.0
+"""Largest coordinate of a ``reachable_box`` (m): the pose checks' 5 m from the origin."""
+
+
+@dataclass(frozen=True)
 class RobotLimits:
     """Speed, acceleration and workspace limits of the robot (SI units).
 
@@ -87,6 +130,22 @@ class RobotLimits:
                 self, "reachable_box", (tuple(map(float, low)), tuple(map(float, high)))
             )
 
+    def implausible(self) -> list[str]:
+        """One line per field beyond what a robot of a FABCO task can do (``PLAUSIBLE_LIMITS``,
+        ``MAX_REACH_M``), naming the field, its value, the bound and the unit."""
+        problems = [
+            f"robot_limits.{name} = {getattr(self, name)!r} {p.unit} is more than any robot of "
+            f"the task can do (at most {p.bound:g} {p.unit}: {p.reason})"
+            for name, p in PLAUSIBLE_LIMITS.items()
+            if getattr(self, name) > p.bound
+        ]
+        if self.reachable_box is not None and np.abs(self.reachable_box).max() > MAX_REACH_M:
+            problems.append(
+                f"robot_limits.reachable_box = {self.reachable_box!r} m reaches beyond "
+                f"{MAX_REACH_M:g} m from the origin (in mm?)"
+            )
+        return problems
+
     def reach(self, workspace_low: np.ndarray, workspace_high: np.ndarray) -> np.ndarray:
         """The reachable box for a task workspace, as a (2, 3) array ``[low, high]`` (m)."""
         if self.reachable_box is not None:
@@ -114,6 +173,21 @@ class RobotLimits:
 
 def _is_number(value: object) -> bool:
     return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+
+
+def robot_limits_from_file(value: object) -> RobotLimits:
+    """``RobotLimits`` from the ``robot_limits`` of a sidecar or model config (``None``: the
+    defaults). Raises ``ValueError`` naming the field for anything but an object of its fields,
+    an invalid field or a value beyond :meth:`RobotLimits.implausible`'s bounds."""
+    if value is not None and not isinstance(value, dict):
+        raise ValueError(f"robot_limits must be an object of RobotLimits fields, got {value!r}")
+    try:
+        limits = RobotLimits.from_dict(value or {})
+    except TypeError as err:
+        raise ValueError(f"robot_limits: {err}") from err
+    if problems := limits.implausible():
+        raise ValueError(problems[0])
+    return limits
 
 
 def as_robot_limits(value: RobotLimits | dict | None) -> RobotLimits:

@@ -62,6 +62,25 @@ def check_config(config: object, cls: type, source: str) -> None:
         )
 
 
+MAX_WIDTH = 4096
+"""Largest hidden width (``hidden``, ``idm_hidden``, ``fdm_hidden``) a model config may ask
+for: 16 times the largest default (256), about 70 M weights in the five-layer networks, far
+more than 6-D poses need; a larger value is a typo or a damaged file, and would otherwise
+fail only in the allocator."""
+MAX_STEPS = 600
+"""Largest chunk length ``k`` and look-back (``history``, ``idm_past``), in control steps:
+the longest episode of any FABCO task (circle tracing, 30 s at 20 Hz), past which a chunk or
+a look-back can never be used."""
+
+
+def check_size(name: str, value: object, maximum: int, minimum: int = 1) -> int:
+    """``value`` after checking it is an integer in ``[minimum, maximum]``; else ``ValueError``
+    naming ``name``, the value and the bounds."""
+    if not isinstance(value, int) or isinstance(value, bool) or not minimum <= value <= maximum:
+        raise ValueError(f"{name} must be an integer in [{minimum}, {maximum}], got {value!r}")
+    return value
+
+
 def check_task_rate(task: str | None, fps: object) -> float:
     """``fps`` as a float after checking it is the control rate of ``task``'s env (Hz).
 

@@ -36,7 +36,14 @@ import torch
 from torch import nn
 
 from fabco_dynamics.networks import five_layer_mlp
-from fabco_hub.checkpoint import SafetensorsModelMixin, check_task_rate
+from fabco_envs.robot import robot_limits_from_file
+from fabco_hub.checkpoint import (
+    MAX_STEPS,
+    MAX_WIDTH,
+    SafetensorsModelMixin,
+    check_size,
+    check_task_rate,
+)
 from fabco_policies.ensembling import TemporalEnsembler
 
 DIRECTION_SPEED = 0.02
@@ -78,16 +85,14 @@ class ChunkingPolicy(
         history: int = 0,
     ) -> None:
         super().__init__()
-        for name, size in (
-            ("state_dim", state_dim),
-            ("action_dim", action_dim),
-            ("k", k),
-            ("hidden", hidden),
+        for name, size, maximum in (
+            ("state_dim", state_dim, MAX_WIDTH),
+            ("action_dim", action_dim, MAX_WIDTH),
+            ("k", k, MAX_STEPS),
+            ("hidden", hidden, MAX_WIDTH),
         ):
-            if not isinstance(size, int) or isinstance(size, bool) or size < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {size!r}")
-        if not isinstance(history, int) or isinstance(history, bool) or history < 0:
-            raise ValueError(f"history must be an integer >= 0, got {history!r}")
+            check_size(name, size, maximum)
+        check_size("history", history, MAX_STEPS, minimum=0)
         if history and state_dim != 6:
             raise ValueError("a direction of travel (history > 0) needs 6-D pose states")
         if not isinstance(newest_first, bool):
@@ -98,6 +103,8 @@ class ChunkingPolicy(
             robot_limits = None if robot_limits is None else json.loads(json.dumps(robot_limits))
         except TypeError as err:
             raise TypeError(f"robot_limits must be JSON-serialisable: {err}") from err
+        if robot_limits is not None:
+            robot_limits_from_file(robot_limits)
         self.state_dim = state_dim
         self.action_dim = action_dim
         self.k = k

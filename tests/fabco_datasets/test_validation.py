@@ -454,3 +454,39 @@ def test_a_dataset_without_its_tasks_file_is_refused(demo: Path) -> None:
 def test_a_mistyped_info_field_is_named_not_a_crash(demo: Path, key, value, what) -> None:
     _edit_json(demo / INFO, lambda info: info.update({key: value}))
     assert validate_dataset(demo) == [f"{INFO}: {key} {value!r} must be {what}"]
+
+
+# ---------------------------------------------------------------- plausibility of robot limits
+@pytest.mark.parametrize("kind", ["demonstrations", "robot"])
+@pytest.mark.parametrize(
+    ("limits", "message"),
+    [
+        (
+            {"max_linear_speed": 100},
+            "robot_limits.max_linear_speed = 100 m/s is more than any robot of the task can "
+            "do (at most 5 m/s",
+        ),
+        ({"lag": 50}, "robot_limits.lag = 50 s is more than any robot of the task can do"),
+        ("fast", "robot_limits must be an object of RobotLimits fields, got 'fast'"),
+    ],
+)
+def test_implausible_robot_limits_in_the_sidecar_are_refused(
+    templates: dict[str, Path],
+    tmp_path: Path,
+    kind: str,
+    limits: object,
+    message: str,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    root = tmp_path / kind
+    shutil.copytree(templates[kind], root)
+    edited = limits if isinstance(limits, str) else fabco_envs.RobotLimits().to_dict() | limits
+    _edit_json(root / SIDECAR_PATH, lambda s: s.update(robot_limits=edited))
+
+    problems = validate_dataset(root)
+
+    assert len(problems) == 1 and problems[0].startswith(f"{SIDECAR_PATH}: {message}"), problems
+    capsys.readouterr()
+    assert dataset_cli.main(["validate", str(root)]) == 1
+    captured = capsys.readouterr()
+    assert message in captured.out + captured.err

@@ -25,7 +25,19 @@ from support.models import make_dynamics, make_policy
         ({"slack": float("nan")}, "slack must be"),
         ({"fps": 1000}, "fps=1000, but fabco/PegInsertion-v0 runs at 20 Hz"),
         ({"fps": float("inf")}, "fps must be a finite number"),
-        ({"idm_hidden": 0}, "idm_hidden must be an integer >= 1"),
+        ({"idm_hidden": 0}, r"idm_hidden must be an integer in \[1, 4096\], got 0"),
+        ({"idm_hidden": 10**7}, r"idm_hidden must be an integer in \[1, 4096\], got 10000000"),
+        ({"fdm_hidden": 10**5}, r"fdm_hidden must be an integer in \[1, 4096\]"),
+        (
+            {"idm_input": "motion", "idm_past": 10**6},
+            r"idm_past must be an integer in \[1, 600\]",
+        ),
+        ({"fps": "20"}, r"fps must be a finite number > 0 \(Hz\), got '20'"),
+        ({"robot_limits": "fast"}, "robot_limits must be an object of RobotLimits fields"),
+        (
+            {"robot_limits": {"max_linear_speed": 100}},
+            r"robot_limits.max_linear_speed = 100 m/s is more than .* \(at most 5 m/s",
+        ),
         ({"fdm_velocity": "yes"}, "fdm_velocity must be true or false"),
         ({"sigma_reach": float("nan")}, "sigma_reach must be > 0"),
         ({"sigma_limit": 0.002}, "sigma_limit must be two values"),
@@ -42,8 +54,17 @@ def test_dynamics_config_values_are_checked(kwargs: dict, message: str) -> None:
     [
         ({"task": CIRCLE_TRACING_ID, "fps": 1000.0}, "runs at 20 Hz"),
         ({"task": "fabco/Juggling-v0"}, "unknown task 'fabco/Juggling-v0'"),
-        ({"k": 0}, "k must be an integer >= 1"),
-        ({"hidden": 2.5}, "hidden must be an integer >= 1"),
+        ({"k": 0}, r"k must be an integer in \[1, 600\], got 0"),
+        ({"k": 10**6}, r"k must be an integer in \[1, 600\], got 1000000"),
+        ({"hidden": 2.5}, r"hidden must be an integer in \[1, 4096\], got 2.5"),
+        ({"hidden": 10**7}, r"hidden must be an integer in \[1, 4096\], got 10000000"),
+        ({"history": 10**5}, r"history must be an integer in \[0, 600\]"),
+        ({"fps": "20"}, r"fps must be a finite number > 0 \(Hz\), got '20'"),
+        ({"robot_limits": "fast"}, "robot_limits must be an object of RobotLimits fields"),
+        (
+            {"robot_limits": {"max_angular_speed": 180}},
+            r"robot_limits.max_angular_speed = 180 rad/s is more than .* \(at most 30 rad/s",
+        ),
         ({"newest_first": "no"}, "newest_first must be true or false"),
     ],
 )
@@ -113,3 +134,50 @@ def test_edited_policy_rate_does_not_load(tmp_path: Path) -> None:
     _edit_config(tmp_path, lambda c: c.update(fps=1000))
     with pytest.raises(ValueError, match=f"invalid config.json: fps=1000, but {PEG_INSERTION_ID}"):
         load_model(ChunkingPolicy, tmp_path)
+
+
+@pytest.mark.parametrize("kind", sorted(MAKERS))
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda c: c.update(fps="20"), "fps must be a finite number > 0 (Hz), got '20'"),
+        (
+            lambda c: c.update(robot_limits="fast"),
+            "robot_limits must be an object of RobotLimits fields, got 'fast'",
+        ),
+        (
+            lambda c: c.update(robot_limits={"max_linear_speed": 100}),
+            "robot_limits.max_linear_speed = 100 m/s is more than any robot of the task",
+        ),
+    ],
+)
+def test_saved_configs_name_the_bad_field(
+    kind: str, edit: Callable[[dict], None], message: str, tmp_path: Path
+) -> None:
+    make, cls = MAKERS[kind]
+    make().save_pretrained(tmp_path)
+    _edit_config(tmp_path, edit)
+    for load in (cls.from_pretrained, lambda p: load_model(cls, p)):
+        with pytest.raises(ValueError) as err:
+            load(tmp_path)
+        assert message in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("kind", "field", "value", "bound"),
+    [
+        ("dynamics", "idm_hidden", 10**7, 4096),
+        ("policy", "hidden", 10**7, 4096),
+        ("policy", "k", 10**6, 600),
+    ],
+)
+def test_oversized_saved_networks_are_refused_before_allocation(
+    kind: str, field: str, value: int, bound: int, tmp_path: Path
+) -> None:
+    make, cls = MAKERS[kind]
+    make().save_pretrained(tmp_path)
+    _edit_config(tmp_path, lambda c: c.update({field: value}))
+    with pytest.raises(
+        ValueError, match=rf"{field} must be an integer in \[\d, {bound}\], got {value}"
+    ):
+        load_model(cls, tmp_path)
