@@ -30,17 +30,21 @@ fine. Checked:
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
 import numpy as np
+import packaging.version
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
+from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
+from lerobot.datasets.utils import DatasetInfo
 
 from fabco_datasets.schema import (
     DATA_DIR,
     DEFAULT_COLUMNS,
+    DEFAULT_FEATURES,
     DEFAULT_TASKS_PATH,
     DEMO_FEATURES,
     EPISODES_DIR,
@@ -48,6 +52,7 @@ from fabco_datasets.schema import (
     SCHEMAS,
     SIDECAR_FORMAT_VERSION,
     SIDECAR_PATH,
+    STATS_PATH,
 )
 from fabco_envs.pose_checks import MAX_SPEED
 from fabco_envs.robot import RobotLimits, wrap_angle
@@ -87,7 +92,8 @@ AGGREGATIONS = {"fabco": "min", "paper": "mean"}
 
 
 def validate_dataset(root: str | Path) -> list[str]:
-    """Problems found in the FABCO dataset at ``root``; ``[]`` when it is well-formed."""
+    """Problems found in the FABCO dataset at ``root``; ``[]`` when it is well-formed. Each
+    problem starts with the file (or folder) it is in and names the field."""
     root = Path(root)
     info, problems = _read_json(root / INFO_PATH, INFO_PATH)
     if not isinstance(info, dict):
@@ -96,23 +102,25 @@ def validate_dataset(root: str | Path) -> list[str]:
         return problems + type_problems
     sidecar, sidecar_problems = _read_json(root / SIDECAR_PATH, f"{SIDECAR_PATH} (FABCO sidecar)")
     problems += sidecar_problems
-    features = info.get("features", {})
+    problems += _check_stats(root)
+    features = info["features"]
     kind = sidecar.get("kind") if isinstance(sidecar, dict) else None
     problems += _check_features(features, kind if kind in SCHEMAS else None)
-    columns = [k for k in (*DEMO_FEATURES, *DEFAULT_COLUMNS) if k in features]
-    table, data_problems = _read_data(root, columns)
+    if any(k not in features for k in DEFAULT_COLUMNS):
+        return problems  # without LeRobot's columns the data cannot be read in order
+    table, files, data_problems = _read_data(root, features)
     problems += data_problems
     episodes: dict[int, int] | None = None
     if table is not None:
-        problems += _check_values(table, features)
-        episodes, episode_problems = _check_episodes(table, info)
+        problems += _check_values(table, files)
+        episodes, episode_problems = _check_episodes(table, files, info)
         problems += episode_problems
         problems += _check_episode_meta(root, episodes)
-        problems += _check_tasks(root, table)
+        problems += _check_tasks(root, table, info)
     if isinstance(sidecar, dict):
         problems += _check_sidecar(sidecar, info, episodes)
         if table is not None and kind in SCHEMAS:
-            problems += _check_consistency(table, sidecar, info)
+            problems += _check_consistency(table, files, sidecar, info)
     elif sidecar is not None:
         problems.append(f"{SIDECAR_PATH}: must hold a JSON object")
     return problems
@@ -122,21 +130,73 @@ def _is_count(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
+def _is_codebase_version(value: object) -> bool:
+    """A ``vMAJOR.MINOR`` string of the major version this lerobot reads (it refuses older
+    majors and is not written for newer ones)."""
+    if not isinstance(value, str):
+        return False
+    try:
+        return packaging.version.parse(value).major == CODEBASE_MAJOR
+    except packaging.version.InvalidVersion:
+        return False
+
+
+CODEBASE_MAJOR = packaging.version.parse(CODEBASE_VERSION).major
 INFO_TYPES = {
+    "codebase_version": (
+        f"a LeRobot v{CODEBASE_MAJOR}.x version string like {CODEBASE_VERSION!r}",
+        _is_codebase_version,
+    ),
     "fps": ("a number > 0 (frames per second)", lambda v: _is_number(v) and v > 0),
     "total_episodes": ("an integer >= 0", _is_count),
     "total_frames": ("an integer >= 0", _is_count),
+    "total_tasks": ("an integer >= 0", _is_count),
     "features": ("an object keyed by feature name", lambda v: isinstance(v, dict)),
 }
-"""Fields of ``meta/info.json`` every check reads, with the type LeRobot writes them as."""
+"""Fields of ``meta/info.json`` that the checks or ``LeRobotDataset`` read, with the type
+LeRobot writes them as."""
 
 
 def _check_info_types(info: dict) -> list[str]:
-    """``meta/info.json`` fields of the wrong type (e.g. ``"fps": "20"``), each named."""
-    return [
+    """``meta/info.json`` fields of the wrong type (e.g. ``"fps": "20"``), each named, and
+    anything else lerobot's own ``DatasetInfo`` refuses."""
+    problems = [
         f"{INFO_PATH}: {key} {info.get(key)!r} must be {what}"
         for key, (what, ok) in INFO_TYPES.items()
         if not ok(info.get(key))
+    ]
+    if not problems:
+        problems = _check_feature_specs(info["features"])
+    if not problems:
+        try:
+            DatasetInfo.from_dict(copy.deepcopy(info))
+        except (TypeError, ValueError, AttributeError) as err:
+            problems.append(f"{INFO_PATH}: LeRobot cannot read it ({err})")
+    return problems
+
+
+def _check_stats(root: Path) -> list[str]:
+    """``meta/stats.json`` may be absent (LeRobot loads without it), but not garbage."""
+    if not (root / STATS_PATH).exists():
+        return []
+    stats, problems = _read_json(root / STATS_PATH, STATS_PATH)
+    if problems or isinstance(stats, dict):
+        return problems
+    return [f"{STATS_PATH}: must hold a JSON object keyed by feature name"]
+
+
+def _check_feature_specs(features: dict) -> list[str]:
+    """Each feature of ``meta/info.json`` is an object with a dtype string and a shape."""
+    return [
+        f"{INFO_PATH}: features.{key} must be an object with a dtype (string) and a shape "
+        f"(list of integers), got {spec!r}"
+        for key, spec in features.items()
+        if not (
+            isinstance(spec, dict)
+            and isinstance(spec.get("dtype"), str)
+            and isinstance(spec.get("shape"), list | tuple)
+            and all(_is_count(n) for n in spec["shape"])
+        )
     ]
 
 
@@ -159,7 +219,10 @@ def _check_features(features: dict, kind: str | None) -> list[str]:
     if kind is not None:
         missing = [k for k in SCHEMAS[kind] if k not in features]
         if missing:
-            problems.append(f"missing columns for FABCO {KIND_NAMES[kind]}: {', '.join(missing)}")
+            problems.append(
+                f"{INFO_PATH}: features lack the columns of FABCO {KIND_NAMES[kind]}: "
+                + ", ".join(missing)
+            )
         labels = [k for k in DEMO_FEATURES if k not in SCHEMAS[kind] and k in features]
         if labels:
             problems.append(
@@ -173,120 +236,143 @@ def _check_features(features: dict, kind: str | None) -> list[str]:
         }
         if all(lacks.values()):
             problems.append(
-                "features match neither FABCO schema: "
+                f"{INFO_PATH}: features match neither FABCO schema: "
                 + "; ".join(f"{name} need {', '.join(m)}" for name, m in lacks.items())
             )
     for key, spec in DEMO_FEATURES.items():  # ROBOT_FEATURES is a subset with the same specs
         if key not in features:
             continue
         found = features[key]
-        if found.get("dtype") != spec["dtype"]:
+        if found["dtype"] != spec["dtype"]:
+            problems.append(f"{INFO_PATH}: {key}: dtype {found['dtype']}, expected {spec['dtype']}")
+        if list(found["shape"]) != list(spec["shape"]):
             problems.append(
-                f"{key}: dtype {found.get('dtype')} in {INFO_PATH}, expected {spec['dtype']}"
-            )
-        if list(found.get("shape") or []) != list(spec["shape"]):
-            problems.append(
-                f"{key}: shape {found.get('shape')} in {INFO_PATH}, expected {list(spec['shape'])}"
+                f"{INFO_PATH}: {key}: shape {list(found['shape'])}, expected {list(spec['shape'])}"
             )
         if spec["names"] is not None and found.get("names") != spec["names"]:
-            problems.append(f"{key}: names {found.get('names')}, expected {spec['names']}")
+            problems.append(
+                f"{INFO_PATH}: {key}: names {found.get('names')}, expected {spec['names']}"
+            )
     return problems
 
 
-def _read_data(root: Path, columns: list[str]) -> tuple[pa.Table | None, list[str]]:
-    files = sorted(root.glob(f"{DATA_DIR}/*/*.parquet"))
-    if not files:
-        return None, [f"{DATA_DIR}/: no parquet files"]
-    tables, problems = [], []
-    for path in files:
+def _read_data(root: Path, features: dict) -> tuple[pa.Table | None, np.ndarray, list[str]]:
+    """The FABCO and LeRobot columns of every data file, concatenated, with the file of each
+    row (names relative to ``root``), after checking each file's columns against
+    ``info.json`` and their arrow types against the schema (LeRobot casts every file to
+    ``info.json``'s features, and the toolkit's reader expects fixed-size lists)."""
+    paths = sorted(root.glob(f"{DATA_DIR}/*/*.parquet"))
+    if not paths:
+        return None, np.array([], dtype=object), [f"{DATA_DIR}/: no parquet files"]
+    checked = [k for k in (*DEMO_FEATURES, *DEFAULT_COLUMNS) if k in features]
+    tables, files, problems = [], [], []
+    for path in paths:
         rel = path.relative_to(root).as_posix()
         try:
             table = pq.read_table(path)
         except (pa.ArrowException, OSError) as err:
             problems.append(f"{rel}: unreadable parquet ({err})")
             continue
-        absent = [c for c in columns if c not in table.column_names]
+        absent = [c for c in features if c not in table.column_names]
         if absent:
             problems.append(
                 f"{rel}: columns listed in {INFO_PATH} are missing: {', '.join(absent)}"
             )
+        extra = [c for c in table.column_names if c not in features]
+        if extra:
+            problems.append(
+                f"{rel}: columns not listed in {INFO_PATH}'s features: {', '.join(extra)} "
+                "(LeRobotDataset cannot load the file)"
+            )
+        if absent or extra:
             continue
-        tables.append(table.select(columns))
+        column_problems = [
+            f"{rel}: {key}: {problem}"
+            for key in checked
+            if (problem := _column_problem(table[key], _SPECS.get(key, features[key])))
+        ]
+        problems += column_problems
+        if not column_problems:
+            tables.append(table.select(checked))
+            files.append(np.full(table.num_rows, rel, dtype=object))
     if problems:
-        return None, problems
-    try:
-        return pa.concat_tables(tables), []
-    except pa.ArrowInvalid as err:
-        return None, [f"{DATA_DIR}/: the parquet files have different schemas ({err})"]
+        return None, np.array([], dtype=object), problems
+    return pa.concat_tables(tables), np.concatenate(files), []
 
 
-def _values(column: pa.ChunkedArray) -> tuple[np.ndarray | None, pa.DataType, str | None]:
-    """Column values as (frames, width), the element type, and a shape problem if any."""
+_SPECS = {**DEFAULT_FEATURES, **DEMO_FEATURES}
+"""The schema of every column the checks read (``ROBOT_FEATURES`` is a subset)."""
+
+
+def _column_problem(column: pa.ChunkedArray, spec: dict) -> str | None:
+    """Why one file's column does not hold ``spec`` (dtype and shape), or None."""
+    if column.null_count:
+        return f"{column.null_count} null value(s)"
+    width = int(np.prod(spec["shape"]))
+    dtype = pa.from_numpy_dtype(np.dtype(spec["dtype"]))
+    found = column.type
+    if pa.types.is_fixed_size_list(found):
+        found_width, found_dtype = found.list_size, found.value_type
+    elif pa.types.is_list(found):
+        return f"lists of varying length, expected {width} value(s) of {spec['dtype']} per frame"
+    else:
+        found_width, found_dtype = 1, found
+    if found_dtype != dtype:
+        return f"data dtype {found_dtype}, expected {spec['dtype']}"
+    if found_width != width:
+        return f"{found_width} value(s) per frame, expected {width}"
+    return None
+
+
+def _values(column: pa.ChunkedArray) -> np.ndarray:
+    """Column values as (frames, width): a fixed-size list column or a scalar one (the types
+    :func:`_column_problem` lets through)."""
     array = column.combine_chunks()
-    if pa.types.is_list(array.type) or pa.types.is_fixed_size_list(array.type):
-        widths = pc.unique(pc.list_value_length(array)).to_pylist()
-        if len(widths) != 1:
-            return None, array.type.value_type, f"rows have different lengths {sorted(widths)}"
+    if pa.types.is_fixed_size_list(array.type):
         flat = array.flatten().to_numpy(zero_copy_only=False)
-        return flat.reshape(len(array), widths[0]), array.type.value_type, None
-    return array.to_numpy(zero_copy_only=False).reshape(-1, 1), array.type, None
+        return flat.reshape(len(array), array.type.list_size)
+    return array.to_numpy(zero_copy_only=False).reshape(-1, 1)
 
 
-def _check_values(table: pa.Table, features: dict) -> list[str]:
-    """Per-column element dtype and width (against the schema), nulls, finiteness and ranges."""
+def _first_at(files: np.ndarray, episode: np.ndarray, frame: np.ndarray):
+    """``where(bad)`` for masks over the rows: the file of the first bad row, and which
+    frame it is (``unit``: what ``bad`` counts)."""
+
+    def where(bad: np.ndarray, unit: str = "frame(s)") -> tuple[str, str]:
+        first = int(np.flatnonzero(bad if bad.ndim == 1 else bad.any(axis=1))[0])
+        at = f"episode {episode[first]}, frame {frame[first]}"
+        return files[first], f"{int(bad.sum())} {unit}, first at {at}"
+
+    return where
+
+
+def _check_values(table: pa.Table, files: np.ndarray) -> list[str]:
+    """Finiteness and ranges of the float columns (their types are checked per file)."""
     problems = []
-    episode = table["episode_index"].to_numpy() if "episode_index" in table.column_names else None
-    frame = table["frame_index"].to_numpy() if "frame_index" in table.column_names else None
-
-    def where(bad: np.ndarray) -> str:
-        count = int(bad.sum())
-        first = int(np.flatnonzero(bad.any(axis=1))[0])
-        at = (
-            f"row {first}"
-            if episode is None or frame is None
-            else f"episode {episode[first]}, frame {frame[first]}"
-        )
-        return f"{count} value(s), first at {at}"
-
+    where = _first_at(files, table["episode_index"].to_numpy(), table["frame_index"].to_numpy())
     for key in table.column_names:
-        column = table[key]
-        if column.null_count:
-            problems.append(f"{key}: {column.null_count} null value(s) in the data")
-            continue
-        values, dtype, shape_problem = _values(column)
-        if values is None:
-            problems.append(f"{key}: {shape_problem}")
-            continue
-        expected = DEMO_FEATURES.get(key, features[key])  # the schema, not what info.json says
-        if dtype != pa.from_numpy_dtype(np.dtype(expected["dtype"])):
-            problems.append(f"{key}: data dtype {dtype}, expected {expected['dtype']}")
-        width = int(np.prod(expected["shape"]))
-        if values.shape[1] != width:
-            problems.append(f"{key}: {values.shape[1]} value(s) per frame, expected {width}")
-            continue
+        values = _values(table[key])
         if not np.issubdtype(values.dtype, np.floating):
             continue
-        non_finite = ~np.isfinite(values)
-        if non_finite.any():
-            problems.append(f"{key}: NaN or inf, {where(non_finite)}")
-            continue
+        checks = [("NaN or inf", ~np.isfinite(values))]
         if key in UNIT_INTERVAL_COLUMNS:
-            outside = (values < 0.0) | (values > 1.0)
-            if outside.any():
-                problems.append(f"{key}: outside [0, 1], {where(outside)}")
+            checks.append(("outside [0, 1]", (values < 0.0) | (values > 1.0)))
         if key in BINARY_COLUMNS:
-            not_binary = ~np.isin(values, (0.0, 1.0))
-            if not_binary.any():
-                problems.append(f"{key}: not in {{0, 1}}, {where(not_binary)}")
+            checks.append(("not in {0, 1}", ~np.isin(values, (0.0, 1.0))))
+        for what, bad in checks:
+            if bad.any():
+                file, at = where(bad, "value(s)")
+                problems.append(f"{file}: {key}: {what}, {at}")
+                break
     return problems
 
 
-def _check_episodes(table: pa.Table, info: dict) -> tuple[dict[int, int] | None, list[str]]:
-    """Episode lengths, frame indices and timestamps; returns ``{episode: length}``."""
-    if any(c not in table.column_names for c in ("episode_index", "frame_index", "timestamp")):
-        return None, []
+def _check_episodes(
+    table: pa.Table, files: np.ndarray, info: dict
+) -> tuple[dict[int, int], list[str]]:
+    """Episode lengths, frame indices, timestamps and ``index``; returns ``{episode: length}``."""
     problems = []
-    fps = info.get("fps")
+    fps = info["fps"]
     episode = table["episode_index"].to_numpy()
     frame = table["frame_index"].to_numpy()
     timestamp = table["timestamp"].to_numpy().astype(np.float64)
@@ -294,73 +380,103 @@ def _check_episodes(table: pa.Table, info: dict) -> tuple[dict[int, int] | None,
     for e in np.unique(episode):
         rows = np.flatnonzero(episode == e)
         lengths[int(e)] = len(rows)
+        file = files[rows[0]]
         if len(rows) < MIN_EPISODE_LENGTH:
             problems.append(
-                f"episode {e}: {len(rows)} frame(s), at least {MIN_EPISODE_LENGTH} needed"
+                f"{file}: episode_index: episode {e} has {len(rows)} frame(s), at least "
+                f"{MIN_EPISODE_LENGTH} needed"
             )
         if not np.array_equal(frame[rows], np.arange(len(rows))):
-            problems.append(f"episode {e}: frame_index does not count 0, 1, …, {len(rows) - 1}")
-        steps = np.diff(timestamp[rows])
-        if fps and len(steps) and np.any(np.abs(steps - 1.0 / fps) > TIMESTAMP_TOLERANCE_S):
             problems.append(
-                f"episode {e}: timestamps step by {float(np.median(steps)):.6g} s, "
+                f"{file}: frame_index of episode {e} does not count 0, 1, …, {len(rows) - 1}"
+            )
+        steps = np.diff(timestamp[rows])
+        if len(steps) and np.any(np.abs(steps - 1.0 / fps) > TIMESTAMP_TOLERANCE_S):
+            problems.append(
+                f"{file}: timestamp of episode {e} steps by {float(np.median(steps)):.6g} s, "
                 f"inconsistent with fps {fps} (1/fps = {1.0 / fps:.6g} s)"
             )
-    if "index" in table.column_names and not np.array_equal(
-        np.sort(table["index"].to_numpy()), np.arange(table.num_rows)
-    ):
-        problems.append(f"index does not count 0 … {table.num_rows - 1}")
-    if info.get("total_frames") != table.num_rows:
+    index = table["index"].to_numpy()
+    counts = np.bincount(index[(index >= 0) & (index < len(index))], minlength=len(index))
+    misplaced = (index < 0) | (index >= len(index))
+    misplaced[~misplaced] = counts[index[~misplaced]] > 1
+    if misplaced.any():
+        file = files[np.flatnonzero(misplaced)[0]]
+        problems.append(f"{file}: index does not count 0 … {table.num_rows - 1} over the data")
+    if info["total_frames"] != table.num_rows:
         problems.append(
-            f"{INFO_PATH}: total_frames {info.get('total_frames')}, the data has {table.num_rows}"
+            f"{INFO_PATH}: total_frames {info['total_frames']}, the data has {table.num_rows}"
         )
-    if info.get("total_episodes") != len(lengths):
+    if info["total_episodes"] != len(lengths):
         problems.append(
-            f"{INFO_PATH}: total_episodes {info.get('total_episodes')}, the data has {len(lengths)}"
+            f"{INFO_PATH}: total_episodes {info['total_episodes']}, the data has {len(lengths)}"
         )
     elif sorted(lengths) != list(range(len(lengths))):
+        file = files[np.flatnonzero(episode >= len(lengths))[0]]
         problems.append(
-            f"episode_index must count 0 … {len(lengths) - 1} (LeRobot reads episodes by "
-            f"index), the data has {', '.join(map(str, sorted(lengths)))}"
+            f"{file}: episode_index must count 0 … {len(lengths) - 1} (LeRobot reads episodes "
+            f"by index), the data has {', '.join(map(str, sorted(lengths)))}"
         )
     return lengths, problems
 
 
-def _check_tasks(root: Path, table: pa.Table) -> list[str]:
-    """``meta/tasks.parquet`` exists (``LeRobotDataset`` cannot load without it) and has a
-    row for every ``task_index`` of the data."""
+def _check_tasks(root: Path, table: pa.Table, info: dict) -> list[str]:
+    """``meta/tasks.parquet`` exists (``LeRobotDataset`` cannot load without it), has a row
+    for every ``task_index`` of the data and as many rows as ``total_tasks`` counts (LeRobot
+    reads no tasks when it is 0)."""
     path = root / DEFAULT_TASKS_PATH
     if not path.is_file():
         return [f"{DEFAULT_TASKS_PATH}: missing (LeRobotDataset needs it to load the dataset)"]
     try:
-        listed = set(pq.read_table(path, columns=["task_index"])["task_index"].to_pylist())
+        listed = pq.read_table(path, columns=["task_index"])["task_index"].to_pylist()
     except (pa.ArrowException, OSError, KeyError) as err:
         return [f"{DEFAULT_TASKS_PATH}: unreadable or without task_index ({err})"]
-    if "task_index" in table.column_names:
-        used = set(table["task_index"].to_pylist())
-        if unknown := sorted(used - listed):
-            return [f"{DEFAULT_TASKS_PATH}: no row for task_index {unknown} of the data"]
-    return []
+    problems = []
+    if info["total_tasks"] != len(listed):
+        problems.append(
+            f"{INFO_PATH}: total_tasks {info['total_tasks']}, {DEFAULT_TASKS_PATH} has "
+            f"{len(listed)}"
+        )
+    if unknown := sorted(set(table["task_index"].to_pylist()) - set(listed)):
+        problems.append(f"{DEFAULT_TASKS_PATH}: task_index: no row for {unknown} of the data")
+    return problems
 
 
 def _check_episode_meta(root: Path, lengths: dict[int, int] | None) -> list[str]:
-    """``meta/episodes/`` lists the data's episodes with the data's lengths."""
-    files = sorted(root.glob(f"{EPISODES_DIR}/*/*.parquet"))
-    if not files:
+    """``meta/episodes/`` lists the data's episodes, once each, with the data's lengths."""
+    paths = sorted(root.glob(f"{EPISODES_DIR}/*/*.parquet"))
+    if not paths:
         return [f"{EPISODES_DIR}/: no parquet files"]
-    try:
-        table = pa.concat_tables(
-            pq.read_table(f, columns=["episode_index", "length"]) for f in files
+    listed: dict[int, tuple[str, int]] = {}
+    problems = []
+    for path in paths:
+        rel = path.relative_to(root).as_posix()
+        try:
+            table = pq.read_table(path, columns=["episode_index", "length"])
+        except (pa.ArrowException, OSError, KeyError) as err:
+            problems.append(f"{rel}: unreadable or without episode_index and length ({err})")
+            continue
+        rows = zip(table["episode_index"].to_pylist(), table["length"].to_pylist(), strict=True)
+        for e, length in rows:
+            if e in listed:
+                problems.append(f"{rel}: episode_index {e} is listed twice")
+            listed[e] = (rel, length)
+    if problems or lengths is None:
+        return problems
+    if extra := sorted(set(listed) - set(lengths)):
+        problems.append(
+            f"{listed[extra[0]][0]}: episode_index {', '.join(map(str, extra))} not in the data"
         )
-    except (pa.ArrowException, OSError, KeyError) as err:
-        return [f"{EPISODES_DIR}/: unreadable ({err})"]
-    listed = dict(zip(table["episode_index"].to_pylist(), table["length"].to_pylist(), strict=True))
-    if lengths is not None and listed != lengths:
-        differ = sorted(e for e in set(listed) | set(lengths) if listed.get(e) != lengths.get(e))
-        return [
-            f"{EPISODES_DIR}/: episodes {differ} disagree with the data (missing or other length)"
-        ]
-    return []
+    if missing := sorted(set(lengths) - set(listed)):
+        problems.append(
+            f"{EPISODES_DIR}/: episode_index: no row for episode(s) "
+            f"{', '.join(map(str, missing))} of the data"
+        )
+    for e in sorted(set(listed) & set(lengths)):
+        rel, length = listed[e]
+        if length != lengths[e]:
+            problems.append(f"{rel}: length of episode {e} is {length}, the data has {lengths[e]}")
+    return problems
 
 
 def _check_sidecar(sidecar: dict, info: dict, lengths: dict[int, int] | None) -> list[str]:
@@ -384,10 +500,13 @@ def _check_sidecar(sidecar: dict, info: dict, lengths: dict[int, int] | None) ->
     if lengths is not None:
         expected = {str(e) for e in lengths}
         if missing := sorted(expected - set(episodes), key=int):
-            problems.append(f"{where}: no entry for dataset episode(s) {', '.join(missing)}")
+            problems.append(
+                f"{where}: episodes has no entry for dataset episode(s) {', '.join(missing)}"
+            )
         if extra := sorted(set(episodes) - expected):
             problems.append(
-                f"{where}: entries for episode(s) not in the dataset: {', '.join(extra)}"
+                f"{where}: episodes has entries for episode(s) not in the dataset: "
+                + ", ".join(extra)
             )
     if kind == "demonstrations":
         for key, entry in episodes.items():
@@ -458,7 +577,7 @@ def _check_demo_entry(entry: object, length: int | None = None) -> list[str]:
     return problems
 
 
-def _check_consistency(table: pa.Table, sidecar: dict, info: dict) -> list[str]:
+def _check_consistency(table: pa.Table, files: np.ndarray, sidecar: dict, info: dict) -> list[str]:
     """Does the data fit the task, the robot and the labelling parameters of the sidecar?"""
     task = sidecar.get("task")
     if not isinstance(task, str) or not task:
@@ -468,49 +587,39 @@ def _check_consistency(table: pa.Table, sidecar: dict, info: dict) -> list[str]:
     env = TASKS[task].env_class
     problems = []
     rate = env.metadata["render_fps"]
-    if _is_number(info.get("fps")) and info["fps"] != rate:
+    if info["fps"] != rate:
         problems.append(f"{INFO_PATH}: fps {info['fps']}, but {task} runs at {rate} Hz")
     columns = {}
     for key in (*DEMO_FEATURES, "episode_index", "frame_index"):
         if key in table.column_names:
-            values, _, _ = _values(table[key])
-            width = int(np.prod(DEMO_FEATURES[key]["shape"])) if key in DEMO_FEATURES else 1
-            if (
-                values is None
-                or values.shape[1] != width
-                or not np.all(np.isfinite(values.astype(np.float64)))
-            ):
+            values = _values(table[key]).astype(np.float64)
+            if not np.all(np.isfinite(values)):
                 return problems  # reported by _check_values
-            columns[key] = values.astype(np.float64)
-    if "episode_index" not in columns or "frame_index" not in columns:
-        return problems
+            columns[key] = values
     episode = columns["episode_index"][:, 0].astype(int)
-    frame = columns["frame_index"][:, 0].astype(int)
-
-    def where(bad: np.ndarray) -> str:
-        first = int(np.flatnonzero(bad)[0])
-        return f"{int(bad.sum())} frame(s), first at episode {episode[first]}, frame {frame[first]}"
-
+    where = _first_at(files, episode, columns["frame_index"][:, 0].astype(int))
     target = columns.get("observation.environment_state")
     if target is not None:
         off = np.abs(target - env.target).max(axis=1) > TARGET_TOLERANCE
         if off.any():
             found = ", ".join(f"{v:.3f}" for v in target[np.flatnonzero(off)[0]])
+            file, at = where(off)
             problems.append(
-                f"observation.environment_state ({found}) is not {task}'s target "
-                f"({', '.join(f'{v:.3f}' for v in env.target)}) in {where(off)}: the sidecar's "
+                f"{file}: observation.environment_state ({found}) is not {task}'s target "
+                f"({', '.join(f'{v:.3f}' for v in env.target)}) in {at}: the sidecar's "
                 "task does not match the data"
             )
     state = columns.get("observation.state")
     if state is not None:
-        problems += _check_states(state, episode, sidecar, env, info.get("fps"), where)
+        problems += _check_states(state, episode, sidecar, env, info["fps"], where)
     action = columns.get("action")
     if action is not None:
         fast = _faster_than_plausible(action)
         if fast.any():
+            file, at = where(fast)
             problems.append(
-                f"action: twists faster than {MAX_PLAUSIBLE_SPEED[0]:g} m/s or "
-                f"{MAX_PLAUSIBLE_SPEED[1]:g} rad/s in {where(fast)} (m/s, rad/s expected)"
+                f"{file}: action: twists faster than {MAX_PLAUSIBLE_SPEED[0]:g} m/s or "
+                f"{MAX_PLAUSIBLE_SPEED[1]:g} rad/s in {at} (m/s, rad/s expected)"
             )
     if sidecar.get("kind") == "demonstrations" and isinstance(sidecar.get("episodes"), dict):
         problems += _check_labels(columns, episode, sidecar["episodes"], where)
@@ -542,23 +651,26 @@ def _check_states(state, episode, sidecar, env, fps, where) -> list[str]:
     if outside.any():
         biggest = float(np.abs(state[:, :3]).max())
         hint = " (positions in mm?)" if biggest > 10 else ""
+        file, at = where(outside)
         problems.append(
-            f"observation.state: positions outside {sidecar['task']}'s {volume} in "
-            f"{where(outside)}{hint}; the sidecar's task or the units do not match the data"
+            f"{file}: observation.state: positions outside {sidecar['task']}'s {volume} in "
+            f"{at}{hint}; the sidecar's task or the units do not match the data"
         )
     angles = np.abs(state[:, 3:]).max(axis=1) > np.pi + 1e-6
     if angles.any():
-        problems.append(f"observation.state: angles outside [-π, π] in {where(angles)} (degrees?)")
-    if _is_number(fps) and fps > 0 and len(state) > 1:
+        file, at = where(angles)
+        problems.append(f"{file}: observation.state: angles outside [-π, π] in {at} (degrees?)")
+    if len(state) > 1:
         same = episode[1:] == episode[:-1]
         step = np.diff(state, axis=0)
         step[:, 3:] = wrap_angle(step[:, 3:])
         fast = np.zeros(len(state), dtype=bool)
         fast[1:] = same & _faster_than_plausible(step * fps)
         if fast.any():
+            file, at = where(fast)
             problems.append(
-                f"observation.state: steps faster than {MAX_PLAUSIBLE_SPEED[0]:g} m/s or "
-                f"{MAX_PLAUSIBLE_SPEED[1]:g} rad/s at {fps} Hz in {where(fast)}"
+                f"{file}: observation.state: steps faster than {MAX_PLAUSIBLE_SPEED[0]:g} m/s or "
+                f"{MAX_PLAUSIBLE_SPEED[1]:g} rad/s at {fps} Hz in {at}"
                 " (mm, degrees or the wrong fps?)"
             )
     return problems
@@ -620,7 +732,12 @@ def _check_labels(columns, episode, entries, where) -> list[str]:
             bad[name][rows] = mismatch
             if mismatch.any():
                 said.setdefault(name, text)  # the parameters of the first episode that disagrees
-    return [f"{key}: not {said[key]} in {where(mask)}" for key, mask in bad.items() if mask.any()]
+    problems = []
+    for key, mask in bad.items():
+        if mask.any():
+            file, at = where(mask)
+            problems.append(f"{file}: {key}: not {said[key]} in {at}")
+    return problems
 
 
 def _is_number(value: object) -> bool:

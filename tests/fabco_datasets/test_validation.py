@@ -78,7 +78,7 @@ def test_missing_columns_are_listed(demo: Path) -> None:
     pq.write_table(pq.read_table(demo / DATA).drop_columns(["weight", "haptic.pwm"]), demo / DATA)
 
     assert validate_dataset(demo) == [
-        "missing columns for FABCO demonstrations: weight, haptic.pwm"
+        f"{INFO}: features lack the columns of FABCO demonstrations: weight, haptic.pwm"
     ]
 
 
@@ -93,8 +93,8 @@ def test_wrong_dtype(demo: Path) -> None:
     _edit_json(demo / INFO, lambda info: info["features"]["action"].update(dtype="float64"))
 
     assert validate_dataset(demo) == [
-        f"action: dtype float64 in {INFO}, expected float32",
-        "feasibility: data dtype double, expected float32",
+        f"{INFO}: action: dtype float64, expected float32",
+        f"{DATA}: feasibility: data dtype double, expected float32",
     ]
 
 
@@ -103,8 +103,8 @@ def test_wrong_shape(demo: Path) -> None:
     _edit_json(demo / INFO, lambda info: info["features"]["feasibility.pose"].update(shape=[5]))
 
     assert validate_dataset(demo) == [
-        f"feasibility.pose: shape [5] in {INFO}, expected [6]",
-        "feasibility.pose: 5 value(s) per frame, expected 6",
+        f"{INFO}: feasibility.pose: shape [5], expected [6]",
+        f"{DATA}: feasibility.pose: 5 value(s) per frame, expected 6",
     ]
 
 
@@ -125,7 +125,7 @@ def test_values_out_of_range(demo: Path, key: str, value: float, message: str) -
 
     width = 1 if values.ndim == 1 else values.shape[1]
     assert validate_dataset(demo) == [
-        f"{message}, {2 * width} value(s), first at episode 1, frame 3"
+        f"{DATA}: {message}, {2 * width} value(s), first at episode 1, frame 3"
     ]
 
 
@@ -137,22 +137,25 @@ def test_nan_or_inf(demo: Path, value: float) -> None:
     _set_column(demo, "observation.state", values, pa.float32())
 
     assert validate_dataset(demo) == [
-        "observation.state: NaN or inf, 1 value(s), first at episode 0, frame 4"
+        f"{DATA}: observation.state: NaN or inf, 1 value(s), first at episode 0, frame 4"
     ]
 
 
 def test_an_episode_shorter_than_two_frames(tmp_path: Path) -> None:
     root = make_fabco_dataset(tmp_path / "short", lengths=(5, 1))
 
-    assert validate_dataset(root) == ["episode 1: 1 frame(s), at least 2 needed"]
+    assert validate_dataset(root) == [
+        f"{DATA}: episode_index: episode 1 has 1 frame(s), at least 2 needed"
+    ]
 
 
 def test_timestamps_inconsistent_with_fps(demo: Path) -> None:
     _set_column(demo, "timestamp", _column(demo, "timestamp") * 2.0, pa.float32())
 
     assert validate_dataset(demo) == [
-        "episode 0: timestamps step by 0.1 s, inconsistent with fps 20 (1/fps = 0.05 s)",
-        "episode 1: timestamps step by 0.1 s, inconsistent with fps 20 (1/fps = 0.05 s)",
+        f"{DATA}: timestamp of episode {e} steps by 0.1 s, inconsistent with fps 20 "
+        "(1/fps = 0.05 s)"
+        for e in (0, 1)
     ]
 
 
@@ -197,8 +200,8 @@ def _drop_dynamics(sidecar: dict) -> None:
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (_drop_episode, "no entry for dataset episode(s) 1"),
-        (_add_episode, "entries for episode(s) not in the dataset: 7"),
+        (_drop_episode, "episodes has no entry for dataset episode(s) 1"),
+        (_add_episode, "episodes has entries for episode(s) not in the dataset: 7"),
         (lambda s: s.update(fps=30), f"fps 30, {INFO} says 20"),
         (lambda s: s.update(format_version=2), "format_version 2, expected 1"),
         (
@@ -244,7 +247,7 @@ def test_weight_must_agree_with_feasibility_kappa_and_gamma(demo: Path) -> None:
     _set_column(demo, "haptic.pwm", pwm, pa.float32())
 
     assert validate_dataset(demo) == [
-        "weight: not what feasibility, kappa 0.7 and gamma 10 give in 1 frame(s), "
+        f"{DATA}: weight: not what feasibility, kappa 0.7 and gamma 10 give in 1 frame(s), "
         "first at episode 0, frame 3"
     ]
 
@@ -253,7 +256,7 @@ def test_all_weights_zero_with_feasible_steps_is_a_problem(demo: Path) -> None:
     _set_column(demo, "weight", np.zeros_like(_column(demo, "weight")), pa.float32())
 
     (problem,) = validate_dataset(demo)
-    assert problem.startswith("weight: not what feasibility, kappa 0.7 and gamma 10 give")
+    assert problem.startswith(f"{DATA}: weight: not what feasibility, kappa 0.7 and gamma 10")
 
 
 def test_a_changed_gamma_makes_the_weights_disagree(demo: Path) -> None:
@@ -261,7 +264,7 @@ def test_a_changed_gamma_makes_the_weights_disagree(demo: Path) -> None:
     _edit_json(demo / SIDECAR_PATH, lambda s: [e.update(gamma=1) for e in s["episodes"].values()])
 
     assert validate_dataset(demo)[0].startswith(
-        "weight: not what feasibility, kappa 0.7 and gamma 1"
+        f"{DATA}: weight: not what feasibility, kappa 0.7 and gamma 1"
     )
 
 
@@ -269,7 +272,7 @@ def test_haptic_pwm_must_agree_with_feasibility_and_tau(demo: Path) -> None:
     _edit_json(demo / SIDECAR_PATH, _episode0(tau=0.1))
 
     (problem,) = validate_dataset(demo)
-    assert problem.startswith("haptic.pwm: not what feasibility and tau 0.1 give")
+    assert problem.startswith(f"{DATA}: haptic.pwm: not what feasibility and tau 0.1 give")
     assert problem.endswith("first at episode 0, frame 0")
 
 
@@ -278,7 +281,7 @@ def test_feasibility_must_be_the_estimators_aggregate(demo: Path) -> None:
 
     (problem,) = validate_dataset(demo)
     assert problem.startswith(
-        "feasibility: not the mean of feasibility.pose (estimator 'paper') in 12 frame(s)"
+        f"{DATA}: feasibility: not the mean of feasibility.pose (estimator 'paper') in 12 frame(s)"
     )
 
 
@@ -287,7 +290,8 @@ def test_a_sidecar_whose_task_was_edited_does_not_match_the_data(demo: Path) -> 
 
     problems = validate_dataset(demo)
     assert problems[0].startswith(
-        "observation.environment_state (-0.150, 0.000, 0.060) is not fabco/CircleTracing-v0's "
+        f"{DATA}: observation.environment_state (-0.150, 0.000, 0.060) is not "
+        "fabco/CircleTracing-v0's "
         "target (0.000, 0.000, 0.000) in 21 frame(s)"
     )
     assert problems[0].endswith("the sidecar's task does not match the data")
@@ -315,7 +319,7 @@ def test_states_in_millimetres_are_named(demo: Path) -> None:
 
     problems = validate_dataset(demo)
     assert problems[0].startswith(
-        "observation.state: positions outside fabco/PegInsertion-v0's observation volume"
+        f"{DATA}: observation.state: positions outside fabco/PegInsertion-v0's observation volume"
     )
     assert "(positions in mm?)" in problems[0]
 
@@ -326,7 +330,8 @@ def test_angles_in_degrees_are_named(demo: Path) -> None:
     _set_column(demo, "observation.state", state, pa.float32())
 
     assert any(
-        p.startswith("observation.state: angles outside [-π, π]") and p.endswith("(degrees?)")
+        p.startswith(f"{DATA}: observation.state: angles outside [-π, π]")
+        and p.endswith("(degrees?)")
         for p in validate_dataset(demo)
     )
 
@@ -337,7 +342,8 @@ def test_a_jump_no_one_could_make_is_named(demo: Path) -> None:
     _set_column(demo, "observation.state", state, pa.float32())
 
     assert validate_dataset(demo) == [
-        "observation.state: steps faster than 5 m/s or 30 rad/s at 20 Hz in 2 frame(s), "
+        f"{DATA}: observation.state: steps faster than 5 m/s or 30 rad/s at 20 Hz in "
+        "2 frame(s), "
         "first at episode 0, frame 5 (mm, degrees or the wrong fps?)"
     ]
 
@@ -353,7 +359,8 @@ def test_implausible_actions_are_named(
     _set_column(root, "action", action, pa.float32())
 
     assert validate_dataset(root) == [
-        "action: twists faster than 5 m/s or 30 rad/s in 1 frame(s), first at episode 0, "
+        f"{DATA}: action: twists faster than 5 m/s or 30 rad/s in 1 frame(s), first at "
+        "episode 0, "
         "frame 7 (m/s, rad/s expected)"
     ]
 
@@ -367,7 +374,7 @@ def test_robot_data_past_the_reachable_box(templates: dict[str, Path], tmp_path:
 
     (problem,) = validate_dataset(root)
     assert problem.startswith(
-        "observation.state: positions outside fabco/PegInsertion-v0's reachable box"
+        f"{DATA}: observation.state: positions outside fabco/PegInsertion-v0's reachable box"
     )
 
 
@@ -428,7 +435,8 @@ def _renumber_episode(root: Path, old: int, new: int) -> None:
 def test_an_episode_index_gap_is_refused_not_silently_dropped(demo: Path) -> None:
     _renumber_episode(demo, 1, 3)
     assert validate_dataset(demo) == [
-        "episode_index must count 0 … 1 (LeRobot reads episodes by index), the data has 0, 3"
+        f"{DATA}: episode_index must count 0 … 1 (LeRobot reads episodes by index), the data "
+        "has 0, 3"
     ]
     with pytest.raises(ValueError, match="counts 2 episodes, but the data has no episode 1"):
         load_episodes(demo)
