@@ -63,6 +63,27 @@ def read_info(root: str | Path) -> dict:
     return info
 
 
+def check_required_columns(
+    root: str | Path, required: tuple[str, ...], repo_id: str | None = None
+) -> dict:
+    """``meta/info.json`` of the dataset at ``root`` after checking it lists the ``required``
+    features; raises ``ValueError`` naming those it lacks (and, for FABCO labels, the command
+    that adds them)."""
+    root = Path(root)
+    info = read_info(root)
+    if missing := [k for k in required if k not in info["features"]]:
+        message = f"dataset {repo_id or root.name} at {root} lacks required columns: " + ", ".join(
+            missing
+        )
+        if labels := [k for k in missing if k in LABEL_COLUMNS]:
+            message += (
+                f" ({', '.join(labels)} are FABCO labels; `fabco-dataset record` labels"
+                " demonstrations)"
+            )
+        raise ValueError(message)
+    return info
+
+
 def load_episodes(
     root: str | Path,
     repo_id: str | None = None,
@@ -78,16 +99,8 @@ def load_episodes(
     """
     root = Path(root)
     name = repo_id or root.name
-    info = read_info(root)
+    info = check_required_columns(root, required, repo_id)
     features = info["features"]
-    if missing := [k for k in required if k not in features]:
-        message = f"dataset {name} at {root} lacks required columns: {', '.join(missing)}"
-        if labels := [k for k in missing if k in LABEL_COLUMNS]:
-            message += (
-                f" ({', '.join(labels)} are FABCO labels; `fabco-dataset record` labels"
-                " demonstrations)"
-            )
-        raise ValueError(message)
     total = int(info["total_episodes"])
     files = sorted(str(p) for p in root.glob(f"{DATA_DIR}/*/*.parquet"))
     if total == 0 or not files:

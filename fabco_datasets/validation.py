@@ -41,6 +41,7 @@ import pyarrow.parquet as pq
 from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 from lerobot.datasets.utils import DatasetInfo
 
+from fabco_datasets.episodes import check_required_columns, load_episodes
 from fabco_datasets.schema import (
     DATA_DIR,
     DEFAULT_COLUMNS,
@@ -124,6 +125,30 @@ def validate_dataset(root: str | Path) -> list[str]:
     elif sidecar is not None:
         problems.append(f"{SIDECAR_PATH}: must hold a JSON object")
     return problems
+
+
+def check_valid_dataset(root: str | Path) -> None:
+    """Raise ``ValueError`` (one line: the count and the first problem) unless
+    :func:`validate_dataset` finds ``root`` a valid FABCO dataset."""
+    problems = validate_dataset(root)
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise ValueError(
+            f"{root} is not a valid FABCO dataset: {problems[0]}{more}; "
+            f"`fabco-dataset validate {root}` lists every problem"
+        )
+
+
+def load_valid_episodes(
+    root: str | Path, required: tuple[str, ...] = ("observation.state", "action")
+) -> list[dict[str, np.ndarray]]:
+    """:func:`~fabco_datasets.episodes.load_episodes` after the checks of ``fabco-dataset
+    validate``: what every command that reads a dataset uses, so a corrupt file ends in the
+    problem that names it, not in an error deep inside the reader. The ``required`` columns
+    are named first (an unlabelled dataset gets the command that labels it)."""
+    check_required_columns(root, required)
+    check_valid_dataset(root)
+    return load_episodes(root, required=required)
 
 
 def _is_count(value: object) -> bool:

@@ -33,8 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fabco_datasets.episodes import load_episodes, read_info, read_sidecar
-from fabco_datasets.validation import recording_notes, validate_dataset
+from fabco_datasets.episodes import read_info, read_sidecar
+from fabco_datasets.validation import load_valid_episodes, recording_notes, validate_dataset
 from fabco_pipelines.cli_support import (
     EXIT_FAILURE,
     EXIT_OK,
@@ -112,7 +112,7 @@ def _inspect(args: argparse.Namespace) -> int:
             "subject",
             "demo",
         ]
-        episodes = load_episodes(root, required=("feasibility", "weight", "haptic.pwm"))
+        episodes = load_valid_episodes(root, required=("feasibility", "weight", "haptic.pwm"))
         rows = []
         for ep in episodes:
             entry = entries.get(str(ep["episode_index"]), {})
@@ -133,7 +133,7 @@ def _inspect(args: argparse.Namespace) -> int:
         )
     else:
         headers = ["episode", "length", "mean speed (m/s)"]
-        episodes = load_episodes(root, required=("observation.state",))
+        episodes = load_valid_episodes(root, required=("observation.state",))
         rows = [
             [ep["episode_index"], len(ep["observation.state"]), f"{_mean_speed(ep, fps):.3f}"]
             for ep in episodes
@@ -158,7 +158,7 @@ def _plot(args: argparse.Namespace) -> int:
         raise ValueError(f"{root} holds robot data; the feedback figure needs demonstrations")
     episodes = {
         ep["episode_index"]: ep
-        for ep in load_episodes(root, required=("feasibility", "feasibility.pose"))
+        for ep in load_valid_episodes(root, required=("feasibility", "feasibility.pose"))
     }
     if args.episode not in episodes:
         raise ValueError(f"{root} has no episode {args.episode} (episodes 0…{len(episodes) - 1})")

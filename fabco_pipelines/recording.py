@@ -51,7 +51,7 @@ from tqdm.auto import tqdm
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_datasets.feedback_figure import plot_feedback
-from fabco_datasets.validation import INFO_PATH, MIN_EPISODE_LENGTH
+from fabco_datasets.validation import INFO_PATH, MIN_EPISODE_LENGTH, check_valid_dataset
 from fabco_datasets.writer import FabcoDatasetWriter
 from fabco_demonstrators.haptics import HapticDevice, open_haptics
 from fabco_demonstrators.pose_sources import (
@@ -481,6 +481,8 @@ def record_session(
             robot_limits=env.unwrapped.robot_limits,
             fps=fps,
         ) as writer:
+            if not fresh:
+                check_valid_dataset(root)  # the earlier demonstrations are read back below
             done = _replay_earlier(
                 root, meta_base, performer, env, estimator, models, (kappa, gamma, tau)
             )

@@ -18,9 +18,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from fabco_datasets.episodes import load_episodes, read_sidecar
+from fabco_datasets.episodes import read_sidecar
 from fabco_datasets.robot_recording import record_robot_data
-from fabco_datasets.validation import validate_dataset
+from fabco_datasets.validation import load_valid_episodes
 from fabco_dynamics.evaluation import dynamics_report
 from fabco_dynamics.models import DynamicsModels
 from fabco_dynamics.training import (
@@ -80,7 +80,7 @@ def robot_episodes(root: Path, env_id: str | None = None) -> list[RobotEpisode]:
         raise ValueError(f"{root} holds robot data of {sidecar.get('task')!r}, not {env_id!r}")
     return [
         RobotEpisode(e["observation.state"].astype(float), e["action"].astype(float))
-        for e in load_episodes(root, required=("observation.state", "action"))
+        for e in load_valid_episodes(root, required=("observation.state", "action"))
     ]
 
 
@@ -186,18 +186,6 @@ class PolicyRun:
     output_dir: Path
 
 
-def check_valid_dataset(root: Path) -> None:
-    """Raise ``ValueError`` (one line: the count and the first problem) unless
-    ``validate_dataset`` finds ``root`` a valid FABCO dataset."""
-    problems = validate_dataset(root)
-    if problems:
-        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
-        raise ValueError(
-            f"{root} is not a valid FABCO dataset: {problems[0]}{more}; "
-            f"`fabco-dataset validate {root}` lists every problem"
-        )
-
-
 def _demonstration_sidecar(root: Path) -> dict[str, Any]:
     sidecar = read_sidecar(root)
     if sidecar.get("kind") != "demonstrations":
@@ -261,7 +249,7 @@ def policy_episodes(
             "feasibility": e["feasibility"].astype(np.float64),
             "episode_index": e["episode_index"],
         }
-        for e in load_episodes(root, required=POLICY_COLUMNS)
+        for e in load_valid_episodes(root, required=POLICY_COLUMNS)
         if e["episode_index"] in chosen
     ]
 
@@ -295,10 +283,9 @@ def train_policy_from_dataset(
     dataset_root = Path(dataset_root)
     output_dir = check_output_dir(output_dir, "--output-dir")
     sidecar = _demonstration_sidecar(dataset_root)
-    data = policy_episodes(dataset_root, episodes)  # names missing label columns first
+    data = policy_episodes(dataset_root, episodes)  # validated; missing labels named first
     if not data:
         raise ValueError(f"{dataset_root}: no episodes selected by {episodes!r}")
-    check_valid_dataset(dataset_root)
     weights = np.concatenate([e["weights"] for e in data])
     if fpl and not weights.sum() > 0:
         raise NoFeasibleStepsError(
@@ -360,7 +347,7 @@ def reference_paths(root: str | Path, env_id: str | None = None) -> list[np.ndar
     if env_id is not None and sidecar.get("task") != env_id:
         raise ValueError(f"{root} holds demonstrations of {sidecar.get('task')!r}, not {env_id!r}")
     paths = []
-    for e in load_episodes(root, required=("observation.state",)):
+    for e in load_valid_episodes(root, required=("observation.state",)):
         frame = sidecar["episodes"].get(str(e["episode_index"]), {}).get("success_frame")
         end = None if frame is None else frame + 1
         paths.append(e["observation.state"][:end, :3].astype(np.float64))

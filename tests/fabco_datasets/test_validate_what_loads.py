@@ -19,9 +19,8 @@ from lerobot.datasets import LeRobotDataset
 
 from fabco_datasets.episodes import load_episodes
 from fabco_datasets.validation import validate_dataset
-from fabco_datasets.writer import FabcoDatasetWriter
 
-from support.dataset_factory import TASK, _frames, demo_episode_entry
+from support.dataset_factory import write_fabco_dataset
 
 REPO = "fabco/corrupted"
 D0, D1 = "data/chunk-000/file-000.parquet", "data/chunk-000/file-001.parquet"
@@ -172,13 +171,7 @@ CORRUPTIONS: dict[str, tuple[Corruption, str | None]] = {
 @pytest.fixture(scope="module")
 def template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Two demonstrations of 4 and 3 frames, committed one at a time by the writer."""
-    root = tmp_path_factory.mktemp("what_loads") / "template"
-    rng = np.random.default_rng(0)
-    with FabcoDatasetWriter.open(root, REPO, "demonstrations", task=TASK, robot_limits={}) as w:
-        for episode, length in enumerate((4, 3)):
-            frames = _frames("demonstrations", length, rng)
-            arrays = {key: np.stack([f[key] for f in frames]) for key in frames[0]}
-            w.write_episode(arrays, TASK, demo_episode_entry(episode))
+    root = write_fabco_dataset(tmp_path_factory.mktemp("what_loads") / "template", REPO)
     assert sorted(p.name for p in (root / "data/chunk-000").iterdir()) == [
         Path(D0).name,
         Path(D1).name,

@@ -60,7 +60,9 @@ def test_validate_prints_one_line_per_problem(
     assert code == 1
     lines = out.splitlines()
     assert "meta/fabco.json (FABCO sidecar): missing" in lines
-    assert any(line.startswith("features match neither FABCO schema") for line in lines)
+    assert any(
+        line.startswith("meta/info.json: features match neither FABCO schema") for line in lines
+    )
     assert f"{len(lines)} problem(s)" in err
 
 

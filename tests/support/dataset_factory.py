@@ -140,6 +140,24 @@ def make_fabco_dataset(
     return root
 
 
+def write_fabco_dataset(
+    root: Path, repo_id: str = "fabco/test-written", lengths: tuple[int, ...] = (4, 3)
+) -> Path:
+    """Demonstrations written by the toolkit's own writer, one commit per episode, so each
+    episode has its own data file (``data/chunk-000/file-00N.parquet``); returns ``root``."""
+    from fabco_datasets.writer import FabcoDatasetWriter
+
+    rng = np.random.default_rng(0)
+    with FabcoDatasetWriter.open(
+        root, repo_id, "demonstrations", task=TASK, robot_limits={}
+    ) as writer:
+        for episode, length in enumerate(lengths):
+            frames = _frames("demonstrations", length, rng)
+            arrays = {key: np.stack([f[key] for f in frames]) for key in frames[0]}
+            writer.write_episode(arrays, TASK, demo_episode_entry(episode))
+    return root
+
+
 def make_plain_dataset(root: Path, repo_id: str = "someone/plain", length: int = 8) -> Path:
     """A plain LeRobot dataset (``observation.state`` and ``action`` only, no sidecar)."""
     features = {key: ROBOT_FEATURES[key] for key in ("observation.state", "action")}
