@@ -255,9 +255,15 @@ def _read_csv(path: Path) -> tuple[NDArray[np.float64], NDArray[np.float64], lis
         if tuple(header) != REPLAY_FIELDS:
             raise _column_error(path, header, line=1)
         for fields in reader:
-            if not fields or all(not v.strip() for v in fields):
-                continue  # blank line
+            # An empty line holds no sample; a row of separators with blank fields is a
+            # sample whose values were lost, which must not silently vanish from the path.
+            if not fields or (len(fields) == 1 and not fields[0].strip()):
+                continue
             line = reader.line_num
+            if all(not v.strip() for v in fields):
+                raise ReplayFileError(
+                    path, f"a row of {len(fields)} blank fields (a sample without values)", line
+                )
             if len(fields) != len(REPLAY_FIELDS):
                 raise ReplayFileError(
                     path, f"expected {len(REPLAY_FIELDS)} values, got {len(fields)}", line

@@ -168,6 +168,20 @@ def test_csv_lines_count_blank_lines_and_header(tmp_path):
         ReplaySource(path)
 
 
+@pytest.mark.parametrize("blank", [",,,,,,", " , , , , , , ", ",,"])
+def test_a_row_of_blank_fields_is_an_error_not_a_skipped_line(tmp_path, blank):
+    path = tmp_path / "blank.csv"
+    path.write_text(csv_text(*GOOD_ROWS[:2], blank, *GOOD_ROWS[2:]))
+    with pytest.raises(ReplayFileError, match=re.escape(f"{path}, line 4: a row of")):
+        ReplaySource(path)
+
+
+def test_empty_lines_hold_no_sample_and_are_allowed(tmp_path):
+    path = tmp_path / "spaced.csv"
+    path.write_text(csv_text(GOOD_ROWS[0], "", GOOD_ROWS[1], "   ", *GOOD_ROWS[2:]) + "\n\n")
+    assert len(ReplaySource(path).demonstrations()[0]) == len(GOOD_ROWS)
+
+
 def npz_fields(n: int = 6) -> dict[str, np.ndarray]:
     t = np.arange(n) / 20.0
     return {"t": t, **{k: np.zeros(n) for k in ["x", "y", "z", "roll", "pitch", "yaw"]}}
