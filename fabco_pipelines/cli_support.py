@@ -192,6 +192,21 @@ non_negative_int = _int_at_least(0)
 """An ``argparse`` type: an integer >= 0 (a seed)."""
 
 
+def follow_link(path: str | Path, what: str) -> Path:
+    """``path``, or the folder a symbolic link at ``path`` points to: what a command writes
+    lands in that folder, and undoing a failed first write empties the folder, never removes
+    the link. A dangling link is refused naming ``path`` (writing through it would fail on a
+    temporary path the user never gave)."""
+    path = Path(path)
+    if not path.is_symlink():
+        return path
+    if not path.exists():
+        raise ValueError(
+            f"{what} {path} is a symbolic link to {os.readlink(path)}, which does not exist"
+        )
+    return path.resolve()
+
+
 def check_output_dir(path: str | Path, what: str = "output folder") -> Path:
     """``path`` as a ``Path`` after checking, before any work, that it can be written: it is
     a folder or absent, and its nearest existing ancestor is a writable folder. Raises

@@ -74,6 +74,7 @@ from fabco_feasibility.scores import (
     training_weights,
 )
 from fabco_hub.models import load_model
+from fabco_pipelines.cli_support import check_output_dir, follow_link
 
 CONDITIONS = ("none", "visual", "haptic", "visuo-haptic")
 HAPTIC_CONDITIONS = ("haptic", "visuo-haptic")
@@ -427,6 +428,13 @@ def record_session(
     """
     if condition not in CONDITIONS:
         raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
+    given = Path(root)
+    if given.exists() and not given.is_dir():
+        raise ValueError(f"--root {given} is a file, not a dataset folder")
+    root = follow_link(given, "--root")
+    figures_dir = Path(figures_dir) if figures_dir is not None else given.parent / "figures"
+    if condition in VISUAL_CONDITIONS:
+        check_output_dir(figures_dir, "--figures")
     spec = task_spec(env_id)
     models = load_model(DynamicsModels, str(dynamics), expected_task=env_id)
     env = gym.make(env_id, mode="demonstration", max_episode_steps=DEMONSTRATION_STEPS)
@@ -448,12 +456,8 @@ def record_session(
                 "(its poses are fixed)"
             )
         start_poses = check_start_poses(env_id, start_poses)
-    root = Path(root)
-    if root.exists() and not root.is_dir():
-        raise ValueError(f"--root {root} is a file, not a dataset folder")
     fresh = not root.exists() or not any(root.iterdir())
     existed = root.exists()
-    figures_dir = Path(figures_dir) if figures_dir is not None else root.parent / "figures"
     estimator = OnlineFeasibility(models, tau)
     meta_base = {
         "condition": condition,
@@ -475,7 +479,7 @@ def record_session(
     try:
         with FabcoDatasetWriter.open(
             root,
-            repo_id or root.name,
+            repo_id or given.name,
             "demonstrations",
             task=env_id,
             robot_limits=env.unwrapped.robot_limits,
@@ -519,7 +523,7 @@ def record_session(
                         poses,
                         labels.f_t,
                         labels.f_td,
-                        figures_dir / f"{root.name}_demo{index:03d}.png",
+                        figures_dir / f"{given.name}_demo{index:03d}.png",
                         workspace=workspace,
                         title=f"{env_id} subject {subject}, {condition}, demonstration {index}",
                         fps=fps,

@@ -33,7 +33,7 @@ from fabco_dynamics.training import (
 from fabco_envs.robot import RobotLimits
 from fabco_envs.robot_episodes import RobotDataConfig
 from fabco_hub.models import load_model
-from fabco_pipelines.cli_support import check_output_dir
+from fabco_pipelines.cli_support import check_output_dir, follow_link
 from fabco_policies.evaluation import EvaluationConfig, evaluate_policy
 from fabco_policies.lerobot_plugin.conversion import (
     lerobot_policy_type,
@@ -118,6 +118,7 @@ def train_dynamics_models(
     output_dir = check_output_dir(output_dir, "--output-dir")
     limits = robot_limits if robot_limits is not None else RobotLimits()
     root = Path(dataset_root) if dataset_root is not None else output_dir / ROBOT_DATA_DIR
+    root = follow_link(root, "--dataset-root")
     if dataset_root is not None and root.exists() and not root.is_dir():
         raise ValueError(f"--dataset-root {root} is a file, not a dataset folder")
     fresh = not root.exists() or not any(root.iterdir())

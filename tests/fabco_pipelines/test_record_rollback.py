@@ -104,3 +104,47 @@ def test_a_failure_during_the_first_demonstration_restores_the_empty_folder(
     with pytest.raises(RuntimeError, match="injected"):
         _record(root, peg_dynamics_dir, replay)
     assert root.is_dir() and list(root.iterdir()) == []
+
+
+def test_a_root_linked_to_an_empty_folder_is_followed_and_restored(
+    tmp_path: Path, peg_dynamics_dir: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    poses = peg_insertion.feasible_reference().sample(20)
+    replay = _write_replay(tmp_path / "ok.csv", np.arange(len(poses)) / 20.0, poses)
+    target = tmp_path / "disk" / "demos"
+    target.mkdir(parents=True)
+    link = tmp_path / "demos"
+    link.symlink_to(target)
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("labelling failed (injected)")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(recording, "label_demonstration", broken)
+        with pytest.raises(RuntimeError, match="injected"):  # not "rmtree on a symbolic link"
+            _record(link, peg_dynamics_dir, replay)
+    assert link.is_symlink() and target.is_dir() and list(target.iterdir()) == []
+    assert len(_record(link, peg_dynamics_dir, replay)) == 1
+    assert (target / "meta" / "info.json").is_file() and link.is_symlink()
+
+
+def test_a_dangling_root_link_is_refused_naming_it(tmp_path: Path, capsys) -> None:
+    link = tmp_path / "demos"
+    link.symlink_to(tmp_path / "gone")
+    with pytest.raises(ValueError, match=f"--root {link} is a symbolic link to .*gone, which"):
+        _record(link, "unused", tmp_path / "unused.csv")
+    assert not list(tmp_path.glob(".*creating*"))
+
+
+def test_a_figures_path_that_is_a_file_fails_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    taken = tmp_path / "figures.png"
+    taken.write_text("x")
+    argv = ["record", "--env", PEG, "--condition", "visual", "--demonstrator", "sim"]
+    argv += ["--subject", "0", "--episodes", "1", "--dynamics", "not/loaded"]
+    argv += ["--root", str(tmp_path / "demos"), "--figures", str(taken)]
+    assert dataset_cli.main(argv) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert f"--figures {taken} is a file, not a folder" in line
+    assert not (tmp_path / "demos").exists()
