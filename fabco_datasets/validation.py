@@ -2,8 +2,15 @@
 
 ``validate_dataset(root)`` reads ``meta/info.json``, the data parquet files (with pyarrow,
 independently of lerobot's reader), ``meta/episodes/`` and the sidecar ``meta/fabco.json``, and
-returns the problems it finds as human-readable strings; an empty list means the dataset is
-fine. Checked:
+returns the problems it finds as human-readable strings, each starting with the file (or
+folder) it is in; an empty list means the dataset is fine, and then it loads in full with plain
+``LeRobotDataset`` and with :func:`~fabco_datasets.episodes.load_episodes`. Checked:
+
+- loading: ``info.json``'s fields typed as LeRobot writes them (``codebase_version`` of the
+  major version lerobot reads, ``total_tasks`` the rows of ``meta/tasks.parquet``, features
+  with a dtype and a shape) and accepted by lerobot's ``DatasetInfo``; each data file has
+  exactly ``info.json``'s features as columns, with the schema's arrow types; ``meta/stats.json``
+  absent or a JSON object;
 
 - schema: the columns of ``DEMO_FEATURES`` (sidecar kind ``"demonstrations"``) or
   ``ROBOT_FEATURES`` (kind ``"robot"``) and LeRobot's default columns are present, with the
