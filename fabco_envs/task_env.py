@@ -109,6 +109,8 @@ class FabcoTaskEnv(MujocoEnv, ABC):
             height=height,
             camera_name=camera_name,
         )
+        if render_mode == "rgb_array" or obs_type == "pixels_agent_pos":
+            self._check_framebuffer(width, height)
         self._configure_robot()
         self._contact_sensors = np.array(
             [self.model.sensor(f"contact:{name}").adr[0] for name in self.obstacle_geom_names()],
@@ -416,6 +418,19 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         }
 
     # ----------------------------------------------------------------- rendering
+    def _check_framebuffer(self, width: int, height: int) -> None:
+        """Refuse an image size the GL driver's offscreen framebuffer cannot hold now, not at
+        the first render: MuJoCo makes that buffer (``offwidth`` x ``offheight``, set to the
+        image size) with each rendering context, so one context made here tells."""
+        try:
+            mujoco.Renderer(self.model, height, width).close()
+        except mujoco.FatalError as err:
+            super().close()
+            raise ValueError(
+                f"width={width}, height={height}: the GL driver's offscreen framebuffer cannot "
+                f"hold an image this large ({err})"
+            ) from None
+
     def render(self) -> np.ndarray | None:
         """Render with the ``render_mode`` given at construction."""
         try:

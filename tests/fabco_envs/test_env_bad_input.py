@@ -122,6 +122,19 @@ def test_image_size_must_be_positive_pixels(size: dict) -> None:
         gym.make("fabco/PegInsertion-v0", obs_type="pixels_agent_pos", **size)
 
 
+@pytest.mark.parametrize("env_id", [fabco_envs.PEG_INSERTION_ID, fabco_envs.CIRCLE_TRACING_ARM_ID])
+@pytest.mark.parametrize("kwargs", [{"render_mode": "rgb_array"}, {"obs_type": "pixels_agent_pos"}])
+def test_an_image_larger_than_the_framebuffer_is_refused_at_construction(
+    env_id: str, kwargs: dict
+) -> None:
+    with pytest.raises(ValueError, match=r"width=100000, height=240: .*offscreen framebuffer"):
+        gym.make(env_id, width=100000, **kwargs)
+    env = gym.make(env_id, width=64, height=48, render_mode="rgb_array")
+    env.reset(seed=0)
+    assert env.render().shape == (48, 64, 3)
+    env.close()
+
+
 def test_robot_limits_of_the_wrong_type_get_a_clear_error() -> None:
     with pytest.raises(ValueError, match="max_linear_speed must be a positive number, got 'fast'"):
         RobotLimits("fast")
