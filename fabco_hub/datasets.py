@@ -48,7 +48,6 @@ from huggingface_hub import (
     CommitOperationDelete,
     DatasetCardData,
     HfApi,
-    snapshot_download,
 )
 from huggingface_hub.errors import RevisionNotFoundError
 from huggingface_hub.utils import validate_repo_id
@@ -64,6 +63,7 @@ from fabco_hub.http import (
     bounded,
     endpoint_of,
     retry,
+    retrying_snapshot,
     validate_revision,
 )
 
@@ -199,22 +199,18 @@ def pull_dataset(
         raise FileExistsError(f"{root} is not empty; pull into a new folder")
     with bounded(timeouts), _naming_unsafe_files(repo_id, revision, endpoint, root):
         snapshot = Path(
-            retry(
-                lambda: snapshot_download(
-                    repo_id,
-                    repo_type="dataset",
-                    revision=revision,
-                    endpoint=endpoint,
-                    token=token,
-                    cache_dir=cache_dir,
-                    allow_patterns=list(DATASET_FILE_PATTERNS),
-                    etag_timeout=timeouts.read,
-                ),
+            retrying_snapshot(
+                repo_id,
                 f"download {repo_id}@{revision}",
                 endpoint=endpoint,
                 timeouts=timeouts,
                 max_attempts=max_attempts,
                 consequence=f"nothing was written to {root}",
+                repo_type="dataset",
+                revision=revision,
+                token=token,
+                cache_dir=cache_dir,
+                allow_patterns=list(DATASET_FILE_PATTERNS),
             )
         )
     problems = validate_dataset(snapshot)

@@ -11,7 +11,8 @@ such as ``HF_HUB_ETAG_TIMEOUT``, is kept), and sets the caps for the calls made 
 :func:`retry` runs one Hub step with bounded retries and exponential backoff on transient
 failures (connection errors, timeouts, HTTP 5xx; huggingface_hub's "cannot reach the Hub and
 nothing cached" error when its cause is one of those) and then raises :class:`HubUnavailableError`
-with a one-line message that names the endpoint, the step and what was left behind.
+with a one-line message that names the endpoint, the step and what was left behind;
+:func:`retrying_snapshot` is ``snapshot_download`` run that way.
 """
 
 from __future__ import annotations
@@ -24,9 +25,10 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import httpx
-from huggingface_hub import constants, set_client_factory
+from huggingface_hub import constants, set_client_factory, snapshot_download
 from huggingface_hub.errors import HfHubHTTPError, LocalEntryNotFoundError
 from huggingface_hub.utils import _http as hf_http
 
@@ -210,6 +212,30 @@ def retry[T](
             )
             time.sleep(RETRY_DELAY_S * 2 ** (attempt - 1))
             attempt += 1
+
+
+def retrying_snapshot(
+    repo_id: str,
+    what: str,
+    *,
+    endpoint: str | None,
+    timeouts: HubTimeouts,
+    max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+    consequence: str = "nothing was changed",
+    **download: Any,
+) -> str:
+    """``snapshot_download(repo_id, endpoint=endpoint, **download)`` through :func:`retry`,
+    with ``etag_timeout`` at the read timeout; returns the snapshot folder's path."""
+    return retry(
+        lambda: snapshot_download(
+            repo_id, endpoint=endpoint, etag_timeout=timeouts.read, **download
+        ),
+        what,
+        endpoint=endpoint,
+        timeouts=timeouts,
+        max_attempts=max_attempts,
+        consequence=consequence,
+    )
 
 
 _SHA_RE = re.compile(r"^[0-9a-f]{40}$")

@@ -21,7 +21,7 @@ import json
 import tempfile
 from pathlib import Path
 
-from huggingface_hub import HfApi, constants, hf_hub_download, snapshot_download
+from huggingface_hub import HfApi, constants, hf_hub_download
 from huggingface_hub.utils import validate_repo_id
 
 from fabco_hub.checkpoint import SafetensorsModelMixin, check_config
@@ -30,6 +30,7 @@ from fabco_hub.http import (
     HubTimeouts,
     bounded,
     retry,
+    retrying_snapshot,
     validate_revision,
 )
 
@@ -106,20 +107,16 @@ def load_model[M: SafetensorsModelMixin](
             _check_config(config_file, cls, where, expected_task)
             commit = config_file.parent.name  # the cache's snapshots/<commit sha>/config.json
             folder = Path(
-                retry(
-                    lambda: snapshot_download(
-                        source,
-                        revision=commit,
-                        endpoint=endpoint,
-                        token=token,
-                        cache_dir=cache_dir,
-                        allow_patterns=list(MODEL_FILES),
-                        etag_timeout=timeouts.read,
-                    ),
+                retrying_snapshot(
+                    source,
                     f"download model repo {where}",
                     endpoint=endpoint,
                     timeouts=timeouts,
                     max_attempts=max_attempts,
+                    revision=commit,
+                    token=token,
+                    cache_dir=cache_dir,
+                    allow_patterns=list(MODEL_FILES),
                 )
             )
     if not (folder / constants.SAFETENSORS_SINGLE_FILE).is_file():
