@@ -68,8 +68,7 @@ import shutil
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from types import TracebackType
-from typing import Literal, Self
+from typing import Literal
 
 import numpy as np
 from lerobot.datasets import LeRobotDataset
@@ -93,6 +92,7 @@ from fabco_datasets.validation import (
     MIN_EPISODE_LENGTH,
     UNIT_INTERVAL_COLUMNS,
 )
+from fabco_envs.closing import Closing
 from fabco_envs.robot import RobotLimits
 
 logger = logging.getLogger(__name__)
@@ -105,7 +105,7 @@ NO_VIDEO_BACKEND = "pyav"
 FABCO datasets have no videos."""
 
 
-class FabcoDatasetWriter:
+class FabcoDatasetWriter(Closing):
     """Appends episodes to one FABCO dataset folder; use :meth:`open`, then close (or ``with``)."""
 
     def __init__(self, root: Path, repo_id: str, kind: Kind, lock_fd: int) -> None:
@@ -221,17 +221,6 @@ class FabcoDatasetWriter:
         if self._lock_fd is not None:
             os.close(self._lock_fd)
             self._lock_fd = None
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def _stage(
         self, staging: Path, episodes: list[tuple[dict[str, np.ndarray], str]], sidecar: dict

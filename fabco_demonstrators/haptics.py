@@ -56,6 +56,8 @@ from typing import Any, Protocol, Self, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from fabco_envs.closing import Closing
+
 _HARDWARE_HINT = "install the hardware extra: pip install 'fabco[hardware]'"
 
 
@@ -108,7 +110,7 @@ def _check_pwm(pwm: float) -> float:
     return value
 
 
-class RecordingHaptics:
+class RecordingHaptics(Closing):
     """A haptic device that only records: every value sent, in order, in ``.values``.
 
     Stands in for the handle in simulation, and for "no haptic feedback" conditions.
@@ -145,17 +147,6 @@ class RecordingHaptics:
     def close(self) -> None:
         """Mark the device closed; later :meth:`send` calls raise. Idempotent."""
         self._closed = True
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 class SerialHaptics(RecordingHaptics):

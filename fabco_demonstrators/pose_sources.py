@@ -30,12 +30,12 @@ import itertools
 import math
 from collections.abc import Iterator
 from pathlib import Path
-from types import TracebackType
-from typing import Any, Protocol, Self, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
+from fabco_envs.closing import Closing
 from fabco_envs.pose_checks import pose_range_problems, pose_unit_problems, sample_rate_problem
 from fabco_envs.robot import wrap_angle
 
@@ -317,7 +317,7 @@ def _read_npz(path: Path) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     return data[:, 0], data[:, 1:]
 
 
-class LSLSource:
+class LSLSource(Closing):
     """A live pose stream over Lab Streaming Layer, resampled to ``fps`` as samples arrive.
 
     The outlet (the motion-capture bridge) should publish a stream of type ``"MoCap"`` with
@@ -452,17 +452,6 @@ class LSLSource:
     def close(self) -> None:
         """Close the inlet."""
         self._inlet.close_stream()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 def _import_pylsl() -> Any:
