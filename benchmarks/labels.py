@@ -35,7 +35,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from scipy.signal import savgol_filter
 
 from fabco_demonstrators.families import FAMILIES, clean_family, family
 from fabco_demonstrators.scripted import scripted_demonstrations
@@ -46,6 +45,7 @@ from fabco_feasibility.robot_prior import (
     lag_inverted_twist,
     lag_lead,
     response_time_constant,
+    smooth_positions,
 )
 from fabco_pipelines.recording import label_demonstration
 from fabco_pipelines.workflows import robot_episodes
@@ -100,11 +100,9 @@ def true_labels(clean: np.ndarray, limits, dt: float) -> np.ndarray:
 
 def smoothed_lag_inverse(poses: np.ndarray, limits, dt: float) -> np.ndarray:
     """Label source (b): the lag-inverted twist of the positions smoothed by a
-    Savitzky-Golay filter (9 frames, cubic), no learned model."""
-    smooth = poses.copy()
-    if len(poses) >= 9:
-        smooth[:, :3] = savgol_filter(poses[:, :3], 9, 3, axis=0, mode="nearest")
-    return true_labels(smooth, limits, dt)
+    Savitzky-Golay filter (:func:`fabco_feasibility.robot_prior.smooth_positions`), no learned
+    model."""
+    return true_labels(smooth_positions(poses), limits, dt)
 
 
 def label_figures(labeller, env_id: str, families: list[str], n: int, limits, dt) -> dict:

@@ -203,6 +203,16 @@ COMMAND_SMOOTHING = (9, 3)
 amplifies motion-capture noise about 60 times (:func:`lag_inverted_twist`)."""
 
 
+def smooth_positions(poses: np.ndarray) -> np.ndarray:
+    """A float copy of ``poses`` (T, 6) whose positions are smoothed with
+    :data:`COMMAND_SMOOTHING` (``mode="nearest"``); unsmoothed when T is below the window."""
+    smooth = np.array(poses, dtype=float)
+    window, order = COMMAND_SMOOTHING
+    if len(smooth) >= window:
+        smooth[:, :3] = savgol_filter(smooth[:, :3], window, order, axis=0, mode="nearest")
+    return smooth
+
+
 def retime_to_limits(
     poses: np.ndarray, limits: RobotLimits, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -257,7 +267,7 @@ def demonstration_commands(
     """Commands that make the robot trace a demonstrated path at the speed it can reach,
     without a learned model (``docs/labels.md``).
 
-    The positions are smoothed (:data:`COMMAND_SMOOTHING`, where the demonstration is long
+    The positions are smoothed (:func:`smooth_positions`, where the demonstration is long
     enough), the path is retimed to the speed limits (:func:`retime_to_limits`) and the
     robot's lag is inverted on it (:func:`lag_inverted_twist`; ``time_constant`` (s) of the
     robot's response, None: :func:`response_time_constant`, the v0 robot's;
@@ -270,11 +280,7 @@ def demonstration_commands(
         (T', 6) in m/s and rad/s (world-frame angular velocity), and each retimed pose's
         fractional index into ``poses`` (T',).
     """
-    smooth = np.array(poses, dtype=float)
-    window, order = COMMAND_SMOOTHING
-    if len(smooth) >= window:
-        smooth[:, :3] = savgol_filter(smooth[:, :3], window, order, axis=0, mode="nearest")
-    states, source = retime_to_limits(smooth, limits, dt)
+    states, source = retime_to_limits(smooth_positions(poses), limits, dt)
     if time_constant is None:
         time_constant = response_time_constant(limits)
     return states, lag_inverted_twist(states, dt, time_constant), source
