@@ -55,7 +55,7 @@ def family_figures(models: DynamicsModels, demos: list[np.ndarray]) -> dict:
     }
     over = 0
     for poses in demos:
-        rates = controller_joint_rates(models.task, poses, models.dt)
+        rates = controller_joint_rates(models.spec, poses, models.dt)
         caps = np.repeat(models.kinematics.max_velocity[None], len(poses), axis=0)
         over += int(np.sum(velocity_scale(rates, caps, ARM_SLACK) < 1.0))
     figures["controller_over_speed"] = over

@@ -106,7 +106,7 @@ def _agreement(args: argparse.Namespace) -> None:
     models = load_model(DynamicsModels, args.dynamics)
     policy = load_model(ChunkingPolicy, args.policy, expected_task=models.task)
     references = reference_paths(args.demonstrations, models.task)
-    starts = sample_start_poses(models.task, args.starts, EVAL_SEED)
+    starts = sample_start_poses(models.spec, args.starts, EVAL_SEED)
     result = compare(policy, models, starts, references)
     summary = agreement(result["predicted_failure"], result["env_success"])
     out = Path(args.output_dir)
@@ -159,7 +159,7 @@ def _curve(args: argparse.Namespace) -> None:
     env_id = models.task
     out = Path(args.output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    eval_starts = sample_start_poses(env_id, args.eval_starts, EVAL_SEED)
+    eval_starts = sample_start_poses(models.spec, args.eval_starts, EVAL_SEED)
     results: dict[str, Any] = {
         "task": env_id,
         "condition": args.condition,

@@ -93,7 +93,7 @@ def held_out_sets(models: DynamicsModels, folder: Path, seed: int) -> dict:
             "excursion_50mm": figures["auroc_excursion"],
         }
     # The noise of every set's motions in one draw, in the sets' order.
-    exact = arm_evaluation_sets(models.task, test, seed)
+    exact = arm_evaluation_sets(models.spec, test, seed)
     noisy = iter(noisy_poses([m.poses for name in exact for m in exact[name]], NOISE, seed))
     sets = {
         name: [LabelledMotion(next(noisy), m.infeasible, m.unlabelled) for m in motions]

@@ -271,7 +271,7 @@ def _scripted(env_id: str, n: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """The sanity check's scripted demonstrations 0..n-1 (seed 0) and their noise-free twins."""
     spec = task_spec(env_id)
     clean = [spec.scripted_poses(np.random.default_rng((0, i)), spec.fps) for i in range(n)]
-    return scripted_demonstrations(env_id, n, 0, spec.fps), clean
+    return scripted_demonstrations(spec, n, 0, spec.fps), clean
 
 
 def _frames_late(labels: np.ndarray, truth: np.ndarray) -> tuple[float, float]:

@@ -19,7 +19,7 @@ from fabco_datasets.episodes import read_sidecar
 from fabco_datasets.writer import FabcoDatasetWriter
 from fabco_envs.robot import RobotLimits
 from fabco_envs.robot_episodes import RobotDataConfig, episode_rng, make_robot_env, track_episode
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 
 TASK_TEXT = "track random reference"
 """LeRobot task string of robot-data episodes."""
@@ -30,7 +30,7 @@ uncommitted episodes, and resuming records them again, bit for bit."""
 
 
 def record_robot_data(
-    env_id: str,
+    env_id: TaskSpec | str,
     root: str | Path,
     episodes: int = RobotDataConfig.episodes,
     seed: int = RobotDataConfig.seed,
@@ -48,16 +48,17 @@ def record_robot_data(
     ``RobotLimits()``. ``progress`` shows a tqdm bar (stderr).
     """
     root = Path(root)
+    spec = task_spec(env_id)
     limits = robot_limits if robot_limits is not None else RobotLimits()
-    env = make_robot_env(env_id, limits)
+    env = make_robot_env(spec, limits)
     try:
         dt = env.unwrapped.dt
         fps = round(1.0 / dt)
         if not np.isclose(fps * dt, 1.0):
-            raise ValueError(f"{env_id}: control period {dt} s is not 1/integer")
-        target = np.asarray(task_spec(env_id).env_class.target, dtype=np.float32)
+            raise ValueError(f"{spec.env_id}: control period {dt} s is not 1/integer")
+        target = np.asarray(spec.env_class.target, dtype=np.float32)
         with FabcoDatasetWriter.open(
-            root, repo_id or root.name, "robot", task=env_id, robot_limits=limits, fps=fps
+            root, repo_id or root.name, "robot", task=spec.env_id, robot_limits=limits, fps=fps
         ) as writer:
             start = writer.num_episodes
             recorded = read_sidecar(root)["episodes"]
@@ -71,7 +72,7 @@ def record_robot_data(
                 initial=start,
                 total=episodes,
                 disable=not progress,
-                desc=f"robot data {env_id}",
+                desc=f"robot data {spec.env_id}",
                 unit="episode",
             )
             batch = []

@@ -19,13 +19,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 
 POSITION_NOISE = 0.0003
 """Standard deviation of the white noise on every position component (m)."""
 
 
-def scripted_demonstration(env_id: str, index: int, seed: int = 0, fps: float = 20.0) -> np.ndarray:
+def scripted_demonstration(
+    env_id: TaskSpec | str, index: int, seed: int = 0, fps: float = 20.0
+) -> np.ndarray:
     """Demonstration ``index`` of ``seed`` for ``env_id`` as poses (T, 6) in m/rad at ``fps``."""
     if index < 0:
         raise ValueError(f"index must be >= 0, got {index}")
@@ -38,7 +40,8 @@ def scripted_demonstration(env_id: str, index: int, seed: int = 0, fps: float = 
 
 
 def scripted_demonstrations(
-    env_id: str, n: int, seed: int = 0, fps: float = 20.0
+    env_id: TaskSpec | str, n: int, seed: int = 0, fps: float = 20.0
 ) -> list[np.ndarray]:
     """Demonstrations 0 … n-1 of ``seed`` (see :func:`scripted_demonstration`), each (T, 6)."""
-    return [scripted_demonstration(env_id, i, seed, fps) for i in range(n)]
+    spec = task_spec(env_id)
+    return [scripted_demonstration(spec, i, seed, fps) for i in range(n)]

@@ -138,10 +138,10 @@ from fabco_demonstrators.subjects import (
     PEG,
     SubjectParams,
     _check_index,
-    task_name,
+    subjects_spec,
 )
 from fabco_envs.robot import RobotLimits
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec
 
 MOTION_TAG = 0x6D6F74
 """Third seed word of the per-demonstration generators (keeps them apart from the draws)."""
@@ -211,7 +211,8 @@ class SimulatedDemonstrator:
     """A simulated subject demonstrating one task, with its response to feedback.
 
     Args:
-        task: ``"peg"`` / ``"circle"`` or the env id.
+        task: the task's spec, short name or env id (one with simulated subjects,
+            :func:`fabco_demonstrators.subjects.subjects_spec`).
         subject: subject number (>= 0); draws :class:`SubjectParams` unless ``params``.
         params: the subject's parameters, to override the draw.
         seed: seed (>= 0) of the per-demonstration randomness; None means 0.
@@ -224,7 +225,7 @@ class SimulatedDemonstrator:
 
     def __init__(
         self,
-        task: str,
+        task: TaskSpec | str,
         subject: int,
         params: SubjectParams | None = None,
         seed: int | None = None,
@@ -232,7 +233,8 @@ class SimulatedDemonstrator:
         population: int = 0,
         model: str = DEFAULT_MODEL,
     ) -> None:
-        self.task = task_name(task)
+        subjects = subjects_spec(task)
+        self.task = subjects.name
         _check_index(subject, "subject")
         seed = 0 if seed is None else seed
         _check_index(seed, "seed")
@@ -246,18 +248,17 @@ class SimulatedDemonstrator:
         self.dt = 1.0 / self.fps
         self.model = model
         self.params = (
-            params if params is not None else SubjectParams.draw(self.task, subject, population)
+            params if params is not None else SubjectParams.draw(subjects, subject, population)
         )
-        self._workspace = task_spec(self.task).workspace
+        self._seed_code = subjects.seed_code
+        self._workspace = subjects.workspace
         self._speed = self.params.speed
         self._clearance = self.params.clearance
         self._lateral = self.params.lateral_offset
         self._plan: _PegPlan | _CirclePlan | None = None
         self._consolidated = True
         order = np.random.default_rng(
-            np.random.SeedSequence(
-                [self.subject, task_spec(self.task).seed_code, SEARCH_TAG, int(population)]
-            )
+            np.random.SeedSequence([self.subject, self._seed_code, SEARCH_TAG, int(population)])
         ).permutation(len(CORRECTIONS[self.task]))
         self._order = [CORRECTIONS[self.task][i] for i in order]
         self.trials: list[tuple[str, bool]] = []
@@ -304,7 +305,7 @@ class SimulatedDemonstrator:
             if not (self._vibrated or self._red):
                 self._speed += p.pace_return * (p.speed - self._speed)
         sequence = np.random.SeedSequence(
-            [self.subject, task_spec(self.task).seed_code, MOTION_TAG, self.seed, int(demo_index)]
+            [self.subject, self._seed_code, MOTION_TAG, self.seed, int(demo_index)]
         )
         motion, review = sequence.spawn(2)
         rng = np.random.default_rng(motion)

@@ -8,7 +8,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from fabco_envs import circle_tracing, peg_insertion
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 
 PEG = peg_insertion.SPEC.name
 
@@ -20,21 +20,22 @@ POPULATION_TAG = 0x706F70
 """Third seed word of the subject draws of populations other than 0."""
 
 
-def task_name(task: str) -> str:
-    """The task's short name (``"peg"`` or ``"circle"``) for a short name or env id.
+def subjects_spec(task: TaskSpec | str) -> TaskSpec:
+    """The spec of the task whose simulated subjects demonstrate ``task`` (a spec, short name
+    or env id): its own, or its ``subjects_of``'s; its name is ``"peg"`` or ``"circle"``.
 
     Raises:
         ValueError: an unknown task, or one that has no simulated subjects (a task of your
             own: use the scripted or replay demonstrators).
     """
     spec = task_spec(task)
-    name = spec.subjects_of or spec.name
-    if name not in SUBJECT_PRIORS:
+    subjects = spec if spec.subjects_of is None else task_spec(spec.subjects_of)
+    if subjects.name not in SUBJECT_PRIORS:
         raise ValueError(
-            f"no simulated subjects for task {task!r} (they exist for {sorted(SUBJECT_PRIORS)});"
-            " use the scripted or replay demonstrators"
+            f"no simulated subjects for task {spec.name!r} ({spec.env_id}; they exist for "
+            f"{sorted(SUBJECT_PRIORS)}); use the scripted or replay demonstrators"
         )
-    return name
+    return subjects
 
 
 @dataclass(frozen=True)
@@ -281,23 +282,23 @@ class SubjectParams:
     correction_step: float
 
     @classmethod
-    def draw(cls, task: str, subject: int, population: int = 0) -> SubjectParams:
+    def draw(cls, task: TaskSpec | str, subject: int, population: int = 0) -> SubjectParams:
         """Draw subject ``subject`` (>= 0) of population ``population`` (>= 0) of ``task``
-        (short name or env id) from :data:`SUBJECT_PRIORS`.
+        (spec, short name or env id) from :data:`SUBJECT_PRIORS`.
 
         Population 0 is ``SeedSequence([subject, seed_code])`` (the task spec's
         ``seed_code``): the population every earlier study used, so their results
         reproduce; population n > 0 is ``SeedSequence([subject, seed_code,
         POPULATION_TAG, n])``, another draw of people from the same distributions.
         """
-        name = task_name(task)
+        subjects = subjects_spec(task)
         _check_index(subject, "subject")
         _check_index(population, "population")
-        words = [subject, task_spec(name).seed_code]
+        words = [subject, subjects.seed_code]
         if population:
             words += [POPULATION_TAG, population]
         rng = np.random.default_rng(np.random.SeedSequence(words))
-        priors = SUBJECT_PRIORS[name]
+        priors = SUBJECT_PRIORS[subjects.name]
         return cls(**{f.name: priors[f.name].draw(rng) for f in fields(cls)})
 
 

@@ -25,7 +25,7 @@ from fabco_dynamics.models import DynamicsModels
 from fabco_dynamics.training import train_dynamics
 from fabco_envs.robot import RobotLimits
 from fabco_envs.robot_episodes import RobotEpisode, episode_rng, make_robot_env, track_episode
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_envs.tracking import random_reference
 
 
@@ -38,7 +38,7 @@ class ActiveRound:
     models: DynamicsModels
 
 
-def reference_poses(task: str, seed: int, index: int) -> np.ndarray:
+def reference_poses(task: TaskSpec | str, seed: int, index: int) -> np.ndarray:
     """The poses (T, 6) of candidate reference ``index``, sampled at the task's rate: the
     reference :func:`fabco_envs.robot_episodes.track_episode` draws first from the same generator
     (the robot env's default limits)."""
@@ -56,7 +56,7 @@ def disagreement(ensemble: Sequence[DynamicsModels], poses: np.ndarray) -> float
 
 
 def active_robot_data(
-    task: str,
+    task: TaskSpec | str,
     sizes: Sequence[int],
     *,
     pool: int,
@@ -74,7 +74,8 @@ def active_robot_data(
     sizes = list(sizes)
     if sorted(sizes) != sizes or sizes[0] < 3 or sizes[-1] > pool:
         raise ValueError(f"sizes must increase from >= 3 up to the pool ({pool}), got {sizes}")
-    env = make_robot_env(task)
+    spec = task_spec(task)
+    env = make_robot_env(spec)
     chosen = list(range(sizes[0]))
     episodes = [track_episode(env, episode_rng(seed, i)) for i in chosen]
     rounds: list[ActiveRound] = []
@@ -82,7 +83,7 @@ def active_robot_data(
     try:
         for position, size in enumerate(sizes):
             members = [
-                train_dynamics(episodes, task, epochs=epochs, seed=s, progress=False).models
+                train_dynamics(episodes, spec, epochs=epochs, seed=s, progress=False).models
                 for s in range(ensemble if position + 1 < len(sizes) else 1)
             ]
             rounds.append(ActiveRound(list(chosen), list(episodes), members[0]))
@@ -93,7 +94,7 @@ def active_robot_data(
                 if index in chosen:
                     continue
                 if index not in candidates:
-                    candidates[index] = reference_poses(task, seed, index)
+                    candidates[index] = reference_poses(spec, seed, index)
                 scores[index] = disagreement(members, candidates[index])
             picked = sorted(scores, key=scores.__getitem__, reverse=True)[
                 : sizes[position + 1] - size

@@ -66,7 +66,7 @@ from fabco_dynamics.held_out import auroc, overspeed_replay, step_summary
 from fabco_dynamics.models import DynamicsModels
 from fabco_envs.robot import RobotLimits
 from fabco_envs.robot_episodes import RobotEpisode, make_robot_env
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_envs.tracking import ReferenceTrajectory, TrackingPolicy, minimum_jerk
 from fabco_envs.workspace import workspace_excess
 from fabco_feasibility.arm_kinematics import ArmKinematics
@@ -155,9 +155,12 @@ def _outward(kinematics: ArmKinematics, position: np.ndarray) -> np.ndarray:
     return direction / max(float(np.linalg.norm(direction)), 1e-9)
 
 
-def _inside_box(poses: np.ndarray, task: str) -> np.ndarray:
-    low, high = task_spec(task).workspace
-    return np.flatnonzero(np.all((poses[:, :3] >= low) & (poses[:, :3] <= high), axis=1))
+def _start_inside(episode: np.ndarray, rng: np.random.Generator, spec: TaskSpec) -> int | None:
+    """A random step of ``episode`` (T, 6) whose position lies inside the task workspace, or
+    None when none does."""
+    low, high = spec.workspace
+    inside = np.flatnonzero(np.all((episode[:, :3] >= low) & (episode[:, :3] <= high), axis=1))
+    return None if inside.size == 0 else int(rng.choice(inside))
 
 
 def _next_mask(values: np.ndarray) -> np.ndarray:
@@ -193,16 +196,15 @@ def orientation_motion(
     episode: np.ndarray,
     rng: np.random.Generator,
     dt: float,
-    task: str,
+    spec: TaskSpec,
     tries: int = 12,
 ) -> LabelledMotion | None:
     """The ``unreachable_orientation`` motion of one episode (module docstring), or None if
     no unreachable orientation was found in ``tries`` draws."""
     starts = _starts(kinematics)
-    inside = _inside_box(episode, task)
-    if inside.size == 0:
+    start = _start_inside(episode, rng, spec)
+    if start is None:
         return None
-    start = int(rng.choice(inside))
     origin = episode[start]
     rotation = Rotation.from_euler("xyz", origin[3:])
     for _ in range(tries):
@@ -238,15 +240,14 @@ def singular_motion(
     episode: np.ndarray,
     rng: np.random.Generator,
     dt: float,
-    task: str,
+    spec: TaskSpec,
 ) -> LabelledMotion | None:
     """The ``singular_fast`` motion of one episode (module docstring), or None when the
     reach along the ray is under 40 mm away."""
     starts = _starts(kinematics)
-    inside = _inside_box(episode, task)
-    if inside.size == 0:
+    start = _start_inside(episode, rng, spec)
+    if start is None:
         return None
-    start = int(rng.choice(inside))
     origin = episode[start]
     direction = _outward(kinematics, origin[:3])
 
@@ -272,12 +273,12 @@ def singular_motion(
             _hold(origin, 0.25, dt),
         ]
     )
-    rates = controller_joint_rates(task, poses, dt)
+    rates = controller_joint_rates(spec, poses, dt)
     caps = np.repeat(kinematics.max_velocity[None], len(poses), axis=0)
     return LabelledMotion(poses, velocity_scale(rates, caps, ARM_SLACK) < 1.0)
 
 
-def controller_joint_rates(task: str, poses: np.ndarray, dt: float) -> np.ndarray:
+def controller_joint_rates(task: TaskSpec | str, poses: np.ndarray, dt: float) -> np.ndarray:
     """The joint velocities (T, 7) (rad/s) the arm's controller needs for each demonstrated
     step ``p_t -> p_{t+1}`` of ``poses`` (T, 6) (at rest after the last), at the
     configuration the simulated arm is in at step t while it tracks the poses in ``task``'s
@@ -305,14 +306,13 @@ def joint_limit_motion(
     episode: np.ndarray,
     rng: np.random.Generator,
     dt: float,
-    task: str,
+    spec: TaskSpec,
 ) -> LabelledMotion | None:
     """The ``joint_limit`` motion of one episode (module docstring), or None when the
     peg-down pose there is out of reach."""
-    inside = _inside_box(episode, task)
-    if inside.size == 0:
+    start = _start_inside(episode, rng, spec)
+    if start is None:
         return None
-    start = int(rng.choice(inside))
     origin = episode[start]
     down = np.concatenate([origin[:3], [0.0, 0.0, origin[5]]])
     q, residual = kinematics.solve(down, kinematics.home)
@@ -351,12 +351,12 @@ def joint_limit_motion(
 
 
 def arm_evaluation_sets(
-    task: str, episodes: Sequence[RobotEpisode], seed: int = 0
+    task: TaskSpec | str, episodes: Sequence[RobotEpisode], seed: int = 0
 ) -> dict[str, list[LabelledMotion]]:
     """The six held-out sets of :data:`ARM_SETS` from robot ``episodes`` of the v1 ``task``
     (module docstring); seeded: same episodes and seed, same sets."""
     spec = task_spec(task)
-    kinematics = ArmKinematics(spec.env_id)
+    kinematics = ArmKinematics(spec)
     dt = 1.0 / spec.fps
     speed = RobotLimits().max_linear_speed
     rng = np.random.default_rng(seed)
@@ -383,13 +383,13 @@ def arm_evaluation_sets(
             ("singular_fast", singular_motion),
             ("joint_limit", joint_limit_motion),
         ):
-            motion = build(kinematics, poses, rng, dt, spec.env_id)
+            motion = build(kinematics, poses, rng, dt, spec)
             if motion is not None and motion.infeasible.any():
                 sets[name].append(motion)
     # The env's controller lets the other joints take over where joint 7 reaches its range's
     # end: a spin the arm follows there has no infeasible step (the env decides).
     verdicts = execute_all(
-        spec.env_id, [CandidateMotion("joint_limit", m.poses) for m in sets["joint_limit"]]
+        spec, [CandidateMotion("joint_limit", m.poses) for m in sets["joint_limit"]]
     )
     sets["joint_limit"] = [
         m for m, v in zip(sets["joint_limit"], verdicts, strict=True) if v is None or not v.followed

@@ -31,7 +31,6 @@ from fabco_dynamics.held_out import (
 from fabco_dynamics.models import DynamicsModels
 from fabco_dynamics.training import transitions
 from fabco_envs.robot_episodes import RobotEpisode
-from fabco_envs.tasks import task_spec
 from fabco_envs.workspace import workspace_excess
 from fabco_feasibility.scores import (
     DEFAULT_KAPPA,
@@ -49,7 +48,7 @@ def evaluate_feasibility(
 ) -> dict[str, Any]:
     """Feasibility figures of ``models`` on held-out robot ``episodes`` (see module docstring)."""
     rng = np.random.default_rng(seed)
-    low, high = task_spec(models.task).workspace
+    low, high = models.spec.workspace
     replays, detours, past = [], [], []
     for episode in episodes:
         replay = overspeed_replay(
@@ -142,7 +141,7 @@ def dynamics_report(
         # The arm's held-out sets (fabco_dynamics.arm_sets), for the three estimators.
         from fabco_dynamics.arm_sets import arm_evaluation_sets, evaluate_arm_feasibility
 
-        sets = arm_evaluation_sets(models.task, test_episodes, seed)
+        sets = arm_evaluation_sets(models.spec, test_episodes, seed)
         variants = {
             "paper": paper,
             "fabco": models.with_estimator("fabco", models.sigma_f),

@@ -105,12 +105,11 @@ def _hold(pose: np.ndarray, seconds: float, dt: float) -> np.ndarray:
     return np.repeat(pose[None], max(1, round(seconds / dt)), axis=0)
 
 
-def candidate_motion(kind: str, task: str, rng: np.random.Generator) -> CandidateMotion:
-    """One motion of ``kind`` (:data:`MOTION_KINDS`) for ``task``, drawn from ``rng`` (module
+def candidate_motion(kind: str, spec: TaskSpec, rng: np.random.Generator) -> CandidateMotion:
+    """One motion of ``kind`` (:data:`MOTION_KINDS`) for the task, drawn from ``rng`` (module
     docstring); it starts and ends at rest (0.25 s holds)."""
     if kind not in MOTION_KINDS:
         raise ValueError(f"kind must be one of {MOTION_KINDS}, got {kind!r}")
-    spec = task_spec(task)
     dt = 1.0 / spec.fps
     limits = RobotLimits()  # the robot env's (make_robot_env's default)
     speed_limit, turn_limit = limits.max_linear_speed, limits.max_angular_speed
@@ -154,14 +153,15 @@ def candidate_motion(kind: str, task: str, rng: np.random.Generator) -> Candidat
 
 
 def candidate_motions(
-    task: str, per_kind: int, seed: int = 0, kinds: Sequence[str] = MOTION_KINDS
+    task: TaskSpec | str, per_kind: int, seed: int = 0, kinds: Sequence[str] = MOTION_KINDS
 ) -> list[CandidateMotion]:
     """``per_kind`` motions of each of ``kinds`` for ``task``; motion i of a kind is drawn
     from ``default_rng((seed, kind's index in MOTION_KINDS, i))``."""
     if unknown := [k for k in kinds if k not in MOTION_KINDS]:
         raise ValueError(f"kind must be one of {MOTION_KINDS}, got {unknown[0]!r}")
+    spec = task_spec(task)
     return [
-        candidate_motion(kind, task, np.random.default_rng((seed, MOTION_KINDS.index(kind), i)))
+        candidate_motion(kind, spec, np.random.default_rng((seed, MOTION_KINDS.index(kind), i)))
         for kind in kinds
         for i in range(per_kind)
     ]
@@ -174,9 +174,10 @@ def _rotation_vector(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     ).as_rotvec()
 
 
-def execute(env: gym.Env, motion: CandidateMotion) -> Execution:
+def execute(env: gym.Env, motion: CandidateMotion, spec: TaskSpec | None = None) -> Execution:
     """Run ``motion`` in ``env`` (a robot-mode env of its task made by ``gym.make``, e.g.
-    :func:`make_robot_env`) from its first pose; the env's verdict (module docstring).
+    :func:`make_robot_env`; ``spec``: its task, None: looked up by ``env.spec.id``) from its
+    first pose; the env's verdict (module docstring).
 
     The tracker commands ``c_t + TRACKING_GAIN * (p_t - pose_t)`` (the orientation error as
     the rotation vector of ``R(p_t) R(pose_t)^T``), with ``c_t`` the commands that make the
@@ -187,7 +188,8 @@ def execute(env: gym.Env, motion: CandidateMotion) -> Execution:
     base = env.unwrapped
     dt = base.dt
     poses = motion.poses
-    spec = task_spec(env.spec.id)
+    if spec is None:
+        spec = task_spec(env.spec.id)
     constant = spec.response_time_constant
     if constant is None:
         constant = response_time_constant(base.robot_limits)
@@ -215,10 +217,11 @@ def execute(env: gym.Env, motion: CandidateMotion) -> Execution:
     return Execution(followed, False, position_error, rotation_error, np.array(executed))
 
 
-def execute_all(task: str, motions: Sequence[CandidateMotion]) -> list[Execution | None]:
+def execute_all(task: TaskSpec | str, motions: Sequence[CandidateMotion]) -> list[Execution | None]:
     """:func:`execute` of each motion in one robot env of ``task``; None for a motion whose
     first pose the robot cannot start at (an arm's reach is not a box)."""
-    env = make_robot_env(task)
+    spec = task_spec(task)
+    env = make_robot_env(spec)
     try:
         results: list[Execution | None] = []
         for motion in motions:
@@ -226,7 +229,7 @@ def execute_all(task: str, motions: Sequence[CandidateMotion]) -> list[Execution
             if reachable is not None and not reachable(motion.poses[0]):
                 results.append(None)
                 continue
-            results.append(execute(env, motion))
+            results.append(execute(env, motion, spec))
         return results
     finally:
         env.close()

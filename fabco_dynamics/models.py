@@ -82,7 +82,7 @@ from fabco_dynamics.networks import IndependentMLPs, five_layer_mlp, numpy_forwa
 from fabco_envs.pose_checks import pose_range_problems, pose_step_problem
 from fabco_envs.robot import RobotLimits
 from fabco_envs.robot_identity import robot_description, robot_mismatch
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_envs.workspace import workspace_excess
 from fabco_feasibility.arm_kinematics import DEFAULT_SIGMA_REACH_ARM, ArmKinematics
 from fabco_feasibility.arm_scores import ARM_SLACK
@@ -177,7 +177,8 @@ class DynamicsModels(
     """IDM + per-component FDM of one robot in one task, and the feasibility estimator.
 
     Args:
-        task: Gymnasium env id the robot data came from.
+        task: the task the robot data came from: its spec, env id or short name (kept as
+            ``task``, the Gymnasium env id, and as ``spec``).
         fps: rate of the pose sequences (Hz).
         robot_limits: :meth:`fabco_envs.RobotLimits.to_dict` of the robot.
         sigma_f: per-component scale of the pose-level feasibility (6,), m and rad (or one
@@ -209,7 +210,7 @@ class DynamicsModels(
 
     def __init__(
         self,
-        task: str,
+        task: TaskSpec | str,
         fps: float = 20.0,
         robot_limits: dict[str, Any] | None = None,
         sigma_f: list[float] | float = 0.01,
@@ -230,6 +231,7 @@ class DynamicsModels(
     ) -> None:
         super().__init__()
         spec = task_spec(task)
+        self.spec = spec
         if estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
         if not fps > 0:
@@ -243,19 +245,19 @@ class DynamicsModels(
                 f"idm_past must be 1, or >= 1 with idm_input='motion', got {idm_past!r}"
             )
         self.idm_input, self.idm_past, self.idm_target = idm_input, int(idm_past), idm_target
-        self.task = task
-        installed = robot_description(task)
+        self.task = spec.env_id
+        installed = robot_description(spec)
         if robot is not None and not isinstance(robot, dict):
             raise ValueError(f"robot must be a robot description (an object), got {robot!r}")
         if robot is not None and (mismatch := robot_mismatch(robot, installed)):
             raise ValueError(f"these dynamics models were trained for another robot: {mismatch}")
         self.robot = installed if robot is None else robot
-        self.fps = check_task_rate(task, fps)
+        self.fps = check_task_rate(spec, fps)
         self.robot_limits = RobotLimits.from_dict(robot_limits or {})
         self.estimator = estimator
         self._kinematics: ArmKinematics | None = None
         if estimator == "kinematic":
-            self._kinematics = ArmKinematics(task)
+            self._kinematics = ArmKinematics(spec)
         if not _finite_number(slack) or not 0 <= slack <= 1:
             raise ValueError(f"slack must be a relative margin in [0, 1], got {slack!r}")
         self.slack = float(slack)
@@ -298,8 +300,9 @@ class DynamicsModels(
             if np.any(past > OPERATING_BOX_TOLERANCE):
                 axis = "xyz"[int(np.argmax(past))]
                 raise ValueError(
-                    f"operating_box reaches {past.max() * 1000:.0f} mm past {task}'s reachable "
-                    f"box along {axis}: these models' robot data come from another task or robot"
+                    f"operating_box reaches {past.max() * 1000:.0f} mm past {self.task}'s "
+                    f"reachable box along {axis}: these models' robot data come from another "
+                    "task or robot"
                 )
         self.operating_box = box
         self.workspace = spec.workspace
@@ -323,7 +326,7 @@ class DynamicsModels(
             return
         if not isinstance(robot, dict):
             raise ValueError(f"{source}: 'robot' in config.json must be an object, got {robot!r}")
-        if mismatch := robot_mismatch(robot, robot_description(task)):
+        if mismatch := robot_mismatch(robot, robot_description(task_spec(task))):
             raise ValueError(
                 f"{source}: these dynamics models were trained for another robot: {mismatch}"
             )
@@ -378,7 +381,13 @@ class DynamicsModels(
         noise calibration carries over, but to the paper's single sigma_f)."""
         table = None if estimator == "paper" else self.sigma_f_by_noise
         other = DynamicsModels(
-            **{**self.config, "estimator": estimator, "sigma_f": sigma_f, "sigma_f_by_noise": table}
+            **{
+                **self.config,
+                "task": self.spec,
+                "estimator": estimator,
+                "sigma_f": sigma_f,
+                "sigma_f_by_noise": table,
+            }
         )
         other.load_state_dict(self.state_dict())
         return other.eval()

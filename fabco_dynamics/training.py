@@ -32,7 +32,7 @@ from tqdm.auto import tqdm
 from fabco_dynamics.models import DynamicsModels
 from fabco_envs.robot import RobotLimits
 from fabco_envs.robot_episodes import RobotEpisode, executed_twists
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_feasibility.scores import calibrate_sigma_f, pose_difference
 
 CALIBRATION_MEDIAN = 0.94
@@ -189,7 +189,7 @@ def _stats(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def train_dynamics(
     episodes: Sequence[RobotEpisode],
-    task: str,
+    task: TaskSpec | str,
     fps: float = 20.0,
     robot_limits: RobotLimits | None = None,
     *,
@@ -222,6 +222,7 @@ def train_dynamics(
     """
     if epochs < 1 or batch_size < 1 or not lr > 0:
         raise ValueError("epochs and batch_size must be >= 1 and lr > 0")
+    spec = task_spec(task)
     limits = robot_limits if robot_limits is not None else RobotLimits()
     if not pose_noise >= 0:
         raise ValueError(f"pose_noise must be >= 0, got {pose_noise!r}")
@@ -235,7 +236,7 @@ def train_dynamics(
     with torch.random.fork_rng():
         torch.manual_seed(seed)
         models = DynamicsModels(
-            task,
+            spec,
             fps,
             limits.to_dict(),
             idm_hidden=idm_hidden,
@@ -244,7 +245,7 @@ def train_dynamics(
             idm_input=idm_input,
             idm_past=idm_past,
             idm_target=idm_target,
-            estimator=task_spec(task).estimator,
+            estimator=spec.estimator,
             operating_box=[positions.min(axis=0).tolist(), positions.max(axis=0).tolist()],
         )
     models.set_normalization(

@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from fabco_envs.robot import RobotLimits, limit_twist
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_envs.tracking import TrackingPolicy, random_reference
 
 SETTLE_STEPS = 10
@@ -68,15 +68,16 @@ def executed_twists(actions: np.ndarray, limits: RobotLimits, dt: float) -> np.n
 
 
 def make_robot_env(
-    env_id: str, robot_limits: RobotLimits | None = None, **env_kwargs: Any
+    env_id: TaskSpec | str, robot_limits: RobotLimits | None = None, **env_kwargs: Any
 ) -> gym.Env:
     """The task's robot env set up for recording robot data (no obstacles, no time limit);
     ``env_kwargs``: further env arguments (e.g. a v1 env's ``arm_limits``)."""
+    spec = task_spec(env_id)
     kwargs: dict = {"max_episode_steps": None, "reset_noise_scale": 0.0}
-    kwargs.update(task_spec(env_id).robot_data_kwargs)
+    kwargs.update(spec.robot_data_kwargs)
     if robot_limits is not None:
         kwargs["robot_limits"] = robot_limits
-    return gym.make(env_id, **kwargs, **env_kwargs)
+    return gym.make(spec.env_id, **kwargs, **env_kwargs)
 
 
 def track_episode(env: gym.Env, rng: np.random.Generator) -> RobotEpisode:
@@ -116,7 +117,7 @@ def episode_rng(seed: int, index: int) -> np.random.Generator:
 
 
 def robot_data_episodes(
-    env_id: str,
+    env_id: TaskSpec | str,
     episodes: int = RobotDataConfig.episodes,
     seed: int = RobotDataConfig.seed,
     robot_limits: RobotLimits | None = None,

@@ -11,32 +11,32 @@ from fabco_envs.arm import (
     ArmLimits,
     franka_assets_dir,
 )
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec
 
 
 # ----------------------------------------------------------------------------- the arm model
-def is_arm_task(task: str) -> bool:
-    """Whether ``task``'s env is a v1 arm env (:class:`fabco_envs.arm_task_env.ArmTaskMixin`)."""
+def is_arm_task(spec: TaskSpec) -> bool:
+    """Whether the task's env is a v1 arm env (:class:`fabco_envs.arm_task_env.ArmTaskMixin`)."""
     from fabco_envs.arm_task_env import ArmTaskMixin
 
-    return issubclass(task_spec(task).env_class, ArmTaskMixin)
+    return issubclass(spec.env_class, ArmTaskMixin)
 
 
-def robot_description(task: str, arm_limits: ArmLimits | None = None) -> dict:
-    """What a model trained on ``task``'s robot data knows its robot by (JSON).
+def robot_description(spec: TaskSpec, arm_limits: ArmLimits | None = None) -> dict:
+    """What a model trained on the task's robot data knows its robot by (JSON).
 
     For an arm task: the MJCF files (Gymnasium-Robotics' Franka), a sha256 over their bytes
     and the constants that attach the tool to them, the base placement and the arm's limits;
     for a v0 task: the scene file the floating tool lives in and its sha256.
     """
-    env_class = task_spec(task).env_class
-    if not is_arm_task(task):
+    env_class = spec.env_class
+    if not is_arm_task(spec):
         from fabco_envs.task_env import ASSETS
 
         scene = ASSETS / env_class.scene_file
         return {
             "name": "floating tool (v0)",
-            "env": task,
+            "env": spec.env_id,
             "mjcf": [scene.name],
             "mjcf_sha256": hashlib.sha256(scene.read_bytes()).hexdigest(),
         }
@@ -55,7 +55,7 @@ def robot_description(task: str, arm_limits: ArmLimits | None = None) -> dict:
     digest.update(json.dumps(attach, sort_keys=True).encode())
     return {
         "name": "Franka Emika Panda (gymnasium-robotics kitchen_franka)",
-        "env": task,
+        "env": spec.env_id,
         "mjcf": [f"gymnasium_robotics/envs/assets/kitchen_franka/franka_assets/{f}" for f in files],
         "mjcf_sha256": digest.hexdigest(),
         "attach": attach,

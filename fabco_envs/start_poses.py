@@ -25,13 +25,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from fabco_envs.pose_checks import pose_range_problems
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 
 POSE_COLUMNS = ("x", "y", "z", "roll", "pitch", "yaw")
 FORMATS = (".json", ".csv")
 
 
-def sample_start_poses(env_id: str, n: int, seed: int = 0) -> np.ndarray:
+def sample_start_poses(env_id: TaskSpec | str, n: int, seed: int = 0) -> np.ndarray:
     """``n`` start poses (n, 6): tip positions uniform in the task's start region
     (:attr:`fabco_envs.TaskSpec.start_box`), the initial pose's orientation."""
     if n < 1:
@@ -44,7 +44,9 @@ def sample_start_poses(env_id: str, n: int, seed: int = 0) -> np.ndarray:
     return poses
 
 
-def check_start_poses(env_id: str, poses: ArrayLike, what: str = "start poses") -> np.ndarray:
+def check_start_poses(
+    env_id: TaskSpec | str, poses: ArrayLike, what: str = "start poses"
+) -> np.ndarray:
     """``poses`` as a float array (N, 6) once every one is inside a person's and the
     robot's reach in ``env_id``; raises ``ValueError`` naming the first that is not.
 
@@ -69,11 +71,11 @@ def check_start_poses(env_id: str, poses: ArrayLike, what: str = "start poses") 
     if outside.size:
         i = int(outside[0])
         raise ValueError(
-            f"{what}: pose {i} at {_position(array[i])} is outside {env_id}'s workspace "
+            f"{what}: pose {i} at {_position(array[i])} is outside {spec.env_id}'s workspace "
             f"{_position(low)}…{_position(high)}, out of a person's reach "
             f"({outside.size} of {len(array)} outside)"
         )
-    env = gym.make(env_id, mode="robot")
+    env = gym.make(spec.env_id, mode="robot")
     try:
         for i, pose in enumerate(array):
             try:

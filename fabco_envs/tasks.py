@@ -152,12 +152,15 @@ def register_task(spec: TaskSpec) -> TaskSpec:
     return spec
 
 
-def task_spec(task: str) -> TaskSpec:
-    """The spec of ``task``: its env id or its short name.
+def task_spec(task: TaskSpec | str) -> TaskSpec:
+    """The spec of ``task``: its env id or its short name; a spec comes back unchanged (so
+    an entry point resolves its task once and passes the spec down).
 
     Raises:
         ValueError: no such task, naming the known ones.
     """
+    if isinstance(task, TaskSpec):
+        return task
     if task in _TASKS:
         return _TASKS[task]
     for spec in _TASKS.values():

@@ -89,7 +89,7 @@ from fabco_envs.arm import (
 from fabco_envs.robot_identity import (
     is_arm_task,
 )
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_feasibility import arm_placement
 from fabco_feasibility.arm_chain import (
     ChainPose,
@@ -144,18 +144,21 @@ class ArmKinematics:
     the same numbers to ~1e-15) for larger batches.
 
     Args:
-        task: a v1 task id or short name.
+        task: a v1 task's spec, id or short name.
         arm_limits: the arm's limits (joint ranges, speed limits, margin); default Franka's.
     """
 
-    def __init__(self, task: str, arm_limits: ArmLimits | None = None) -> None:
-        if not is_arm_task(task):
-            raise ValueError(f"{task} has no arm: the kinematic estimator is for the v1 envs")
-        env_class = task_spec(task).env_class
+    def __init__(self, task: TaskSpec | str, arm_limits: ArmLimits | None = None) -> None:
+        spec = task_spec(task)
+        if not is_arm_task(spec):
+            raise ValueError(
+                f"{spec.env_id} has no arm: the kinematic estimator is for the v1 envs"
+            )
+        env_class = spec.env_class
         self.limits = arm_limits or ArmLimits()
-        spec = mujoco.MjSpec()
-        attach_arm(spec, env_class.arm_base_pos, env_class.arm_base_yaw)
-        self.model = spec.compile()
+        scene = mujoco.MjSpec()
+        attach_arm(scene, env_class.arm_base_pos, env_class.arm_base_yaw)
+        self.model = scene.compile()
         self.data = mujoco.MjData(self.model)
         self.site = self.model.site(TOOL_SITE).id
         self.chain = KinematicChain(self.model, self.site, ARM_JOINTS)

@@ -16,11 +16,13 @@ import inspect
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 import safetensors.torch
 from huggingface_hub import PyTorchModelHubMixin, constants, hf_hub_download
+
+from fabco_envs.tasks import TaskSpec
 
 CLASS_KEY = "fabco_class"
 """Key of ``config.json`` naming the class that saved the checkpoint."""
@@ -50,23 +52,26 @@ def check_config(config: object, cls: type, source: str) -> None:
         )
 
 
-def check_task_rate(task: str | None, fps: object) -> float:
-    """``fps`` as a float after checking it is the control rate of ``task``'s env (Hz).
+def check_task_rate(spec: TaskSpec | None, fps: object) -> float:
+    """``fps`` as a float after checking it is the control rate of the task's env (Hz).
 
-    Raises ``ValueError`` for an unknown task or an ``fps`` other than the task's (the envs run
-    at one fixed rate; a model for another rate would be fed steps of the wrong length). With
-    ``task=None`` any finite ``fps > 0`` passes.
+    Raises ``ValueError`` for an ``fps`` other than the task's (the envs run at one fixed rate;
+    a model for another rate would be fed steps of the wrong length). With ``spec=None`` any
+    finite ``fps > 0`` passes.
     """
-    from fabco_envs.tasks import task_spec
-
     if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 < fps < float("inf"):
         raise ValueError(f"fps must be a finite number > 0 (Hz), got {fps!r}")
-    if task is None:
+    if spec is None:
         return float(fps)
-    rate = task_spec(task).fps
+    rate = spec.fps
     if abs(float(fps) - rate) > 1e-9:
-        raise ValueError(f"fps={fps!r}, but {task} runs at {rate:g} Hz")
+        raise ValueError(f"fps={fps!r}, but {spec.env_id} runs at {rate:g} Hz")
     return float(fps)
+
+
+def _task_id(value: Any) -> Any:
+    """``value``, or its env id if it is a task spec."""
+    return value.env_id if isinstance(value, TaskSpec) else value
 
 
 def _plain(value: Any) -> Any:
@@ -86,8 +91,17 @@ class SafetensorsModelMixin(PyTorchModelHubMixin):
     ``from_pretrained`` checks that tag and reads ``model.safetensors`` only.
 
     A model keeps each constructor argument as the attribute of the same name; ``config``
-    reads them back (the constructor's signature is the one list of them).
+    reads them back (the constructor's signature is the one list of them). A task may be
+    passed as its :class:`fabco_envs.tasks.TaskSpec`; it is kept as its env id.
     """
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> Self:
+        # The mixin records the constructor's arguments here (as JSON, a dataclass as a dict):
+        # a task spec is recorded as its id, as if the id had been passed; __init__ still
+        # gets the spec.
+        return super().__new__(
+            cls, *map(_task_id, args), **{k: _task_id(v) for k, v in kwargs.items()}
+        )
 
     @property
     def config(self) -> dict[str, Any]:

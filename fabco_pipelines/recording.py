@@ -65,7 +65,7 @@ from fabco_demonstrators.simulated import DEFAULT_MODEL, SimulatedDemonstrator
 from fabco_dynamics.models import DynamicsModels
 from fabco_dynamics.online import OnlineFeasibility
 from fabco_envs.start_poses import check_start_poses
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_feasibility.scores import (
     DEFAULT_GAMMA,
     DEFAULT_KAPPA,
@@ -216,7 +216,7 @@ class _Performer:
     def __init__(
         self,
         spec: str,
-        task: str,
+        task: TaskSpec,
         subject: int,
         seed: int,
         fps: float,
@@ -288,7 +288,7 @@ class _Performer:
                 i = int(outside[0])
                 raise ValueError(
                     f"{path}: pose {i} ({', '.join(f'{v:.4g}' for v in poses[i])}) lies outside "
-                    f"{self.task}'s observation volume (m, rad)"
+                    f"{self.task.env_id}'s observation volume (m, rad)"
                 )
 
     def available(self) -> int | None:
@@ -363,7 +363,7 @@ def _perform_demonstration(
 
 
 def record_session(
-    env_id: str,
+    env_id: TaskSpec | str,
     condition: str,
     demonstrator: str,
     *,
@@ -428,12 +428,12 @@ def record_session(
     if condition not in CONDITIONS:
         raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
     spec = task_spec(env_id)
-    models = load_model(DynamicsModels, str(dynamics), expected_task=env_id)
-    env = gym.make(env_id, mode="demonstration", max_episode_steps=DEMONSTRATION_STEPS)
+    models = load_model(DynamicsModels, str(dynamics), expected_task=spec.env_id)
+    env = gym.make(spec.env_id, mode="demonstration", max_episode_steps=DEMONSTRATION_STEPS)
     fps = round(env.metadata["render_fps"])
-    models.check_compatible(env_id, fps, env.unwrapped.robot_limits)
+    models.check_compatible(spec.env_id, fps, env.unwrapped.robot_limits)
     performer = _Performer(
-        demonstrator, env_id, subject, seed, fps, population, simulated, pose_noise
+        demonstrator, spec, subject, seed, fps, population, simulated, pose_noise
     )
     models = models.at_pose_noise(performer.pose_noise)
     if performer.available() is not None and performer.available() < episodes:
@@ -447,7 +447,7 @@ def record_session(
                 f"start poses apply to the sim and lsl demonstrators, not {demonstrator!r} "
                 "(its poses are fixed)"
             )
-        start_poses = check_start_poses(env_id, start_poses)
+        start_poses = check_start_poses(spec, start_poses)
     root = Path(root)
     if root.exists() and not root.is_dir():
         raise ValueError(f"--root {root} is a file, not a dataset folder")
@@ -477,7 +477,7 @@ def record_session(
             root,
             repo_id or root.name,
             "demonstrations",
-            task=env_id,
+            task=spec.env_id,
             robot_limits=env.unwrapped.robot_limits,
             fps=fps,
         ) as writer:
@@ -519,7 +519,9 @@ def record_session(
                         labels.f_td,
                         figures_dir / f"{root.name}_demo{index:03d}.png",
                         workspace=workspace,
-                        title=f"{env_id} subject {subject}, {condition}, demonstration {index}",
+                        title=(
+                            f"{spec.env_id} subject {subject}, {condition}, demonstration {index}"
+                        ),
                         fps=fps,
                         previous_mean_f=history,
                         next_start=next_start,
@@ -532,7 +534,7 @@ def record_session(
                 }
                 extra = {} if start is None else {"start_pose": [float(v) for v in start]}
                 writer.write_episode(
-                    _frames(poses, labels, env_id),
+                    _frames(poses, labels, spec),
                     spec.text,
                     {
                         **meta_base,
@@ -580,8 +582,8 @@ def _remove_fresh_dataset(root: Path, existed: bool) -> None:
             root.mkdir()
 
 
-def _frames(poses: np.ndarray, labels: Labels, env_id: str) -> dict[str, np.ndarray]:
-    target = np.asarray(task_spec(env_id).env_class.target, dtype=np.float32)
+def _frames(poses: np.ndarray, labels: Labels, spec: TaskSpec) -> dict[str, np.ndarray]:
+    target = np.asarray(spec.env_class.target, dtype=np.float32)
     return {
         "observation.state": poses.astype(np.float32),
         "observation.environment_state": np.broadcast_to(target, (len(poses), 3)),

@@ -32,6 +32,7 @@ from fabco_dynamics.training import (
 )
 from fabco_envs.robot import RobotLimits
 from fabco_envs.robot_episodes import RobotDataConfig
+from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_hub.models import load_model
 from fabco_pipelines.cli_support import check_output_dir
 from fabco_policies.evaluation import EvaluationConfig, evaluate_policy
@@ -85,7 +86,7 @@ def robot_episodes(root: Path, env_id: str | None = None) -> list[RobotEpisode]:
 
 
 def train_dynamics_models(
-    env_id: str,
+    env_id: TaskSpec | str,
     output_dir: str | Path,
     *,
     episodes: int = RobotDataConfig.episodes,
@@ -101,7 +102,7 @@ def train_dynamics_models(
     :class:`DynamicsTrainingConfig`.
 
     Args:
-        env_id: the task env.
+        env_id: the task env (its spec, id or short name).
         output_dir: where the models (``config.json`` + ``model.safetensors``) and the report go.
         episodes: random references to record (ignored with an existing ``dataset_root``).
         seed: seeds the robot data, the split and the training.
@@ -115,6 +116,7 @@ def train_dynamics_models(
     """
     if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
         raise ValueError(f"--epochs must be an integer >= 1, got {epochs!r}")
+    spec = task_spec(env_id)
     output_dir = check_output_dir(output_dir, "--output-dir")
     limits = robot_limits if robot_limits is not None else RobotLimits()
     root = Path(dataset_root) if dataset_root is not None else output_dir / ROBOT_DATA_DIR
@@ -127,7 +129,7 @@ def train_dynamics_models(
     start = time.perf_counter()
     if dataset_root is None or fresh:
         record_robot_data(
-            env_id, root, episodes=episodes, seed=seed, robot_limits=limits, progress=progress
+            spec, root, episodes=episodes, seed=seed, robot_limits=limits, progress=progress
         )
     else:
         recorded = read_sidecar(root).get("robot_limits")
@@ -135,14 +137,14 @@ def train_dynamics_models(
             raise ValueError(
                 f"{root} was recorded with robot limits {recorded}, not {limits.to_dict()}"
             )
-    data = robot_episodes(root, env_id)
+    data = robot_episodes(root, spec.env_id)
     collect_s = time.perf_counter() - start
     idm = PAPER_IDM if paper_idm else {}
     # Training and the report's inference on one thread (see torch_threads).
     with torch_threads(DynamicsTrainingConfig.threads):
         result = train_dynamics(
             data,
-            env_id,
+            spec,
             robot_limits=limits,
             epochs=epochs,
             seed=seed,

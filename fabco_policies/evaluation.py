@@ -27,7 +27,7 @@ from tqdm.auto import tqdm
 
 from fabco_envs.metrics import hausdorff_distance
 from fabco_envs.robot import RobotLimits
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_policies.policy import ChunkingPolicy
 from fabco_policies.rollout_plots import plot_rollouts
 
@@ -49,12 +49,12 @@ class EvaluationConfig:
     seed: int = field(default=0, metadata={"help": "episode i resets with seed + i"})
 
 
-def check_policy_fits(policy: ChunkingPolicy, env_id: str) -> None:
-    """Raise ``ValueError`` unless ``policy`` was trained for ``env_id`` at the env's rate."""
-    fps = task_spec(env_id).fps
+def check_policy_fits(policy: ChunkingPolicy, spec: TaskSpec) -> None:
+    """Raise ``ValueError`` unless ``policy`` was trained for the task at its env's rate."""
+    fps = spec.fps
     problems = []
-    if policy.task != env_id:
-        problems.append(f"it was trained for task {policy.task!r}, not {env_id!r}")
+    if policy.task != spec.env_id:
+        problems.append(f"it was trained for task {policy.task!r}, not {spec.env_id!r}")
     if abs(policy.fps - fps) > 1e-9:
         problems.append(f"it runs at {policy.fps:g} Hz, the env at {fps:g} Hz")
     if problems:
@@ -75,7 +75,7 @@ def _failure(info: dict[str, Any], truncated: bool) -> str | None:
 
 def evaluate_policy(
     policy: ChunkingPolicy,
-    env_id: str,
+    env_id: TaskSpec | str,
     episodes: int = EvaluationConfig.episodes,
     *,
     seed: int = EvaluationConfig.seed,
@@ -110,7 +110,8 @@ def evaluate_policy(
     Raises:
         ValueError: another task or rate than the env's, or ``episodes`` < 1.
     """
-    check_policy_fits(policy, env_id)
+    spec = task_spec(env_id)
+    check_policy_fits(policy, spec)
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if start_poses is not None:
@@ -129,9 +130,9 @@ def evaluate_policy(
         make_kwargs["reset_noise_scale"] = start_noise
     if policy.robot_limits is not None:
         make_kwargs["robot_limits"] = RobotLimits.from_dict(policy.robot_limits)
-    if (kwarg := task_spec(env_id).reference_paths_kwarg) is not None:
+    if (kwarg := spec.reference_paths_kwarg) is not None:
         make_kwargs[kwarg] = references
-    env = gym.make(env_id, **make_kwargs)
+    env = gym.make(spec.env_id, **make_kwargs)
     all_references = None if references is None else np.concatenate(references)
 
     per_episode: list[dict[str, Any]] = []
@@ -169,7 +170,7 @@ def evaluate_policy(
 
     distances = [e["hausdorff"] for e in per_episode if e["hausdorff"] is not None]
     result: dict[str, Any] = {
-        "task": env_id,
+        "task": spec.env_id,
         "seed": seed,
         "per_episode": per_episode,
         "aggregated": {
@@ -187,22 +188,22 @@ def evaluate_policy(
         (output_dir / EVAL_INFO).write_text(json.dumps(result, indent=2))
         successes = [e["success"] for e in per_episode]
         plot_rollouts(
-            env_id,
+            spec,
             paths,
             successes,
             output_dir / PATHS_FIGURE,
             references=references,
-            title=f"{env_id}: {result['aggregated']['pc_success']:.0f} % success",
+            title=f"{spec.env_id}: {result['aggregated']['pc_success']:.0f} % success",
         )
         for ix, (tip, ok) in enumerate(zip(paths, successes, strict=True)):
             failure = per_episode[ix]["failure"]
             plot_rollouts(
-                env_id,
+                spec,
                 [tip],
                 [ok],
                 output_dir / EPISODE_FIGURES / f"episode_{ix:03d}.png",
                 references=references,
-                title=f"{env_id} episode {ix}: {'success' if ok else failure}",
+                title=f"{spec.env_id} episode {ix}: {'success' if ok else failure}",
             )
     result["paths"] = paths
     return result

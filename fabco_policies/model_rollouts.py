@@ -40,7 +40,7 @@ from scipy.spatial import cKDTree
 from fabco_dynamics.models import DynamicsModels
 from fabco_envs.robot import clip_norm, wrap_angle
 from fabco_envs.task_env import ACTION_BOUND_FACTOR
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec
 from fabco_feasibility.scores import DEFAULT_GAMMA, DEFAULT_KAPPA
 from fabco_policies.ensembling import BatchTemporalEnsembler
 from fabco_policies.policy import ChunkingPolicy
@@ -159,17 +159,16 @@ def predict_paths(
 
 
 def judge_paths(
-    env_id: str, paths: np.ndarray, reference_paths: list[np.ndarray] | None = None
+    spec: TaskSpec, paths: np.ndarray, reference_paths: list[np.ndarray] | None = None
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Replay pose paths (N, T + 1, 6) kinematically through ``env_id``'s demonstration mode;
+    """Replay pose paths (N, T + 1, 6) kinematically through the task's demonstration mode;
     return the replayed length (N,) and the flags ``workspace``, ``obstacle_contact`` and
     ``no_goal`` (N,) bool. ``reference_paths``: the demonstrated (M, 3) positions the task
     may judge success against (its ``reference_paths_kwarg``)."""
-    spec = task_spec(env_id)
     kwargs: dict[str, Any] = {"mode": "demonstration"}
     if spec.reference_paths_kwarg is not None and reference_paths is not None:
         kwargs[spec.reference_paths_kwarg] = [np.asarray(p)[:, :3] for p in reference_paths]
-    env = gym.make(env_id, **kwargs).unwrapped
+    env = gym.make(spec.env_id, **kwargs).unwrapped
     volume = env.action_space
     n, steps = len(paths), min(paths.shape[1] - 1, spec.max_episode_steps)
     length = np.zeros(n, dtype=int)
@@ -216,10 +215,9 @@ def model_rollouts(
         config: the judging thresholds (default :class:`ModelRolloutConfig`).
     """
     config = config or ModelRolloutConfig()
-    spec = task_spec(models.task)
-    steps = spec.max_episode_steps if steps is None else int(steps)
+    steps = models.spec.max_episode_steps if steps is None else int(steps)
     poses, actions = predict_paths(policy, models, start_poses, steps)
-    length, flags = judge_paths(models.task, poses, reference_paths)
+    length, flags = judge_paths(models.spec, poses, reference_paths)
     n = len(poses)
     f_t = np.full((n, steps), np.nan)
     low = np.zeros(n, dtype=bool)

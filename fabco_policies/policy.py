@@ -36,6 +36,7 @@ import torch
 from torch import nn
 
 from fabco_dynamics.networks import five_layer_mlp
+from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_hub.checkpoint import SafetensorsModelMixin, check_task_rate
 from fabco_policies.ensembling import TemporalEnsembler
 
@@ -59,7 +60,8 @@ class ChunkingPolicy(
         newest_first: temporal-ensembling order; ``True`` gives the newest prediction of the
             current step the largest weight (see :mod:`fabco_policies.ensembling`).
         fps: control rate the policy was trained for (Hz).
-        task: Gymnasium env id of the task, e.g. ``"fabco/PegInsertion-v0"`` (or ``None``).
+        task: the task's spec, short name or Gymnasium env id (kept as ``task``, the env id,
+            e.g. ``"fabco/PegInsertion-v0"``, and as ``spec``), or ``None``.
         robot_limits: the robot limits the data came from, as a JSON-serialisable dict.
         history: control steps over which the direction of travel is measured (module
             docstring); 0 = the pose alone. Needs 6-D poses.
@@ -73,7 +75,7 @@ class ChunkingPolicy(
         hidden: int = 256,
         newest_first: bool = True,
         fps: float = 20.0,
-        task: str | None = None,
+        task: TaskSpec | str | None = None,
         robot_limits: dict[str, Any] | None = None,
         history: int = 0,
     ) -> None:
@@ -92,7 +94,8 @@ class ChunkingPolicy(
             raise ValueError("a direction of travel (history > 0) needs 6-D pose states")
         if not isinstance(newest_first, bool):
             raise ValueError(f"newest_first must be true or false, got {newest_first!r}")
-        fps = check_task_rate(task, fps)
+        spec = None if task is None else task_spec(task)
+        fps = check_task_rate(spec, fps)
         try:
             # The mixin silently drops a non-JSON argument from config.json; refuse it here.
             robot_limits = None if robot_limits is None else json.loads(json.dumps(robot_limits))
@@ -104,7 +107,8 @@ class ChunkingPolicy(
         self.hidden = hidden
         self.newest_first = newest_first
         self.fps = float(fps)
-        self.task = task
+        self.task = None if spec is None else spec.env_id
+        self.spec = spec
         self.robot_limits = robot_limits
         self.history = history
 

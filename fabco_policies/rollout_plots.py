@@ -15,11 +15,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from fabco_envs.scene import draw_scene
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec
 
 
 def plot_rollouts(
-    env_id: str,
+    spec: TaskSpec,
     paths: list[np.ndarray],
     successes: list[bool],
     path: str | Path,
@@ -27,13 +27,12 @@ def plot_rollouts(
     references: list[np.ndarray] | None = None,
     title: str | None = None,
 ) -> Path:
-    """Save the executed tip ``paths`` (each (T, 3), m) of ``env_id`` as a two-view PNG.
+    """Save the executed tip ``paths`` (each (T, 3), m) in the task's scene as a two-view PNG.
 
     ``successes`` colours each path; ``references`` are demonstrated paths ((N, 3), m).
     """
     if len(paths) != len(successes):
         raise ValueError(f"{len(paths)} paths but {len(successes)} success flags")
-    spec = task_spec(env_id)
     fig = Figure(figsize=(5.5 * len(spec.figure_views), 4.5), dpi=100)
     FigureCanvasAgg(fig)
     for n, axes in enumerate(spec.figure_views):

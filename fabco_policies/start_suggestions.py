@@ -89,7 +89,7 @@ def suggest_starts(
     """
     if count > candidates:
         raise ValueError(f"count ({count}) must not exceed candidates ({candidates})")
-    poses = check_start_poses(models.task, sample_start_poses(models.task, candidates, seed))
+    poses = check_start_poses(models.spec, sample_start_poses(models.spec, candidates, seed))
     rollouts = model_rollouts(
         policy, models, poses, reference_paths=reference_paths, config=rollout_config
     )

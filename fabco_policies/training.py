@@ -54,7 +54,7 @@ from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
 from fabco_envs.robot import RobotLimits
-from fabco_envs.tasks import task_spec
+from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_feasibility.robot_prior import demonstration_commands, lag_lead, response_time_constant
 from fabco_policies.fpl_loss import corrective_perturbation, weighted_chunk_l1
 from fabco_policies.policy import ChunkingPolicy, history_features
@@ -82,12 +82,12 @@ LABEL_SOURCES = ("idm", "commands")
 each demonstration's path at the speed the robot reaches (module docstring)."""
 
 
-def _task_response_time_constant(task: str | None, limits: RobotLimits) -> float:
+def _task_response_time_constant(spec: TaskSpec | None, limits: RobotLimits) -> float:
     """The time constant (s) of the robot's response from command to motion: the task's
     (:attr:`fabco_envs.tasks.TaskSpec.response_time_constant`; the arm has no command lag),
     else the v0 robot's for ``limits``
     (:func:`fabco_feasibility.robot_prior.response_time_constant`)."""
-    own = None if task is None else task_spec(task).response_time_constant
+    own = None if spec is None else spec.response_time_constant
     return response_time_constant(limits) if own is None else own
 
 
@@ -229,7 +229,7 @@ def train_policy(
     newest_first: bool = PolicyTrainingConfig.newest_first,
     seed: int = PolicyTrainingConfig.seed,
     progress: bool = True,
-    task: str | None = None,
+    task: TaskSpec | str | None = None,
     fps: float = 20.0,
     robot_limits: dict[str, Any] | None = None,
     corrective_noise: tuple[float, float] | None = PolicyTrainingConfig.corrective_noise,
@@ -305,9 +305,10 @@ def train_policy(
         raise ValueError(f"direction_noise must be >= 0, got {direction_noise!r}")
     if labels not in LABEL_SOURCES:
         raise ValueError(f"labels must be one of {LABEL_SOURCES}, got {labels!r}")
+    spec = None if task is None else task_spec(task)
     if label_lead is None or labels == "commands":
         limits = RobotLimits() if robot_limits is None else RobotLimits.from_dict(robot_limits)
-        response = _task_response_time_constant(task, limits)
+        response = _task_response_time_constant(spec, limits)
     if label_lead is None:
         label_lead = 0.0 if labels == "commands" else response
     if not label_lead >= 0:
@@ -371,7 +372,7 @@ def train_policy(
             hidden=hidden,
             newest_first=newest_first,
             fps=fps,
-            task=task,
+            task=spec,
             robot_limits=robot_limits,
             history=history,
         )

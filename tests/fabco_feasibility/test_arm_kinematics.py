@@ -330,7 +330,7 @@ def test_batched_following_holds_at_joint_limits_and_past_reach(
     episode = next(robot_data_episodes(PEG_V1, 1, seed=1000)).poses
     rng = np.random.default_rng(3)
     sequences = [
-        joint_limit_motion(kinematics, episode, rng, 0.05, PEG_V1).poses,
+        joint_limit_motion(kinematics, episode, rng, 0.05, task_spec(PEG_V1)).poses,
         past_reach_motion(kinematics, episode, rng, 0.05).poses,
         episode + [0.0, -0.3, 0.0, 0.0, 0.0, 0.0],  # 0.3 m further from the base
         episode[:1],
@@ -425,7 +425,9 @@ def test_the_simulated_arm_cannot_follow_the_joint_limit_motion(
     follows the spin up to the labelled steps and stops there."""
     episodes = list(robot_data_episodes(PEG_V1, 4, seed=1000))
     rng = np.random.default_rng(0)
-    built = [joint_limit_motion(kinematics, e.poses, rng, 0.05, PEG_V1) for e in episodes]
+    built = [
+        joint_limit_motion(kinematics, e.poses, rng, 0.05, task_spec(PEG_V1)) for e in episodes
+    ]
     built = [m for m in built if m is not None and m.infeasible.any()]
     kept = arm_evaluation_sets(PEG_V1, episodes, seed=0)["joint_limit"]
     assert kept and len(kept) <= len(built)
