@@ -184,13 +184,16 @@ def current_task_id(task: str, *, warn: bool = True, stacklevel: int = 2) -> str
     return new
 
 
-def task_spec(task: str) -> TaskSpec:
-    """The spec of ``task``: its env id or its short name; an old id of
+def task_spec(task: TaskSpec | str) -> TaskSpec:
+    """The spec of ``task``: its env id or its short name; a spec comes back unchanged (so
+    an entry point resolves its task once and passes the spec down); an old id of
     :data:`RENAMED_TASK_IDS` gives the renamed task's spec, with a ``FutureWarning``.
 
     Raises:
         ValueError: no such task, naming the known ones.
     """
+    if isinstance(task, TaskSpec):
+        return task
     task = current_task_id(task, stacklevel=3)
     if task in _TASKS:
         return _TASKS[task]
