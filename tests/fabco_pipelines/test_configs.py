@@ -7,6 +7,7 @@ import argparse
 import dataclasses
 import inspect
 import json
+from unittest.mock import ANY
 
 import pytest
 
@@ -125,7 +126,7 @@ def test_model_config_is_the_constructor_signature(tmp_path) -> None:
     models.sigma_f = 0.05  # calibration after construction reaches config.json
     models.save_pretrained(tmp_path / "dynamics")
     saved = json.loads((tmp_path / "dynamics" / "config.json").read_text())
-    assert saved == {**models.config, "fabco_class": "DynamicsModels"}
+    assert saved == {**models.config, "fabco_class": "DynamicsModels", "fabco_sha256": ANY}
     assert saved["sigma_f"] == [0.05] * 6 and saved["fdm_hidden"] == 16
     policy = ChunkingPolicy(k=4, task=PEG)
     assert list(policy.config) == list(inspect.signature(ChunkingPolicy).parameters)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from unittest.mock import ANY
 
 import numpy as np
 import pytest
@@ -130,7 +131,7 @@ def test_same_seed_same_parameters_and_global_rng_untouched() -> None:
 
 
 def test_save_load_round_trip(tmp_path) -> None:
-    limits = {"max_linear_speed": 0.25, "max_angular_speed": 1.0, "reach_margin": [0.02] * 3}
+    limits = {"max_linear_speed": 0.25, "max_angular_speed": 1.0, "reach_margin": 0.02}
     policy, _ = train_policy(
         _linear_episodes(n=2, T=20),
         epochs=2,
@@ -144,7 +145,8 @@ def test_save_load_round_trip(tmp_path) -> None:
     assert {"model.safetensors", "config.json"} <= files
     assert not any(name.endswith((".bin", ".pt", ".pth", ".pkl", ".pickle")) for name in files)
     saved = json.loads((tmp_path / "config.json").read_text())
-    assert saved == {**policy.config, "fabco_class": "ChunkingPolicy"}
+    assert saved == {**policy.config, "fabco_class": "ChunkingPolicy", "fabco_sha256": ANY}
+    assert set(saved["fabco_sha256"]) == {"model.safetensors"}
 
     loaded = ChunkingPolicy.from_pretrained(tmp_path)
     assert loaded.config == policy.config

@@ -70,10 +70,13 @@ def write_sidecar(root: Path, sidecar: dict) -> None:
     (root / SIDECAR_PATH).write_text(json.dumps(sidecar, indent=2))
 
 
-def _frames(kind: str, length: int, rng: np.random.Generator) -> list[dict]:
+def _frames(
+    kind: str, length: int, rng: np.random.Generator, infeasible: bool = False
+) -> list[dict]:
     """One episode of plausible frames: a smooth pose path (m, rad) inside the peg task's
     workspace, the task's target, and labels that agree with each other (as
-    ``validate_dataset`` checks): f_t = min f_{t,d}, w_t from κ 0.7 and γ 10, s_PWM from τ 0.7."""
+    ``validate_dataset`` checks): f_t = min f_{t,d}, w_t from κ 0.7 and γ 10, s_PWM from τ 0.7.
+    ``infeasible``: every step below κ, so every weight is 0."""
     t = np.linspace(0.0, 1.0, length, dtype=np.float32)[:, None]
     env = task_spec(TASK).env_class
     low = np.concatenate([env.workspace_low, [-0.2] * 3])
@@ -84,6 +87,8 @@ def _frames(kind: str, length: int, rng: np.random.Generator) -> list[dict]:
     pose_f = rng.uniform(0.72, 1.0, (length, 6))
     dips = np.arange(2, length, 3)  # every third step infeasible along one component
     pose_f[dips, rng.integers(0, 6, dips.size)] = rng.uniform(0.5, 0.69, dips.size)
+    if infeasible:
+        pose_f = np.minimum(pose_f, rng.uniform(0.3, 0.69, (length, 1)))
     pose_f = pose_f.astype(np.float32)
     f = pose_f.min(axis=1)
     weight = training_weights(f, 0.7, 10).astype(np.float32)
@@ -120,8 +125,8 @@ def make_fabco_dataset(
     """Record a finalized FABCO dataset at ``root`` (must not exist); returns ``root``.
 
     ``lengths`` gives the number of frames of each episode; ``sidecar=False`` leaves out
-    ``meta/fabco.json``; the episodes in ``zero_weight_episodes`` get weight 0 on every frame
-    (demonstrations FPL rejects).
+    ``meta/fabco.json``; the episodes in ``zero_weight_episodes`` are infeasible on every frame,
+    so their weight is 0 (demonstrations FPL rejects).
     """
     features = DEMO_FEATURES if kind == "demonstrations" else ROBOT_FEATURES
     ds = LeRobotDataset.create(
@@ -129,9 +134,7 @@ def make_fabco_dataset(
     )
     rng = np.random.default_rng(seed)
     for episode, length in enumerate(lengths):
-        for frame in _frames(kind, length, rng):
-            if episode in zero_weight_episodes:
-                frame["weight"] = np.zeros(1, dtype=np.float32)
+        for frame in _frames(kind, length, rng, infeasible=episode in zero_weight_episodes):
             ds.add_frame({**frame, "task": TASK})
         ds.save_episode()
     ds.finalize()
