@@ -1,0 +1,163 @@
+"""Do the commands that talk to a Hub keep their wait budget when the Hub does not answer?
+
+Each command runs as a user runs it (a subprocess: its own interpreter, the console script or
+``train.py`` / ``eval.py``) against two Hubs that fail in the two ways a network does:
+
+- **refused**: a local port nobody listens on (the connection is refused at once);
+- **silent**: a local server that accepts every connection and never answers.
+
+With huggingface_hub's timeouts set (``HF_HUB_ETAG_TIMEOUT`` / ``HF_HUB_DOWNLOAD_TIMEOUT``,
+``--timeout`` s) and the toolkit's wait budget (``FABCO_HUB_DEADLINE``, ``--deadline`` s), it
+records each command's wall time (s, process start included), exit status and the number of
+lines it wrote on stderr. The budget holds where ``wall_s - startup_s <= deadline``, with
+``startup_s`` the same interpreter importing the command's modules and exiting (measured in
+the same run). Printed and written as JSON (``--output``).
+
+    python benchmarks/hub_deadline.py --output results/hub_deadline.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from fabco_pipelines.provenance import REPO, provenance
+
+BIN = Path(sys.executable).parent
+DATASET = "someone/demos"
+POLICY = "someone/policy"
+
+
+class SilentServer:
+    """Accepts TCP connections on 127.0.0.1 and never sends a byte."""
+
+    def __init__(self) -> None:
+        self._sock = socket.create_server(("127.0.0.1", 0))
+        self._held: list[socket.socket] = []
+        self._thread = threading.Thread(target=self._accept, daemon=True)
+        self._thread.start()
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self._sock.getsockname()[1]}"
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                connection, _ = self._sock.accept()
+            except OSError:
+                return
+            self._held.append(connection)
+
+    def close(self) -> None:
+        self._sock.close()
+        for connection in self._held:
+            connection.close()
+
+
+def refused_url() -> str:
+    """A local URL whose port nobody listens on."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    return f"http://127.0.0.1:{port}"
+
+
+def commands(url: str, work: Path) -> dict[str, list[str]]:
+    """The commands that start with a Hub request, by name."""
+    return {
+        "fabco-dataset pull": [
+            str(BIN / "fabco-dataset"), "pull", "--repo-id", DATASET,
+            "--root", str(work / "pulled"), "--endpoint", url,
+        ],
+        "fabco-dataset validate REPO": [
+            str(BIN / "fabco-dataset"), "validate", DATASET, "--endpoint", url,
+        ],
+        "train.py policy --repo-id": [
+            sys.executable, str(REPO / "train.py"), "policy", "--repo-id", DATASET,
+            "--dataset-root", str(work / "train_data"), "--output-dir", str(work / "policy"),
+        ],
+        "eval.py --policy REPO": [
+            sys.executable, str(REPO / "eval.py"), "--policy", POLICY,
+            "--env", "fabco/PegInsertion-v0", "--output-dir", str(work / "eval"),
+        ],
+    }  # fmt: skip
+
+
+STARTUP = {
+    "fabco-dataset pull": "import fabco_pipelines.dataset_cli, fabco_hub.datasets",
+    "fabco-dataset validate REPO": "import fabco_pipelines.dataset_cli, fabco_hub.datasets",
+    "train.py policy --repo-id": "import fabco_pipelines.train_cli, fabco_hub.datasets",
+    "eval.py --policy REPO": "import fabco_pipelines.eval_cli, fabco_hub.models",
+}
+"""What each command imports before its first Hub request: its start-up, timed alone."""
+
+
+def run(argv: list[str], env: dict[str, str], limit: float) -> dict:
+    start = time.perf_counter()
+    done = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=limit)
+    wall = time.perf_counter() - start
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    return {"wall_s": wall, "exit": done.returncode, "stderr_lines": len(lines),
+            "stderr_last": lines[-1][:300] if lines else ""}  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--timeout", type=float, default=1.0, help="connect and read timeout (s)")
+    parser.add_argument("--deadline", type=float, default=5.0, help="FABCO_HUB_DEADLINE (s)")
+    parser.add_argument("--output", type=Path, help="JSON file to write")
+    args = parser.parse_args(argv)
+    if args.output is not None and args.output.is_dir():
+        parser.error(f"--output {args.output} is a folder, not a file")
+    silent = SilentServer()
+    hubs = {"refused": refused_url(), "silent": silent.url}
+    rows = []
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            for hub, url in hubs.items():
+                env = {
+                    **os.environ,
+                    "HF_ENDPOINT": url,
+                    "HF_HOME": str(Path(tmp) / "hf_home"),
+                    "HF_HUB_ETAG_TIMEOUT": str(args.timeout),
+                    "HF_HUB_DOWNLOAD_TIMEOUT": str(args.timeout),
+                    "FABCO_HUB_DEADLINE": str(args.deadline),
+                    "HF_HUB_DISABLE_TELEMETRY": "1",
+                }
+                for name, command in commands(url, Path(tmp) / hub).items():
+                    startup = run([sys.executable, "-c", STARTUP[name]], env, 600)["wall_s"]
+                    row = {"command": name, "hub": hub, "startup_s": startup,
+                           **run(command, env, 600)}  # fmt: skip
+                    row["hub_wait_s"] = row["wall_s"] - startup
+                    row["within_deadline"] = row["hub_wait_s"] <= args.deadline
+                    rows.append(row)
+                    print(
+                        f"{name:<30} {hub:<8} wall {row['wall_s']:6.2f} s, start-up "
+                        f"{startup:5.2f} s, Hub wait {row['hub_wait_s']:5.2f} s "
+                        f"(deadline {args.deadline:g} s), exit {row['exit']}, "
+                        f"{row['stderr_lines']} stderr line(s)"
+                    )
+    finally:
+        silent.close()
+    if args.output is not None:
+        result = {
+            "timeout_s": args.timeout,
+            "deadline_s": args.deadline,
+            "runs": rows,
+            "provenance": provenance(["benchmarks/hub_deadline.py", *(argv or sys.argv[1:])]),
+        }
+        args.output.write_text(json.dumps(result, indent=2) + "\n")
+        print(f"wrote {args.output}")
+
+
+if __name__ == "__main__":
+    main()
