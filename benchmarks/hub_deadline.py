@@ -112,7 +112,12 @@ def run(argv: list[str], env: dict[str, str], limit: float) -> dict:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--timeout", type=float, default=1.0, help="connect and read timeout (s)")
+    parser.add_argument(
+        "--timeout",
+        type=int,
+        default=1,
+        help="connect and read timeout (whole s: huggingface_hub reads them as int)",
+    )
     parser.add_argument("--deadline", type=float, default=5.0, help="FABCO_HUB_DEADLINE (s)")
     parser.add_argument("--output", type=Path, help="JSON file to write")
     args = parser.parse_args(argv)
