@@ -167,6 +167,40 @@ def push_dataset(
     return sha
 
 
+def download_dataset_files(
+    repo_id: str,
+    local_dir: str | Path,
+    revision: str | None = None,
+    endpoint: str | None = None,
+    *,
+    max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+    timeout: HubTimeouts | float | None = None,
+) -> Path:
+    """Download the files of dataset ``repo_id`` at ``revision`` (default: the ``v3.0`` tag)
+    into ``local_dir`` as they are, unvalidated (``DATASET_FILE_PATTERNS`` only), within the
+    timeouts and wait budget of ``timeout``; returns ``local_dir``. For checking a remote
+    dataset without loading it; :func:`pull_dataset` validates and loads. Raises as
+    :func:`pull_dataset` does for a bad id or revision and an unreachable Hub."""
+    validate_repo_id(repo_id)
+    revision = CODEBASE_VERSION if revision is None else revision
+    validate_revision(revision)
+    timeouts = HubTimeouts.of(timeout)
+    with bounded(timeouts):
+        retrying_snapshot(
+            repo_id,
+            f"download {repo_id}@{revision}",
+            endpoint=endpoint,
+            timeouts=timeouts,
+            max_attempts=max_attempts,
+            consequence="nothing was validated",
+            repo_type="dataset",
+            revision=revision,
+            local_dir=str(local_dir),
+            allow_patterns=list(DATASET_FILE_PATTERNS),
+        )
+    return Path(local_dir)
+
+
 def pull_dataset(
     repo_id: str,
     root: str | Path,

@@ -78,21 +78,13 @@ def _validate(args: argparse.Namespace) -> int:
             raise UsageError(f"{target} is a local folder: --revision/--endpoint apply to repos")
         return _report(str(target), target)
     _check_repo_id(args.target, args.revision, hint="neither a folder nor a valid repo id")
-    from huggingface_hub import snapshot_download
     from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
-    from fabco_hub.datasets import DATASET_FILE_PATTERNS
+    from fabco_hub.datasets import download_dataset_files
 
     revision = args.revision or CODEBASE_VERSION
     with tempfile.TemporaryDirectory(prefix="fabco-validate-") as tmp:
-        snapshot_download(
-            args.target,
-            repo_type="dataset",
-            revision=revision,
-            endpoint=args.endpoint,
-            local_dir=tmp,
-            allow_patterns=list(DATASET_FILE_PATTERNS),
-        )
+        download_dataset_files(args.target, tmp, revision, args.endpoint)
         return _report(f"{args.target}@{revision}", Path(tmp))
 
 

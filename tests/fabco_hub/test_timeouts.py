@@ -206,7 +206,9 @@ def test_a_dead_hub_ends_the_call_within_its_deadline_in_one_line(
     assert not (tmp_path / "pulled").exists()
 
 
+@pytest.mark.parametrize("command", ["pull", "validate"])
 def test_the_cli_prints_one_line_when_the_deadline_is_spent(
+    command: str,
     silent: SilentServer,
     tmp_path: Path,
     monkeypatch: pytest.MonkeyPatch,
@@ -215,7 +217,11 @@ def test_the_cli_prints_one_line_when_the_deadline_is_spent(
     monkeypatch.setenv("HF_HUB_ETAG_TIMEOUT", "1")
     monkeypatch.setenv("HF_HUB_DOWNLOAD_TIMEOUT", "1")
     monkeypatch.setenv("FABCO_HUB_DEADLINE", "2")
-    argv = ["pull", "--repo-id", REPO, "--root", str(tmp_path / "pulled"), "--endpoint", silent.url]
+    if command == "pull":
+        argv = ["pull", "--repo-id", REPO, "--root", str(tmp_path / "pulled")]
+    else:
+        argv = ["validate", REPO]
+    argv += ["--endpoint", silent.url]
 
     start = time.monotonic()
     status = dataset_cli(argv)
@@ -225,7 +231,7 @@ def test_the_cli_prints_one_line_when_the_deadline_is_spent(
     assert status == 1
     assert len(err.splitlines()) == 1, err
     assert silent.url in err and "deadline 2 s spent" in err, err
-    assert wall <= 2 + MARGIN_S, f"fabco-dataset pull took {wall:.2f} s"
+    assert wall <= 2 + MARGIN_S, f"fabco-dataset {command} took {wall:.2f} s"
 
 
 @pytest.mark.parametrize("bad", [0, -1, float("nan"), float("inf"), "10", True])
