@@ -9,9 +9,11 @@ Each command runs as a user runs it (a subprocess: its own interpreter, the cons
 With huggingface_hub's timeouts set (``HF_HUB_ETAG_TIMEOUT`` / ``HF_HUB_DOWNLOAD_TIMEOUT``,
 ``--timeout`` s) and the toolkit's wait budget (``FABCO_HUB_DEADLINE``, ``--deadline`` s), it
 records each command's wall time (s, process start included), exit status and the number of
-lines it wrote on stderr. The budget holds where ``wall_s - startup_s <= deadline``, with
-``startup_s`` the same interpreter importing the command's modules and exiting (measured in
-the same run). Printed and written as JSON (``--output``).
+lines it wrote on stderr, and the time it waited on the Hub (``hub_wait_s``): against the
+silent server, from the first connection the server accepted to the command's exit; against
+the refused port (where nothing can be seen), the wall time less the command's start-up
+(the same interpreter importing the command's modules, best of three in the same run). The
+budget holds where ``hub_wait_s <= deadline``. Printed and written as JSON (``--output``).
 
     python benchmarks/hub_deadline.py --output results/hub_deadline.json
 """
@@ -42,6 +44,8 @@ class SilentServer:
     def __init__(self) -> None:
         self._sock = socket.create_server(("127.0.0.1", 0))
         self._held: list[socket.socket] = []
+        self.first_connection: float | None = None
+        """``time.perf_counter()`` when the first connection since :meth:`reset` came."""
         self._thread = threading.Thread(target=self._accept, daemon=True)
         self._thread.start()
 
@@ -55,7 +59,12 @@ class SilentServer:
                 connection, _ = self._sock.accept()
             except OSError:
                 return
+            if self.first_connection is None:
+                self.first_connection = time.perf_counter()
             self._held.append(connection)
+
+    def reset(self) -> None:
+        self.first_connection = None
 
     def close(self) -> None:
         self._sock.close()
@@ -104,10 +113,11 @@ STARTUP = {
 def run(argv: list[str], env: dict[str, str], limit: float) -> dict:
     start = time.perf_counter()
     done = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=limit)
-    wall = time.perf_counter() - start
+    end = time.perf_counter()
     lines = [line for line in done.stderr.splitlines() if line.strip()]
-    return {"wall_s": wall, "exit": done.returncode, "stderr_lines": len(lines),
-            "stderr_last": lines[-1][:300] if lines else ""}  # fmt: skip
+    last = lines[-1][:300] if lines else ""
+    return {"wall_s": end - start, "end": end, "exit": done.returncode,
+            "stderr_lines": len(lines), "stderr_last": last}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -139,10 +149,18 @@ def main(argv: list[str] | None = None) -> None:
                     "HF_HUB_DISABLE_TELEMETRY": "1",
                 }
                 for name, command in commands(url, Path(tmp) / hub).items():
-                    startup = run([sys.executable, "-c", STARTUP[name]], env, 600)["wall_s"]
+                    startup = min(
+                        run([sys.executable, "-c", STARTUP[name]], env, 600)["wall_s"]
+                        for _ in range(3)
+                    )
+                    silent.reset()
                     row = {"command": name, "hub": hub, "startup_s": startup,
                            **run(command, env, 600)}  # fmt: skip
-                    row["hub_wait_s"] = row["wall_s"] - startup
+                    end = row.pop("end")
+                    if hub == "silent" and silent.first_connection is not None:
+                        row["hub_wait_s"] = end - silent.first_connection
+                    else:
+                        row["hub_wait_s"] = row["wall_s"] - startup
                     row["within_deadline"] = row["hub_wait_s"] <= args.deadline
                     rows.append(row)
                     print(
