@@ -13,7 +13,10 @@ lines it wrote on stderr, and the time it waited on the Hub (``hub_wait_s``): ag
 silent server, from the first connection the server accepted to the command's exit; against
 the refused port (where nothing can be seen), the wall time less the command's start-up
 (the same interpreter importing the command's modules, best of three in the same run). The
-budget holds where ``hub_wait_s <= deadline``. Printed and written as JSON (``--output``).
+budget holds where ``hub_wait_s <= deadline``. The same Hub calls are also timed inside this
+process (``in_process``: ``pull_dataset``, ``download_dataset_files``, ``load_model``,
+``push_model``), where no start-up or exit is counted. Printed and written as JSON
+(``--output``).
 
     python benchmarks/hub_deadline.py --output results/hub_deadline.json
 """
@@ -120,6 +123,35 @@ def run(argv: list[str], env: dict[str, str], limit: float) -> dict:
             "stderr_lines": len(lines), "stderr_last": last}  # fmt: skip
 
 
+def in_process(url: str, timeout: float, deadline: float, work: Path) -> list[dict]:
+    """The library's Hub calls against ``url``, timed here: wall time (s) and the error."""
+    from fabco_hub.datasets import download_dataset_files, pull_dataset
+    from fabco_hub.http import HubTimeouts
+    from fabco_hub.models import load_model, push_model
+    from fabco_policies.policy import ChunkingPolicy
+
+    budget = HubTimeouts(connect=timeout, read=timeout, deadline=deadline)
+    calls = {
+        "pull_dataset": lambda: pull_dataset(DATASET, work / "pulled", endpoint=url,
+                                             timeout=budget),
+        "download_dataset_files": lambda: download_dataset_files(
+            DATASET, work / "files", endpoint=url, timeout=budget),
+        "load_model": lambda: load_model(ChunkingPolicy, POLICY, endpoint=url, timeout=budget),
+        "push_model": lambda: push_model(ChunkingPolicy(hidden=8), POLICY, endpoint=url,
+                                         timeout=budget),
+    }  # fmt: skip
+    rows = []
+    for name, call in calls.items():
+        start = time.perf_counter()
+        try:
+            call()
+            error = ""
+        except Exception as err:  # the one-line error is what is measured
+            error = f"{type(err).__name__}: {err}"[:300]
+        rows.append({"call": name, "wall_s": time.perf_counter() - start, "error": error})
+    return rows
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -135,7 +167,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--output {args.output} is a folder, not a file")
     silent = SilentServer()
     hubs = {"refused": refused_url(), "silent": silent.url}
-    rows = []
+    rows, library = [], []
     try:
         with tempfile.TemporaryDirectory() as tmp:
             for hub, url in hubs.items():
@@ -169,6 +201,12 @@ def main(argv: list[str] | None = None) -> None:
                         f"(deadline {args.deadline:g} s), exit {row['exit']}, "
                         f"{row['stderr_lines']} stderr line(s)"
                     )
+            for hub, url in hubs.items():
+                for row in in_process(url, args.timeout, args.deadline, Path(tmp) / "lib" / hub):
+                    row["hub"] = hub
+                    row["within_deadline"] = row["wall_s"] <= args.deadline
+                    library.append(row)
+                    print(f"{row['call']:<30} {hub:<8} in-process {row['wall_s']:5.2f} s")
     finally:
         silent.close()
     if args.output is not None:
@@ -176,6 +214,7 @@ def main(argv: list[str] | None = None) -> None:
             "timeout_s": args.timeout,
             "deadline_s": args.deadline,
             "runs": rows,
+            "in_process": library,
             "provenance": provenance(["benchmarks/hub_deadline.py", *(argv or sys.argv[1:])]),
         }
         args.output.write_text(json.dumps(result, indent=2) + "\n")
