@@ -8,11 +8,12 @@ Each command runs as a user runs it (a subprocess: its own interpreter, the cons
 
 With huggingface_hub's timeouts set (``HF_HUB_ETAG_TIMEOUT`` / ``HF_HUB_DOWNLOAD_TIMEOUT``,
 ``--timeout`` s) and the toolkit's wait budget (``FABCO_HUB_DEADLINE``, ``--deadline`` s), it
-records each command's wall time (s, process start included), exit status and the number of
-lines it wrote on stderr, and the time it waited on the Hub (``hub_wait_s``): against the
-silent server, from the first connection the server accepted to the command's exit; against
-the refused port (where nothing can be seen), the wall time less the command's start-up
-(the same interpreter importing the command's modules, best of three in the same run). The
+records each command's wall time (s, process start and exit included), exit status, the number
+of lines it wrote on stderr, when its last line (the one-line error) came (``error_after_s``,
+from the process start) and the time it waited on the Hub (``hub_wait_s``): against the silent
+server, from the first connection the server accepted to that line; against the refused port
+(where nothing can be seen), ``error_after_s`` less the command's start-up (the same
+interpreter importing the command's modules, best of three in the same run). The
 budget holds where ``hub_wait_s <= deadline``. The same Hub calls are also timed inside this
 process (``in_process``: ``pull_dataset``, ``download_dataset_files``, ``load_model``,
 ``push_model``), where no start-up or exit is counted. Printed and written as JSON
@@ -114,12 +115,22 @@ STARTUP = {
 
 
 def run(argv: list[str], env: dict[str, str], limit: float) -> dict:
+    """Run ``argv``; its wall time (s), exit status, stderr lines and ``error_at``, the
+    ``time.perf_counter()`` when its last stderr line was written (its one-line error)."""
     start = time.perf_counter()
-    done = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=limit)
+    process = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                               text=True, env=env)  # fmt: skip
+    lines: list[str] = []
+    error_at = start
+    assert process.stderr is not None
+    for line in process.stderr:
+        if line.strip():
+            lines.append(line.rstrip("\n"))
+            error_at = time.perf_counter()
+    code = process.wait(timeout=limit)
     end = time.perf_counter()
-    lines = [line for line in done.stderr.splitlines() if line.strip()]
     last = lines[-1][:300] if lines else ""
-    return {"wall_s": end - start, "end": end, "exit": done.returncode,
+    return {"wall_s": end - start, "start": start, "error_at": error_at, "exit": code,
             "stderr_lines": len(lines), "stderr_last": last}  # fmt: skip
 
 
@@ -188,15 +199,17 @@ def main(argv: list[str] | None = None) -> None:
                     silent.reset()
                     row = {"command": name, "hub": hub, "startup_s": startup,
                            **run(command, env, 600)}  # fmt: skip
-                    end = row.pop("end")
+                    start, error_at = row.pop("start"), row.pop("error_at")
+                    row["error_after_s"] = error_at - start
                     if hub == "silent" and silent.first_connection is not None:
-                        row["hub_wait_s"] = end - silent.first_connection
+                        row["hub_wait_s"] = error_at - silent.first_connection
                     else:
-                        row["hub_wait_s"] = row["wall_s"] - startup
+                        row["hub_wait_s"] = row["error_after_s"] - startup
                     row["within_deadline"] = row["hub_wait_s"] <= args.deadline
                     rows.append(row)
                     print(
-                        f"{name:<30} {hub:<8} wall {row['wall_s']:6.2f} s, start-up "
+                        f"{name:<30} {hub:<8} wall {row['wall_s']:6.2f} s, error after "
+                        f"{row['error_after_s']:6.2f} s, start-up "
                         f"{startup:5.2f} s, Hub wait {row['hub_wait_s']:5.2f} s "
                         f"(deadline {args.deadline:g} s), exit {row['exit']}, "
                         f"{row['stderr_lines']} stderr line(s)"

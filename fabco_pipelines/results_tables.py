@@ -462,6 +462,34 @@ def study_against_paper() -> str:
     return "\n".join(lines)
 
 
+def hub_deadline() -> str:
+    """Per command and failing Hub: wall time, when its error came, start-up, the time spent on
+    the Hub against the budget, exit status and stderr lines; then the library's calls timed
+    in-process."""
+    data = _load("hub_deadline.json")
+    deadline = data["deadline_s"]
+    lines = [
+        f"Timeouts {data['timeout_s']:g} s, wait budget {deadline:g} s.",
+        "",
+        "| command | Hub | wall (s) | error after (s) | start-up (s) | on the Hub (s) | "
+        "within the budget | exit | stderr lines |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in data["runs"]:
+        lines.append(
+            f"| `{r['command']}` | {r['hub']} | {r['wall_s']:.1f} | {r['error_after_s']:.1f} | "
+            f"{r['startup_s']:.1f} | {r['hub_wait_s']:.1f} | "
+            f"{'yes' if r['within_deadline'] else 'no'} | {r['exit']} | {r['stderr_lines']} |"
+        )
+    lines += ["", "| library call | Hub | wall (s) | within the budget |", "|---|---|---|---|"]
+    for r in data["in_process"]:
+        lines.append(
+            f"| `{r['call']}` | {r['hub']} | {r['wall_s']:.2f} | "
+            f"{'yes' if r['within_deadline'] else 'no'} |"
+        )
+    return "\n".join(lines)
+
+
 def _arm(name: str = ARM_REPLICATES[0]) -> dict:
     return _load(name)["tasks"]
 
@@ -481,6 +509,7 @@ TABLES: dict[str, Callable[[], str]] = {
     ),
     "arm-families": arm_families,
     "study-against-paper": study_against_paper,
+    "hub-deadline": hub_deadline,
 }
 
 
