@@ -17,8 +17,7 @@ Stages, each depending only on the one before:
 
 Every cell writes its result as a small JSON under ``S/cells/<stage>/<task>/<name>.json``,
 atomically, at its very end; a cell whose JSON exists is never run again, so a study killed
-at any point resumes where it stopped. Cells of a stage run in parallel in a
-``ProcessPoolExecutor`` or as Ray tasks.
+at any point resumes where it stopped. :mod:`fabco_study.runner` runs them.
 """
 
 from __future__ import annotations
@@ -26,15 +25,12 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from collections.abc import Callable
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_demonstrators.simulated import SimulatedDemonstrator
@@ -75,7 +71,6 @@ STUDY_FILE = "study.json"
 LEGACY_BUDGET = {"policy_history": 0, "policy_labels": "idm"}
 """The budget of these settings for a study folder whose ``study.json`` does not record them
 (the pose alone as the policy's input, the IDM's labels), for :func:`check_study_folder`."""
-EXECUTORS = ("process", "ray")
 
 
 @dataclass(frozen=True)
@@ -342,67 +337,6 @@ def run_cell(cell: Cell, config: StudyConfig, root: str | Path) -> dict[str, Any
     return result
 
 
-# ---------------------------------------------------------------------- executors
-def _init_worker(threads: int) -> None:
-    """Share the cores between workers: one process, ``threads`` torch threads."""
-    import torch
-
-    torch.set_num_threads(threads)
-
-
-class _Runner:
-    """Runs a stage's cells inline (one worker), in one process pool or as Ray tasks, and
-    ticks ``bar`` per finished cell; the pool (or Ray) is started once for all stages."""
-
-    def __init__(self, executor: str, workers: int, bar: tqdm) -> None:
-        self.executor, self.workers, self.bar = executor, workers, bar
-        self.pool: ProcessPoolExecutor | None = None
-        if executor == "ray":
-            try:
-                import ray
-            except ImportError as err:
-                raise RuntimeError(
-                    "--executor ray needs Ray: install the 'ray' extra "
-                    "(pip install 'fabco[ray]', or uv sync --extra ray)"
-                ) from err
-            if not ray.is_initialized():
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-            self.ray = ray
-            self.remote = ray.remote(num_cpus=1)(run_cell)
-
-    def run(self, cells: list[Cell], config: StudyConfig, root: Path) -> None:
-        if self.executor == "ray":
-            pending = [self.remote.remote(cell, config, str(root)) for cell in cells]
-            while pending:
-                done, pending = self.ray.wait(pending, num_returns=1)
-                self.ray.get(done)
-                self.bar.update()
-        elif self.workers == 1:
-            for cell in cells:
-                run_cell(cell, config, root)
-                self.bar.update()
-        else:
-            if self.pool is None:
-                threads = max(1, (os.cpu_count() or 1) // self.workers)
-                self.pool = ProcessPoolExecutor(
-                    self.workers,
-                    mp_context=get_context("spawn"),
-                    initializer=_init_worker,
-                    initargs=(threads,),
-                )
-            pending = {self.pool.submit(run_cell, cell, config, root) for cell in cells}
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
-                for future in done:
-                    if (error := future.exception()) is not None:
-                        raise error
-                    self.bar.update()
-
-    def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(cancel_futures=True)
-
-
 def check_study_folder(config: StudyConfig, root: Path) -> None:
     """Record ``config``'s budget in ``root/study.json``, or refuse a folder whose finished
     cells were computed with another budget (demonstrations, rollouts, epochs, seed)."""
@@ -418,49 +352,3 @@ def check_study_folder(config: StudyConfig, root: Path) -> None:
             )
     else:
         _write_atomic(path, {"budget": config.budget()})
-
-
-def run_stages(
-    config: StudyConfig,
-    root: str | Path,
-    *,
-    workers: int = 1,
-    executor: str = "process",
-    progress: bool = True,
-    stages: Iterable[str] = STAGES,
-) -> dict[str, int]:
-    """Run every unfinished cell of ``config`` in ``root``, stage after stage.
-
-    Args:
-        workers: parallel cells (processes, or Ray CPUs).
-        executor: ``process`` (``concurrent.futures.ProcessPoolExecutor``) or ``ray``.
-        progress: a tqdm bar over all cells (finished ones counted from the start).
-        stages: the stages to run (each needs the earlier ones finished).
-
-    Returns:
-        cells run now, per stage.
-    """
-    if executor not in EXECUTORS:
-        raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
-    root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
-    check_study_folder(config, root)
-    cells = study_cells(config)
-    total = sum(len(c) for c in cells.values())
-    finished = sum(c.result_path(root).is_file() for stage in cells.values() for c in stage)
-    ran: dict[str, int] = {}
-    with tqdm(total=total, initial=finished, unit="cell", disable=not progress) as bar:
-        runner = _Runner(executor, workers, bar)
-        try:
-            for stage in stages:
-                todo = [c for c in cells[stage] if not c.result_path(root).is_file()]
-                bar.set_description(stage)
-                # A within design's later session needs the subject's earlier ones.
-                for period in sorted({c.period for c in todo}):
-                    runner.run([c for c in todo if c.period == period], config, root)
-                ran[stage] = len(todo)
-        finally:
-            runner.close()
-    return ran

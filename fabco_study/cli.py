@@ -16,12 +16,17 @@ import dataclasses
 import os
 from collections.abc import Sequence
 
-from fabco_pipelines.cli_support import add_config_arguments, non_negative_int, run_cli
-from fabco_study.cells import EXECUTORS, run_stages
+from fabco_pipelines.cli_support import (
+    UsageError,
+    add_config_arguments,
+    non_negative_int,
+    run_cli,
+)
 from fabco_study.config import TASKS, StudyConfig
 from fabco_study.populations import check_seeds, run_populations
 from fabco_study.report import write_report
 from fabco_study.results import headline_decidable
+from fabco_study.runner import EXECUTORS, RAY_RETRIES, run_stages
 
 
 def _tasks(text: str) -> tuple[str, ...]:
@@ -62,6 +67,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=int, default=1, help="cells run in parallel")
     parser.add_argument("--quick", action="store_true", help="small budgets (a smoke test)")
     parser.add_argument("--executor", choices=EXECUTORS, default="process")
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        help="the Ray cluster to run the cells on, HOST:PORT or auto (--executor ray; "
+        "default: RAY_ADDRESS, else a new local Ray with --workers CPUs)",
+    )
+    parser.add_argument(
+        "--retries",
+        type=non_negative_int,
+        default=RAY_RETRIES,
+        help=f"times a Ray cell is run again after its worker died (default: {RAY_RETRIES})",
+    )
     add_config_arguments(
         parser,
         StudyConfig,
@@ -93,6 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace) -> None:
+    if args.ray_address is not None and args.executor != "ray":
+        raise UsageError("--ray-address needs --executor ray")
     os.environ.setdefault("MUJOCO_GL", "egl")
     preset = StudyConfig.quick if args.quick else StudyConfig.full
     kwargs = {} if args.subjects is None else {"subjects": args.subjects}
@@ -105,7 +124,13 @@ def _run(args: argparse.Namespace) -> None:
         policy_history=args.policy_history,
         policy_labels=args.policy_labels,
     )
-    options = {"workers": args.workers, "executor": args.executor, "progress": not args.no_progress}
+    options = {
+        "workers": args.workers,
+        "executor": args.executor,
+        "progress": not args.no_progress,
+        "ray_address": args.ray_address,
+        "retries": args.retries,
+    }
     if args.seeds is not None:
         report = run_populations(config, args.seeds, args.output_dir, **options)
     else:

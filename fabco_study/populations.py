@@ -20,10 +20,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fabco_study.cells import run_stages
 from fabco_study.config import FEEDBACK_CONDITIONS, TASKS, StudyConfig, paper_task
 from fabco_study.report import REPORT_DIR, write_report
 from fabco_study.results import ALPHA, LABELS, PAPER_FPL, PAPER_SUCCESS, headline_decidable
+from fabco_study.runner import RAY_RETRIES, run_stages
 from fabco_study.statistics import across_seeds
 from fabco_study.verdicts import combine_verdicts
 
@@ -56,15 +56,26 @@ def run_populations(
     workers: int = 1,
     executor: str = "process",
     progress: bool = True,
+    ray_address: str | None = None,
+    retries: int = RAY_RETRIES,
 ) -> Path:
     """Run ``config``'s study for each of ``seeds`` (its ``seed`` replaced) in
     :func:`seed_folder`, write each seed's report, then the report across seeds; return the
-    path of ``root/report/report.md``. Finished cells of every seed are reused."""
+    path of ``root/report/report.md``. Finished cells of every seed are reused. The runner's
+    options are :func:`~fabco_study.runner.run_stages`'s."""
     seeds = check_seeds(seeds)
     for seed in seeds:
         one = dataclasses.replace(config, seed=seed)
         folder = seed_folder(root, seed)
-        run_stages(one, folder, workers=workers, executor=executor, progress=progress)
+        run_stages(
+            one,
+            folder,
+            workers=workers,
+            executor=executor,
+            progress=progress,
+            ray_address=ray_address,
+            retries=retries,
+        )
         write_report(one, folder)
     return write_population_report(config, seeds, root)
 

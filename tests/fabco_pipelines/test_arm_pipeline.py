@@ -27,10 +27,10 @@ from fabco_envs import peg_insertion
 from fabco_envs.preview import preview
 from fabco_pipelines import dataset_cli, eval_cli, train_cli
 from fabco_study import cli as study_cli
-from fabco_study.cells import run_stages
 from fabco_study.config import StudyConfig
 from fabco_study.report import write_report
 from fabco_study.results import collect_results
+from fabco_study.runner import run_stages
 
 PEG = fabco_envs.PEG_INSERTION_ARM_ID
 CIRCLE = fabco_envs.CIRCLE_TRACING_ARM_ID

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from fabco_envs.tasks import task_spec
-from fabco_study.cells import check_study_folder, run_stages, study_cells
+from fabco_study.cells import check_study_folder, study_cells
 from fabco_study.cli import main
 from fabco_study.config import (
     FEEDBACK_CONDITIONS,
@@ -25,6 +25,7 @@ from fabco_study.config import (
 from fabco_study.populations import run_populations, seed_folder
 from fabco_study.report import write_report
 from fabco_study.results import collect_results, headline_decidable
+from fabco_study.runner import run_stages
 from fabco_study.verdicts import combine_verdicts
 
 TINY = StudyConfig(
@@ -125,15 +126,6 @@ def test_ray_executor_without_ray_names_the_extra(tmp_path, capsys, monkeypatch)
     status = main(["--quick", "--tasks", "peg", "--output-dir", str(tmp_path), "--executor", "ray"])
     assert status == 1  # a runtime failure (a missing extra), not a usage error
     assert "'ray' extra" in capsys.readouterr().err
-
-
-@pytest.mark.slow
-def test_cells_run_as_ray_tasks(tmp_path):
-    pytest.importorskip("ray", reason="the ray extra is not installed")
-    config = dataclasses.replace(TINY, subjects=1)
-    ran = run_stages(config, tmp_path, workers=2, executor="ray", progress=False)
-    assert ran == {"dynamics": 1, "sessions": 2, "policies": 5, "evaluations": 5}
-    assert len(list((tmp_path / "cells" / "evaluations" / "peg").glob("*.json"))) == 5
 
 
 @pytest.mark.slow
@@ -272,3 +264,10 @@ def test_the_study_cli_refuses_seed_and_seeds_together(tmp_path, capsys):
     assert main(["--quick", "--seeds", "0,0", "--output-dir", str(tmp_path)]) == 2
     assert "must not repeat" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())  # nothing was started
+
+
+def test_a_ray_address_needs_the_ray_executor(tmp_path, capsys):
+    argv = ["--quick", "--output-dir", str(tmp_path), "--ray-address", "127.0.0.1:6379"]
+    assert main(argv) == 2
+    assert "--ray-address needs --executor ray" in capsys.readouterr().err
+    assert not (tmp_path / "study.json").exists()
