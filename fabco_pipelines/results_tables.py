@@ -490,6 +490,25 @@ def hub_deadline() -> str:
     return "\n".join(lines)
 
 
+def ray_cluster() -> str:
+    """The quick study on a two-node Ray cluster against the process executor: wall times,
+    cells, and whether their results agree."""
+    data = _load("ray_cluster.json")
+    return "\n".join(
+        [
+            "| study | Ray cluster | wall (s) | process executor, 2 workers, wall (s) | cells | "
+            "same cells and files | floats within 1e-9 | largest relative difference |",
+            "|---|---|---|---|---|---|---|---|",
+            f"| `--quick --tasks {data['tasks']}` | {data['nodes']} nodes × "
+            f"{data['cpus_per_node']} CPU | {data['ray_cluster_wall_s']:.0f} | "
+            f"{data['process_workers_2_wall_s']:.0f} | {data['cells']} | "
+            f"{'yes' if data['same_cells'] and data['same_files'] else 'no'} | "
+            f"{'yes' if data['within_1e-9'] else 'no'} | "
+            f"{data['largest_relative_difference']:.1e} |",
+        ]
+    )
+
+
 def _arm(name: str = ARM_REPLICATES[0]) -> dict:
     return _load(name)["tasks"]
 
@@ -510,6 +529,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "arm-families": arm_families,
     "study-against-paper": study_against_paper,
     "hub-deadline": hub_deadline,
+    "ray-cluster": ray_cluster,
 }
 
 
