@@ -1,17 +1,18 @@
 """LeRobot environment config ``fabco``: run ``lerobot-eval`` on the FABCO envs.
 
 Importing this module registers :class:`FabcoEnv` as ``--env.type=fabco`` with lerobot's
-``EnvConfig`` registry. lerobot finds it through its plugin flag
-``--env.discover_packages_path=fabco_envs``: lerobot's ``load_plugin`` imports the package and
-then every direct submodule of it, this one included. It lives in a submodule (not in
-``fabco_envs/__init__.py``) so that ``import fabco_envs`` stays light and does not import
-lerobot; ``import fabco_envs.lerobot_env`` registers it in a program of one's own.
+``EnvConfig`` registry. lerobot's scripts import it through the installed
+``lerobot_env_fabco`` distribution (``plugins/``), which they import by its name, or through
+the plugin flag ``--env.discover_packages_path=fabco_envs``: lerobot's ``load_plugin`` imports
+the package and then every direct submodule of it, this one included. It lives in a
+submodule (not in ``fabco_envs/__init__.py``) so that ``import fabco_envs`` stays light and
+does not import lerobot; ``import fabco_envs.lerobot_env`` registers it in a program of one's
+own.
 
 Example (a checkpoint of ``lerobot-train`` on a FABCO dataset)::
 
     lerobot-eval --policy.path=OUT/checkpoints/last/pretrained_model \\
-        --env.type=fabco --env.discover_packages_path=fabco_envs \\
-        --env.task=PegInsertion-v0 --env.episode_length=100 \\
+        --env.type=fabco --env.task=PegInsertion-v0 --env.episode_length=100 \\
         --eval.n_episodes=10 --eval.batch_size=1 --policy.device=cpu --output_dir=EVAL
 
 Observations map as lerobot expects: ``agent_pos`` (the pose, m/rad) -> ``observation.state``,

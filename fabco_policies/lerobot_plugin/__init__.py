@@ -1,7 +1,9 @@
 """FABCO's learning inside LeRobot: two policy plugins for ``lerobot-train`` / ``lerobot-eval``.
 
+LeRobot's scripts import the installed ``lerobot_policy_fabco`` distribution (``plugins/``)
+by its name, which imports the two ``configuration_*`` modules;
 ``--policy.discover_packages_path=fabco_policies.lerobot_plugin`` makes LeRobot import this
-package and each of its modules, which registers
+package and each of its modules. Either registers
 
 - ``--policy.type=fabco_chunking``: FABCO's chunking policy (:mod:`.configuration_fabco_chunking`,
   :mod:`.modeling_fabco_chunking`, :mod:`.processor_fabco_chunking`), and

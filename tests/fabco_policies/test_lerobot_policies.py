@@ -5,15 +5,18 @@ The command lines, as run here (``ROOT`` is a FABCO dataset the test records, ``
 
     lerobot-train --dataset.repo_id=fabco/test-demos --dataset.root=ROOT \\
         --policy.type=fabco_chunking \\
-        --policy.discover_packages_path=fabco_policies.lerobot_plugin \\
         --policy.push_to_hub=false --policy.device=cpu \\
         --steps=4 --batch_size=8 --save_freq=4 --num_workers=0 --output_dir=OUT
 
     lerobot-eval --policy.path=OUT/checkpoints/last/pretrained_model \\
-        --policy.discover_packages_path=fabco_policies.lerobot_plugin \\
-        --env.type=fabco --env.discover_packages_path=fabco_envs --env.task=PegInsertion-v0 \\
+        --env.type=fabco --env.task=PegInsertion-v0 \\
         --env.episode_length=20 --eval.n_episodes=1 --eval.batch_size=1 \\
         --policy.device=cpu --output_dir=EVAL
+
+lerobot finds the plugins because the README's set-up installs the ``lerobot_policy_fabco``
+and ``lerobot_env_fabco`` distributions; the other tests pass the discover flags
+(``--policy.discover_packages_path=fabco_policies.lerobot_plugin``,
+``--env.discover_packages_path=fabco_envs``), which keep working.
 
 (``act_fpl`` takes ACT's flags as well; the ``--policy.dim_*``/``n_*`` ones only make the test
 model small). The loss tests build the policies as ``lerobot-train`` does (``make_policy``
@@ -87,9 +90,12 @@ def lerobot(command: str, args: list[str], workdir: Path) -> subprocess.Complete
     return result
 
 
-def train(policy_type: str, demos: Path, workdir: Path) -> Path:
-    """``lerobot-train`` for 4 steps; the last checkpoint's folder."""
-    out = workdir / f"train_{policy_type}"
+def train(policy_type: str, demos: Path, workdir: Path, *, discover: bool = True) -> Path:
+    """``lerobot-train`` for 4 steps, with the plugin's discover flag or (``discover=False``)
+    with none, as lerobot finds the installed ``lerobot_policy_fabco``; the last checkpoint's
+    folder."""
+    out = workdir / f"train_{policy_type}{'' if discover else '_found'}"
+    flags = [f"--policy.discover_packages_path={PLUGIN}"] if discover else []
     if not out.exists():
         lerobot(
             "lerobot-train",
@@ -97,7 +103,7 @@ def train(policy_type: str, demos: Path, workdir: Path) -> Path:
                 f"--dataset.repo_id={REPO}",
                 f"--dataset.root={demos}",
                 *POLICY_FLAGS[policy_type],
-                f"--policy.discover_packages_path={PLUGIN}",
+                *flags,
                 "--policy.push_to_hub=false",
                 "--policy.device=cpu",
                 "--steps=4",
@@ -264,7 +270,9 @@ def test_fpl_without_a_weight_column_is_refused(tmp_path: Path) -> None:
 @needs_accelerate
 @pytest.mark.parametrize("policy_type", ["fabco_chunking", "act_fpl"])
 def test_lerobot_train_then_lerobot_eval(policy_type: str, demos: Path, workdir: Path) -> None:
-    checkpoint = train(policy_type, demos, workdir)
+    """With no discover flag: lerobot imports the installed ``lerobot_policy_fabco`` and
+    ``lerobot_env_fabco`` distributions by itself."""
+    checkpoint = train(policy_type, demos, workdir, discover=False)
     config = json.loads((checkpoint / "config.json").read_text())
     assert config["type"] == policy_type and config["use_fpl"] is True
     assert (checkpoint / "model.safetensors").stat().st_size > 0
@@ -274,9 +282,7 @@ def test_lerobot_train_then_lerobot_eval(policy_type: str, demos: Path, workdir:
         "lerobot-eval",
         [
             f"--policy.path={checkpoint}",
-            f"--policy.discover_packages_path={PLUGIN}",
             "--env.type=fabco",
-            "--env.discover_packages_path=fabco_envs",
             "--env.task=PegInsertion-v0",
             "--env.episode_length=20",
             "--eval.n_episodes=1",
@@ -356,3 +362,24 @@ print(json.dumps({{"same_state": state == ref,
     assert out["same_state"]
     np.testing.assert_allclose(out["state_std"], out["local_std"])
     np.testing.assert_allclose(out["chunk"], out["local_chunk"], rtol=1e-6)
+
+
+def test_lerobot_finds_the_plugins_by_itself() -> None:
+    """lerobot's scripts call ``register_third_party_plugins``, which imports installed
+    distributions named ``lerobot_policy_*`` / ``lerobot_env_*``: ours register the types."""
+    code = (
+        "import json\n"
+        "from lerobot.utils.import_utils import register_third_party_plugins\n"
+        "from lerobot.configs.policies import PreTrainedConfig\n"
+        "from lerobot.envs.configs import EnvConfig\n"
+        "register_third_party_plugins()\n"
+        "print(json.dumps([list(PreTrainedConfig.get_known_choices()),"
+        " list(EnvConfig.get_known_choices())]))"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    policies, envs = json.loads(result.stdout.strip().splitlines()[-1])
+    assert {"fabco_chunking", "act_fpl"} <= set(policies)
+    assert "fabco" in envs
