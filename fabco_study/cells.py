@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from fabco_datasets.episodes import load_episodes, read_sidecar
 from fabco_demonstrators.simulated import SimulatedDemonstrator
@@ -317,10 +318,13 @@ _STAGE_FUNCTIONS: dict[str, Callable[[Cell, StudyConfig, Path], dict[str, Any]]]
 def run_cell(cell: Cell, config: StudyConfig, root: str | Path) -> dict[str, Any]:
     """Run one cell in study folder ``root`` and write its JSON (atomically, at the end).
 
-    The result gets the cell's identity and ``elapsed_s`` (wall time, s)."""
+    The result gets the cell's identity and ``elapsed_s`` (wall time, s). numpy's BLAS runs
+    on one thread inside a cell: its thread count changes the last digits of its sums, so
+    this keeps a cell's result the same wherever it runs (inline, in a pool, on Ray)."""
     root = Path(root)
     start = time.perf_counter()
-    result = _STAGE_FUNCTIONS[cell.stage](cell, config, root)
+    with threadpool_limits(limits=1, user_api="blas"):
+        result = _STAGE_FUNCTIONS[cell.stage](cell, config, root)
     result = {
         "cell": {
             "stage": cell.stage,

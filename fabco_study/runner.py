@@ -1,11 +1,8 @@
 """Runs a study's unfinished cells, stage after stage: inline, in a process pool, or on Ray.
 
 - ``process``: one worker runs the cells inline; more run them in a
-  ``concurrent.futures.ProcessPoolExecutor`` (spawned processes sharing the cores: each gets
-  ``cores // workers`` torch threads and, through ``OMP_NUM_THREADS`` where the user has not
-  set it, as many BLAS threads, as a Ray task of one CPU does; the thread count of BLAS
-  changes the last digits of its sums, so this keeps the two executors' results equal). Cells
-  read and write the study folder directly.
+  ``concurrent.futures.ProcessPoolExecutor`` (spawned processes sharing the cores, each with
+  ``cores // workers`` torch threads). Cells read and write the study folder directly.
 - ``ray``: every cell is a Ray task. Without an address a local Ray instance with
   ``workers`` CPUs is started; with one (``ray_address``, else ``RAY_ADDRESS``, as Ray reads
   it; ``auto`` for the cluster running on this machine) the runner connects to that
@@ -21,6 +18,7 @@
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Iterable
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from multiprocessing import get_context
@@ -63,7 +61,6 @@ class _Runner:
     ) -> None:
         self.executor, self.workers, self.bar = executor, workers, bar
         self.pool: ProcessPoolExecutor | None = None
-        self.set_omp = False
         self.started_ray = False
         if executor == "ray":
             try:
@@ -98,10 +95,6 @@ class _Runner:
         else:
             if self.pool is None:
                 threads = max(1, (os.cpu_count() or 1) // self.workers)
-                # Read by the workers' BLAS when they start (they are spawned as needed).
-                if "OMP_NUM_THREADS" not in os.environ:
-                    os.environ["OMP_NUM_THREADS"] = str(threads)
-                    self.set_omp = True
                 self.pool = ProcessPoolExecutor(
                     self.workers,
                     mp_context=get_context("spawn"),
@@ -145,8 +138,6 @@ class _Runner:
     def close(self) -> None:
         if self.pool is not None:
             self.pool.shutdown(cancel_futures=True)
-        if self.set_omp:
-            del os.environ["OMP_NUM_THREADS"]
         if self.started_ray:
             self.ray.shutdown()
 
@@ -161,6 +152,7 @@ def run_stages(
     stages: Iterable[str] = STAGES,
     ray_address: str | None = None,
     retries: int = RAY_RETRIES,
+    stage_times: dict[str, float] | None = None,
 ) -> dict[str, int]:
     """Run every unfinished cell of ``config`` in ``root``, stage after stage.
 
@@ -172,6 +164,7 @@ def run_stages(
         ray_address: the Ray cluster to connect to (``ray``; default ``RAY_ADDRESS``, else
             a local instance).
         retries: times a Ray task is run again after its worker process or node died.
+        stage_times: filled with each stage's wall time (s), where given.
 
     Returns:
         cells run now, per stage.
@@ -199,12 +192,15 @@ def run_stages(
         runner = _Runner(executor, workers, bar, ray_address, retries)
         try:
             for stage in stages:
+                start = time.perf_counter()
                 todo = [c for c in cells[stage] if not c.result_path(root).is_file()]
                 bar.set_description(stage)
                 # A within design's later session needs the subject's earlier ones.
                 for period in sorted({c.period for c in todo}):
                     runner.run([c for c in todo if c.period == period], config, root)
                 ran[stage] = len(todo)
+                if stage_times is not None:
+                    stage_times[stage] = time.perf_counter() - start
         finally:
             runner.close()
     return ran

@@ -14,7 +14,7 @@ The command lines, as run here (``ROOT`` is a FABCO dataset the test records, ``
         --policy.device=cpu --output_dir=EVAL
 
 lerobot finds the plugins because the README's set-up installs the ``lerobot_policy_fabco``
-and ``lerobot_env_fabco`` distributions; the other tests pass the discover flags
+and ``lerobot_env_fabco`` distributions; ``act_fpl``'s run passes the discover flags
 (``--policy.discover_packages_path=fabco_policies.lerobot_plugin``,
 ``--env.discover_packages_path=fabco_envs``), which keep working.
 
@@ -121,7 +121,7 @@ def train(policy_type: str, demos: Path, workdir: Path, *, discover: bool = True
 def chunking_checkpoint(demos: Path, workdir: Path) -> Path:
     if importlib.util.find_spec("accelerate") is None:
         pytest.skip("accelerate is not installed (lerobot's `training` extra)")
-    return train("fabco_chunking", demos, workdir)
+    return train("fabco_chunking", demos, workdir, discover=False)
 
 
 # --- the loss: what the weight column does ------------------------------------------------
@@ -268,11 +268,15 @@ def test_fpl_without_a_weight_column_is_refused(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 @needs_accelerate
-@pytest.mark.parametrize("policy_type", ["fabco_chunking", "act_fpl"])
-def test_lerobot_train_then_lerobot_eval(policy_type: str, demos: Path, workdir: Path) -> None:
-    """With no discover flag: lerobot imports the installed ``lerobot_policy_fabco`` and
-    ``lerobot_env_fabco`` distributions by itself."""
-    checkpoint = train(policy_type, demos, workdir, discover=False)
+@pytest.mark.parametrize(
+    ("policy_type", "discover"), [("fabco_chunking", False), ("act_fpl", True)]
+)
+def test_lerobot_train_then_lerobot_eval(
+    policy_type: str, discover: bool, demos: Path, workdir: Path
+) -> None:
+    """Without a discover flag lerobot imports the installed ``lerobot_policy_fabco`` and
+    ``lerobot_env_fabco`` distributions by itself; with the flags it imports the packages."""
+    checkpoint = train(policy_type, demos, workdir, discover=discover)
     config = json.loads((checkpoint / "config.json").read_text())
     assert config["type"] == policy_type and config["use_fpl"] is True
     assert (checkpoint / "model.safetensors").stat().st_size > 0
@@ -282,7 +286,9 @@ def test_lerobot_train_then_lerobot_eval(policy_type: str, demos: Path, workdir:
         "lerobot-eval",
         [
             f"--policy.path={checkpoint}",
+            *([f"--policy.discover_packages_path={PLUGIN}"] if discover else []),
             "--env.type=fabco",
+            *(["--env.discover_packages_path=fabco_envs"] if discover else []),
             "--env.task=PegInsertion-v0",
             "--env.episode_length=20",
             "--eval.n_episodes=1",

@@ -1,12 +1,13 @@
-"""The study on a real local Ray cluster of two nodes: connecting by address, cells that carry
-their files (no shared folder assumed), results equal to the process executor's, and a cell
-whose worker dies retried or reported by name."""
+"""Where a study's cells run: inline, in a process pool, on a real local Ray cluster of two
+nodes (connecting by address, cells that carry their files, no shared folder assumed). The
+results are the same everywhere; a cell whose Ray worker dies is retried or named."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+import shutil
 import signal
 import threading
 import time
@@ -15,7 +16,7 @@ from typing import Any
 
 import pytest
 
-from fabco_study.cell_files import STUDY_MARKER, cell_inputs, pack, run_cell_detached
+from fabco_study.cell_files import STUDY_MARKER, cell_inputs, pack, run_cell_detached, unpack
 from fabco_study.cells import Cell
 from fabco_study.config import StudyConfig
 from fabco_study.runner import CellFailedError, run_stages
@@ -82,40 +83,60 @@ def _results(root: Path) -> dict[str, Any]:
     }
 
 
-def test_a_study_on_a_two_node_cluster_equals_the_process_executors(cluster, tmp_path) -> None:
-    on_ray, local = tmp_path / "ray", tmp_path / "process"
-    ran = run_stages(CONFIG, on_ray, executor="ray", ray_address=cluster.address, progress=False)
+@pytest.fixture(scope="module")
+def studies(cluster, tmp_path_factory) -> dict[str, Path]:
+    """The same study run inline (one worker), in a pool of two and on the cluster (its
+    address from ``RAY_ADDRESS``, as Ray users set it); the study folders by executor."""
+    root = tmp_path_factory.mktemp("executors")
+    folders = {name: root / name for name in ("inline", "pool", "ray")}
+    run_stages(CONFIG, folders["inline"], workers=1, progress=False)
+    run_stages(CONFIG, folders["pool"], workers=2, progress=False)
+    with pytest.MonkeyPatch.context() as env:
+        env.setenv("RAY_ADDRESS", cluster.address)
+        ran = run_stages(CONFIG, folders["ray"], executor="ray", progress=False)
     assert ran == {"dynamics": 1, "sessions": 2, "policies": 5, "evaluations": 5}
-    run_stages(CONFIG, local, workers=2, progress=False)
-    ray_results, local_results = _results(on_ray), _results(local)
-    assert ray_results.keys() == local_results.keys()
-    for name in local_results:
+    return folders
+
+
+@pytest.mark.parametrize("executor", ["pool", "ray"])
+def test_every_executor_gives_the_inline_results(studies, executor: str) -> None:
+    """1 worker, 2 workers and a two-node Ray cluster: the same cells, files and numbers."""
+    inline, other = studies["inline"], studies[executor]
+    inline_results, results = _results(inline), _results(other)
+    assert results.keys() == inline_results.keys()
+    for name in inline_results:
         # Paths in the results name the driver's folder, not a worker's temporary one.
-        text = json.dumps(ray_results[name])
+        text = json.dumps(results[name])
         assert STUDY_MARKER not in text and "fabco-cell-" not in text, name
-        local_text = json.dumps(local_results[name]).replace(str(local), str(on_ray))
-        _assert_close(ray_results[name], json.loads(local_text), name)
-    files = {p.relative_to(on_ray) for p in on_ray.rglob("*") if p.is_file()}
-    assert files == {p.relative_to(local) for p in local.rglob("*") if p.is_file()}
-    assert run_stages(CONFIG, on_ray, executor="ray", ray_address=cluster.address,
-                      progress=False) == dict.fromkeys(ran, 0)  # fmt: skip
+        expected = json.dumps(inline_results[name]).replace(str(inline), str(other))
+        _assert_close(results[name], json.loads(expected), name)
+    files = {p.relative_to(other) for p in other.rglob("*") if p.is_file()}
+    assert files == {p.relative_to(inline) for p in inline.rglob("*") if p.is_file()}
 
 
-def test_the_address_can_come_from_ray_address(cluster, tmp_path, monkeypatch) -> None:
-    monkeypatch.setenv("RAY_ADDRESS", cluster.address)
-    ran = run_stages(CONFIG, tmp_path, executor="ray", stages=("dynamics",), progress=False)
-    assert ran == {"dynamics": 1}
-    assert Cell("dynamics", "peg").result_path(tmp_path).is_file()
+def test_a_finished_study_on_the_cluster_runs_nothing_again(cluster, studies) -> None:
+    ran = run_stages(CONFIG, studies["ray"], executor="ray", ray_address=cluster.address,
+                     progress=False)  # fmt: skip
+    assert ran == {"dynamics": 0, "sessions": 0, "policies": 0, "evaluations": 0}
 
 
-def test_a_detached_cell_needs_only_the_files_it_is_given(tmp_path) -> None:
-    """What a worker without the driver's folder gets: the files of :func:`cell_inputs`."""
-    run_stages(CONFIG, tmp_path, stages=("dynamics",), progress=False)
+def test_a_detached_cell_writes_what_it_writes_in_place(studies, tmp_path) -> None:
+    """A worker without the driver's folder, given the files of :func:`cell_inputs`, returns
+    the files the same cell wrote in the study folder, and writes nothing there."""
+    inline = studies["inline"]
     cell = Cell("sessions", "peg", 0, "none")
-    files = run_cell_detached(cell, CONFIG, pack(tmp_path, cell_inputs(cell, CONFIG, tmp_path)))
+    before = sorted(inline.rglob("*"))
+    files = run_cell_detached(cell, CONFIG, pack(inline, cell_inputs(cell, CONFIG, inline)))
+    assert sorted(inline.rglob("*")) == before
+    unpack(files, tmp_path)
+    for name in files:
+        if name == cell.result_path(Path()).as_posix():
+            continue  # its elapsed_s differs
+        got, expected = (tmp_path / name).read_bytes(), (inline / name).read_bytes()
+        if name.endswith(".json"):  # they name the study folder they were unpacked into
+            got = got.replace(str(tmp_path).encode(), str(inline).encode())
+        assert got == expected, name
     assert cell.result_path(Path()).as_posix() in files
-    assert not cell.result_path(tmp_path).exists()  # nothing was written in the driver's folder
-    assert any(name.startswith(cell.folder(Path()).as_posix()) for name in files)
 
 
 def _kill_the_first_cell_worker(stop: threading.Event) -> list[int]:
@@ -133,14 +154,22 @@ def _kill_the_first_cell_worker(stop: threading.Event) -> list[int]:
     return []
 
 
-def _run_while_killing(cluster, root: Path, retries: int) -> tuple[list[int], Any]:
+EVALUATION = Cell("evaluations", "peg", 0, "visual", "bco")
+"""A short cell (one rollout) that the kill tests run again."""
+
+
+def _run_while_killing(cluster, studies, root: Path, retries: int) -> tuple[list[int], Any]:
+    """A copy of the finished study less :data:`EVALUATION`'s result, run on the cluster
+    while a worker running the cell is killed; the killed pid and what the study gave."""
+    shutil.copytree(studies["inline"], root)
+    EVALUATION.result_path(root).unlink()
     stop, outcome = threading.Event(), {}
 
     def study() -> None:
         try:
             outcome["ran"] = run_stages(
                 CONFIG, root, executor="ray", ray_address=cluster.address,
-                stages=("dynamics",), retries=retries, progress=False,
+                stages=("evaluations",), retries=retries, progress=False,
             )  # fmt: skip
         except Exception as err:  # the test looks at what the study raised
             outcome["error"] = err
@@ -154,19 +183,21 @@ def _run_while_killing(cluster, root: Path, retries: int) -> tuple[list[int], An
     return killed, outcome
 
 
-def test_a_cell_whose_worker_dies_is_run_again(cluster, tmp_path) -> None:
-    killed, outcome = _run_while_killing(cluster, tmp_path, retries=1)
+def test_a_cell_whose_worker_dies_is_run_again(cluster, studies, tmp_path) -> None:
+    root = tmp_path / "study"
+    killed, outcome = _run_while_killing(cluster, studies, root, retries=1)
     assert killed, "no cell ran in a Ray worker"
-    assert outcome == {"ran": {"dynamics": 1}}
-    assert Cell("dynamics", "peg").result_path(tmp_path).is_file()
+    assert outcome == {"ran": {"evaluations": 1}}
+    assert EVALUATION.result_path(root).is_file()
 
 
-def test_a_cell_whose_worker_dies_past_its_retries_is_named(cluster, tmp_path) -> None:
-    killed, outcome = _run_while_killing(cluster, tmp_path, retries=0)
+def test_a_cell_whose_worker_dies_past_its_retries_is_named(cluster, studies, tmp_path) -> None:
+    root = tmp_path / "study"
+    killed, outcome = _run_while_killing(cluster, studies, root, retries=0)
     assert killed, "no cell ran in a Ray worker"
     assert isinstance(outcome.get("error"), CellFailedError)
-    assert "cell dynamics/peg/dynamics failed on Ray" in str(outcome["error"])
-    assert not Cell("dynamics", "peg").result_path(tmp_path).exists()
+    assert f"cell evaluations/peg/{EVALUATION.name} failed on Ray" in str(outcome["error"])
+    assert not EVALUATION.result_path(root).exists()
 
 
 def test_a_cell_that_raises_is_named_with_every_executor(tmp_path) -> None:
