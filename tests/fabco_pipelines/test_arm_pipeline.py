@@ -9,6 +9,7 @@ v1 tasks; ``fabco-preview`` solves them. Real MuJoCo, real lerobot datasets on d
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import threading
 import uuid
@@ -31,6 +32,8 @@ from fabco_study.config import StudyConfig
 from fabco_study.report import write_report
 from fabco_study.results import collect_results
 from fabco_study.runner import run_stages
+
+from support.studies import TINY_STUDY
 
 PEG = fabco_envs.PEG_INSERTION_ARM_ID
 CIRCLE = fabco_envs.CIRCLE_TRACING_ARM_ID
@@ -190,15 +193,7 @@ def test_record_a_live_lsl_stream_on_v1(arm_dynamics: Path, tmp_path: Path) -> N
 
 @pytest.mark.slow
 def test_a_tiny_study_runs_on_the_arm(tmp_path: Path) -> None:
-    config = StudyConfig(
-        tasks=("peg_arm",),
-        subjects=3,
-        demonstrations={"peg": 2},
-        rollouts={"peg": 1},
-        dynamics_episodes=12,
-        dynamics_epochs=2,
-        policy_epochs=2,
-    )
+    config = dataclasses.replace(TINY_STUDY, tasks=("peg_arm",))
     assert config.demonstrations["peg_arm"] == 2  # the paper task's budget
     ran = run_stages(config, tmp_path, progress=False)
     assert ran == {"dynamics": 1, "sessions": 6, "policies": 15, "evaluations": 15}

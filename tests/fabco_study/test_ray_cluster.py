@@ -4,6 +4,7 @@ results are the same everywhere; a cell whose Ray worker dies is retried or name
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -18,23 +19,16 @@ import pytest
 
 from fabco_study.cell_files import STUDY_MARKER, cell_inputs, pack, run_cell_detached, unpack
 from fabco_study.cells import Cell
-from fabco_study.config import StudyConfig
 from fabco_study.runner import CellFailedError, run_stages
+
+from support.studies import TINY_STUDY
 
 ray = pytest.importorskip("ray", reason="the ray extra is not installed")
 cluster_utils = pytest.importorskip("ray.cluster_utils")
 
 pytestmark = pytest.mark.slow
 
-CONFIG = StudyConfig(
-    tasks=("peg",),
-    subjects=1,
-    demonstrations={"peg": 2},
-    rollouts={"peg": 1},
-    dynamics_episodes=12,
-    dynamics_epochs=2,
-    policy_epochs=2,
-)
+CONFIG = dataclasses.replace(TINY_STUDY, subjects=1)
 WALL_TIMES = {"elapsed_s", "timing_s", "train_time_s", "eval_s", "eval_ep_s"}
 """Keys of cell results that hold wall times, which differ from run to run."""
 

@@ -28,15 +28,9 @@ from fabco_study.results import collect_results, headline_decidable
 from fabco_study.runner import run_stages
 from fabco_study.verdicts import combine_verdicts
 
-TINY = StudyConfig(
-    tasks=("peg",),
-    subjects=3,
-    demonstrations={"peg": 2},
-    rollouts={"peg": 1},
-    dynamics_episodes=12,
-    dynamics_epochs=2,
-    policy_epochs=2,
-)
+from support.studies import TINY_STUDY
+
+TINY = TINY_STUDY
 
 
 @pytest.fixture(scope="module")
