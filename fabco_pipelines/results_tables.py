@@ -509,6 +509,33 @@ def ray_cluster() -> str:
     )
 
 
+def study_throughput(name: str) -> Callable[[], str]:
+    """One population's wall time per stage, cells per second, summed and longest cell time,
+    and the peak memory, from ``results/<name>``."""
+
+    def table() -> str:
+        data = _load(name)
+        lines = [
+            f"`--tasks {','.join(data['tasks'])}`, {data['budgets']} budgets, "
+            f"{data['subjects']} subjects, {data['executor']} executor with "
+            f"{data['workers']} workers: {data['cells']} cells in "
+            f"{data['wall_s'] / 60:.1f} min; peak resident memory "
+            f"{data['peak_rss_mib']['driver']:.0f} MiB (driver), "
+            f"{data['peak_rss_mib']['largest_worker']:.0f} MiB (largest worker).",
+            "",
+            "| stage | cells | wall (s) | cells/s | cell time summed (s) | longest cell (s) |",
+            "|---|---|---|---|---|---|",
+        ]
+        for stage, row in data["stages"].items():
+            lines.append(
+                f"| {stage} | {row['cells']} | {row['wall_s']:.0f} | {row['cells_per_s']:.2f} | "
+                f"{row['cell_s_sum']:.0f} | {row['cell_s_max']:.1f} |"
+            )
+        return "\n".join(lines)
+
+    return table
+
+
 def _arm(name: str = ARM_REPLICATES[0]) -> dict:
     return _load(name)["tasks"]
 
@@ -530,6 +557,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "study-against-paper": study_against_paper,
     "hub-deadline": hub_deadline,
     "ray-cluster": ray_cluster,
+    "study-throughput-v0": study_throughput("study_throughput_v0.json"),
 }
 
 
