@@ -42,6 +42,7 @@ import tempfile
 from collections.abc import Callable, Iterator
 from fnmatch import fnmatch
 from pathlib import Path
+from typing import Any
 
 from huggingface_hub import (
     CommitOperationAdd,
@@ -181,24 +182,47 @@ def download_dataset_files(
     timeouts and wait budget of ``timeout``; returns ``local_dir``. For checking a remote
     dataset without loading it; :func:`pull_dataset` validates and loads. Raises as
     :func:`pull_dataset` does for a bad id or revision and an unreachable Hub."""
+    revision = _checked_revision(repo_id, revision)
+    timeouts = HubTimeouts.of(timeout)
+    with bounded(timeouts):
+        _snapshot(repo_id, revision, endpoint, timeouts, max_attempts, "nothing was validated",
+                  local_dir=str(local_dir))  # fmt: skip
+    return Path(local_dir)
+
+
+def _checked_revision(repo_id: str, revision: str | None) -> str:
+    """``revision`` (default: the ``v3.0`` tag), after checking it and ``repo_id``."""
     validate_repo_id(repo_id)
     revision = CODEBASE_VERSION if revision is None else revision
     validate_revision(revision)
-    timeouts = HubTimeouts.of(timeout)
-    with bounded(timeouts):
+    return revision
+
+
+def _snapshot(
+    repo_id: str,
+    revision: str,
+    endpoint: str | None,
+    timeouts: HubTimeouts,
+    max_attempts: int,
+    consequence: str,
+    **kwargs: Any,
+) -> Path:
+    """The dataset's files (``DATASET_FILE_PATTERNS``) at ``revision``, downloaded with the
+    retries of :func:`retrying_snapshot`; ``kwargs`` go to ``snapshot_download``."""
+    return Path(
         retrying_snapshot(
             repo_id,
             f"download {repo_id}@{revision}",
             endpoint=endpoint,
             timeouts=timeouts,
             max_attempts=max_attempts,
-            consequence="nothing was validated",
+            consequence=consequence,
             repo_type="dataset",
             revision=revision,
-            local_dir=str(local_dir),
             allow_patterns=list(DATASET_FILE_PATTERNS),
+            **kwargs,
         )
-    return Path(local_dir)
+    )
 
 
 def pull_dataset(
@@ -224,29 +248,15 @@ def pull_dataset(
     cannot be reached (or does not answer within ``timeout``) in ``max_attempts`` tries and
     the revision is not cached.
     """
-    validate_repo_id(repo_id)
-    revision = CODEBASE_VERSION if revision is None else revision
-    validate_revision(revision)
+    revision = _checked_revision(repo_id, revision)
     timeouts = HubTimeouts.of(timeout)
     root = Path(root)
     if root.exists() and any(root.iterdir()):
         raise FileExistsError(f"{root} is not empty; pull into a new folder")
     with bounded(timeouts), _naming_unsafe_files(repo_id, revision, endpoint, root):
-        snapshot = Path(
-            retrying_snapshot(
-                repo_id,
-                f"download {repo_id}@{revision}",
-                endpoint=endpoint,
-                timeouts=timeouts,
-                max_attempts=max_attempts,
-                consequence=f"nothing was written to {root}",
-                repo_type="dataset",
-                revision=revision,
-                token=token,
-                cache_dir=cache_dir,
-                allow_patterns=list(DATASET_FILE_PATTERNS),
-            )
-        )
+        snapshot = _snapshot(repo_id, revision, endpoint, timeouts, max_attempts,
+                             f"nothing was written to {root}", token=token,
+                             cache_dir=cache_dir)  # fmt: skip
     problems = validate_dataset(snapshot)
     if problems:
         raise ValueError(_problem_report(f"{repo_id}@{revision} is not a FABCO dataset", problems))
