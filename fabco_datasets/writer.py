@@ -66,10 +66,12 @@ import logging
 import os
 import shutil
 import tempfile
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Literal
 
+import lerobot.datasets.dataset_writer as lerobot_dataset_writer
 import numpy as np
 from lerobot.datasets import LeRobotDataset
 from lerobot.utils.utils import SuppressProgressBars
@@ -103,6 +105,7 @@ JOURNAL = "COMMIT.json"
 NO_VIDEO_BACKEND = "pyav"
 """Passed as ``video_backend`` so lerobot does not probe torchcodec (and warn) per episode;
 FABCO datasets have no videos."""
+_EMBEDDING_LOCK = threading.Lock()
 
 
 class FabcoDatasetWriter(Closing):
@@ -242,7 +245,7 @@ class FabcoDatasetWriter(Closing):
                 dataset.add_frame(
                     {key: values[t] for key, values in arrays.items()} | {"task": task_text}
                 )
-            with SuppressProgressBars():
+            with SuppressProgressBars(), _without_image_embedding(dataset.features):
                 dataset.save_episode()
         dataset.finalize()
         _write_json_atomic(staging / SIDECAR_PATH, sidecar)
@@ -284,6 +287,31 @@ class FabcoDatasetWriter(Closing):
             logger.warning("%s: dropping sidecar entries of absent episodes %s", self.root, extra)
             sidecar["episodes"] = {k: v for k, v in episodes.items() if int(k) < total}
             _write_json_atomic(self.root / SIDECAR_PATH, sidecar)
+
+
+@contextlib.contextmanager
+def _without_image_embedding(features: dict[str, dict]) -> Iterator[None]:
+    """Let lerobot's ``save_episode`` skip ``embed_images`` when ``features`` (LeRobot's
+    feature dicts) hold no image or video.
+
+    lerobot 0.6 maps datasets' ``embed_table_storage`` over an episode row by row to embed
+    image bytes; on a table without image features it returns every row unchanged, at a
+    Python call per frame (most of an episode's write time). The written files are the same
+    either way (``tests/fabco_datasets/test_writer.py``)."""
+    if any(f["dtype"] in ("image", "video") for f in features.values()):
+        yield
+        return
+    with _EMBEDDING_LOCK:
+        embed = lerobot_dataset_writer.embed_images
+        lerobot_dataset_writer.embed_images = _unchanged
+        try:
+            yield
+        finally:
+            lerobot_dataset_writer.embed_images = embed
+
+
+def _unchanged(dataset: object) -> object:
+    return dataset
 
 
 def _create(

@@ -385,6 +385,8 @@ def record_session(
     simulated: SimulatedDemonstrator | None = None,
     start_poses: np.ndarray | None = None,
     pose_noise: float | None = SessionConfig.pose_noise,
+    figures: bool = True,
+    commit_every: int = 1,
 ) -> list[DemoSummary]:
     """Record ``episodes`` demonstrations (in total for this subject, condition and
     demonstrator at ``root``) and return a summary of each one recorded now (defaults:
@@ -422,18 +424,26 @@ def record_session(
             labels use the models calibrated for it
             (:meth:`fabco_dynamics.models.DynamicsModels.at_pose_noise`), and the sidecar
             keeps it as ``pose_noise``. None: the source's own (:class:`SessionConfig`).
+        figures: render the visual conditions' feedback figure (a person looks at it; a
+            simulated subject reads the labels and never opens it, so a study can skip it).
+        commit_every: demonstrations written to the dataset per commit (>= 1). 1 makes each
+            one durable as soon as it is done, so a stopped session resumes after it (what a
+            person's session needs); more save the per-commit cost, and a process killed
+            in between loses the demonstrations not yet committed.
 
     Under the visual conditions the feedback figure also shows the subject's earlier
     demonstrations of this session (their mean f_t and the change).
     """
     if condition not in CONDITIONS:
         raise ValueError(f"condition must be one of {CONDITIONS}, got {condition!r}")
+    if isinstance(commit_every, bool) or not isinstance(commit_every, int) or commit_every < 1:
+        raise ValueError(f"commit_every must be an integer >= 1, got {commit_every!r}")
     given = Path(root)
     if given.exists() and not given.is_dir():
         raise ValueError(f"--root {given} is a file, not a dataset folder")
     root = follow_link(given, "--root")
     figures_dir = Path(figures_dir) if figures_dir is not None else given.parent / "figures"
-    if condition in VISUAL_CONDITIONS:
+    if figures and condition in VISUAL_CONDITIONS:
         check_output_dir(figures_dir, "--figures")
     spec = task_spec(env_id)
     models = load_model(DynamicsModels, str(dynamics), expected_task=spec.env_id)
@@ -476,6 +486,7 @@ def record_session(
     workspace = spec.workspace
     device = open_haptics(haptics) if condition in HAPTIC_CONDITIONS else None
     summaries: list[DemoSummary] = []
+    pending: list[tuple[tuple[dict[str, np.ndarray], str, dict[str, Any]], DemoSummary]] = []
     try:
         with FabcoDatasetWriter.open(
             root,
@@ -518,7 +529,7 @@ def record_session(
                 )
                 labels = label_demonstration(models, poses, kappa, gamma, tau)
                 figure = None
-                if condition in VISUAL_CONDITIONS:
+                if figures and condition in VISUAL_CONDITIONS:
                     figure = plot_feedback(
                         poses,
                         labels.f_t,
@@ -532,6 +543,7 @@ def record_session(
                         previous_mean_f=history,
                         next_start=next_start,
                     )
+                if condition in VISUAL_CONDITIONS:
                     performer.review(poses, labels)
                 checks = {
                     "workspace_violation": bool(info.get("workspace_violation", False)),
@@ -539,17 +551,13 @@ def record_session(
                     "success": info["success_frame"] is not None,
                 }
                 extra = {} if start is None else {"start_pose": [float(v) for v in start]}
-                writer.write_episode(
-                    _frames(poses, labels, spec),
-                    spec.text,
-                    {
-                        **meta_base,
-                        "demonstration_index": index,
-                        **checks,
-                        "success_frame": info["success_frame"],
-                        **extra,
-                    },
-                )
+                meta = {
+                    **meta_base,
+                    "demonstration_index": index,
+                    **checks,
+                    "success_frame": info["success_frame"],
+                    **extra,
+                }
                 summary = DemoSummary(
                     index,
                     len(poses),
@@ -561,9 +569,14 @@ def record_session(
                     previous_mean_f=tuple(history),
                 )
                 history.append(summary.mean_f)
-                summaries.append(summary)
-                if on_demo is not None:
-                    on_demo(summary)
+                pending.append(((_frames(poses, labels, spec), spec.text, meta), summary))
+                if len(pending) == commit_every or index == episodes - 1:
+                    writer.write_episodes([episode for episode, _ in pending])
+                    for _, committed in pending:
+                        summaries.append(committed)
+                        if on_demo is not None:
+                            on_demo(committed)
+                    pending.clear()
     except BaseException:
         if fresh and not summaries:
             _remove_fresh_dataset(root, existed)

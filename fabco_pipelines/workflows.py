@@ -270,12 +270,14 @@ def train_policy_from_dataset(
     label_lead: float | None = PolicyTrainingConfig.label_lead,
     labels: str = PolicyTrainingConfig.labels,
     progress: bool = True,
+    figures: bool = True,
 ) -> PolicyRun:
     """Train a policy on a labelled demonstration dataset and save it to ``output_dir``.
 
     Writes ``config.json`` + ``model.safetensors`` (``save_pretrained``, with the class
-    tag), ``loss.png`` (the loss curve) and ``training.json`` (dataset, task, episodes used,
-    ``fpl``, seed, epochs, share of steps with weight 1, samples, final loss, time). The
+    tag), ``loss.png`` (the loss curve, unless ``figures`` is false) and ``training.json``
+    (dataset, task, episodes used, ``fpl``, seed, epochs, share of steps with weight 1,
+    samples, final loss, time). The
     policy gets the dataset's task, fps and robot limits. Defaults:
     :class:`PolicyTrainingConfig` (``epochs`` None: its default too). Raises
     ``ValueError`` before training when ``validate_dataset`` finds a problem (labels that
@@ -313,7 +315,8 @@ def train_policy_from_dataset(
     )
     output_dir.mkdir(parents=True, exist_ok=True)
     policy.save_pretrained(output_dir)
-    plot_loss_curve(log, output_dir / LOSS_FIGURE)
+    if figures:
+        plot_loss_curve(log, output_dir / LOSS_FIGURE)
     report = {
         "dataset": str(dataset_root),
         "task": policy.task,
@@ -367,11 +370,13 @@ def evaluate_policy_dir(
     seed: int = EvaluationConfig.seed,
     progress: bool = True,
     start_noise: float | None = None,
+    figures: bool = True,
 ) -> dict[str, Any]:
     """Load a policy (folder or Hub repo id, via :func:`load_model`; refused if it is for
     another task), roll it out (:func:`fabco_policies.evaluation.evaluate_policy`) with the
     demonstrations of ``reference_dataset`` as reference paths and the start-pose noise
-    ``start_noise`` (m, rad; None: the env's), and write the results to ``output_dir``.
+    ``start_noise`` (m, rad; None: the env's), and write the results to ``output_dir`` (with
+    the path figures unless ``figures`` is false).
     Returns the eval info. A folder written by ``lerobot-train
     --policy.type=fabco_chunking`` (``.../pretrained_model``) loads as the same policy."""
     check_output_dir(output_dir, "--output-dir")
@@ -392,4 +397,5 @@ def evaluate_policy_dir(
         output_dir=output_dir,
         progress=progress,
         start_noise=start_noise,
+        figures=figures,
     )

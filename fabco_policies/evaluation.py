@@ -84,6 +84,7 @@ def evaluate_policy(
     progress: bool = False,
     start_noise: float | None = None,
     start_poses: np.ndarray | None = None,
+    figures: bool = True,
 ) -> dict[str, Any]:
     """Roll ``policy`` out for ``episodes`` episodes of ``env_id`` on the simulated robot.
 
@@ -102,6 +103,7 @@ def evaluate_policy(
             pose (the env's ``reset_noise_scale``; None: the env's default, 2 mm / 2 mrad).
         start_poses: (episodes, 6) poses (m, rad) to start episode i at (the env's
             ``initial_pose`` reset option, no start noise); None: the env's own start.
+        figures: with ``output_dir``, also draw ``paths.png`` and ``episodes/*.png``.
 
     Returns:
         the ``eval_info`` dict (see the module docstring), with the executed tip paths
@@ -186,6 +188,7 @@ def evaluate_policy(
         output_dir = Path(output_dir)
         output_dir.mkdir(parents=True, exist_ok=True)
         (output_dir / EVAL_INFO).write_text(json.dumps(result, indent=2))
+    if output_dir is not None and figures:
         successes = [e["success"] for e in per_episode]
         plot_rollouts(
             spec,

@@ -251,6 +251,9 @@ def _session(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
             population=config.seed,
             progress=False,
             simulated=simulated,
+            figures=config.cell_figures,
+            # A cell is redone whole when it stops, so one commit per session is enough.
+            commit_every=config.demonstrations[cell.task],
         )
     result = {"dataset": str(folder), "demonstrations": demonstration_facts(folder)}
     return result | {"period": cell.period, "order": list(order)}
@@ -272,6 +275,7 @@ def _policy(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
             label_lead=0.0 if config.paper_faithful else PolicyTrainingConfig.label_lead,
             labels="idm" if config.paper_faithful else config.policy_labels,
             progress=False,
+            figures=config.cell_figures,
         )
     except NoFeasibleStepsError as err:
         # FPL rejecting every selected step is a result of the data, not a crash.
@@ -301,6 +305,7 @@ def _evaluation(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
         seed=config.seed,
         progress=False,
         start_noise=config.rollout_start_noise,
+        figures=config.cell_figures,
     )
     paths = info.pop("paths")
     np.savez_compressed(folder / "paths.npz", *paths)

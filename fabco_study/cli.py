@@ -89,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
             "rollout_start_noise",
             "policy_history",
             "policy_labels",
+            "cell_figures",
         ),
     )
     population = parser.add_mutually_exclusive_group()
@@ -123,6 +124,7 @@ def _run(args: argparse.Namespace) -> None:
         subject_model=args.subject_model,
         policy_history=args.policy_history,
         policy_labels=args.policy_labels,
+        cell_figures=args.cell_figures,
     )
     options = {
         "workers": args.workers,

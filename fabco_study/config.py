@@ -81,6 +81,11 @@ class StudyConfig:
         design: :data:`DESIGNS`; the within design adds, per subject, the two other
             feedback conditions after the assigned one (:func:`condition_order`), done by the
             same simulated subject (what it learnt carries over), each with a FABCO policy.
+        cell_figures: draw each cell's own figures too (a visual session's feedback figure
+            per demonstration, a policy's loss curve, an evaluation's path figures). A
+            simulated subject reads its labels and never opens the figure, so they change no
+            result, and are not part of :meth:`budget`; the report's figures are always
+            drawn.
         subject_model: the simulated subjects' model
             (:data:`fabco_demonstrators.simulated.SUBJECT_MODELS`): ``feedback`` acts only on
             what the feedback shows; ``oracle`` is a reference model, to compare with.
@@ -133,6 +138,13 @@ class StudyConfig:
             "help": "between: one assigned feedback condition per subject (the paper's); "
             "within: every subject does all three, in counterbalanced order",
             "choices": DESIGNS,
+        },
+    )
+    cell_figures: bool = field(
+        default=False,
+        metadata={
+            "help": "also draw each cell's figures (feedback per demonstration, loss curves, "
+            "rollout paths); they change no result"
         },
     )
     subject_model: str = field(
@@ -214,9 +226,10 @@ class StudyConfig:
         return {k: (assigned_condition(k),) for k in range(self.subjects)}
 
     def budget(self) -> dict[str, Any]:
-        """The settings a finished cell depends on (everything but which tasks and subjects)."""
+        """The settings a finished cell's result depends on (everything but which tasks and
+        subjects, and whether cells draw figures)."""
         data = asdict(self)
-        del data["tasks"], data["subjects"]
+        del data["tasks"], data["subjects"], data["cell_figures"]
         return data
 
     def to_dict(self) -> dict[str, Any]:

@@ -322,3 +322,38 @@ def test_a_commit_is_fsynced_in_journal_order(
         until = commits[n + 1] if n + 1 < len(commits) else len(events)
         assert ("fsync", str(target.parent)) in events[i + 1 : until], rel
     assert validate_dataset(root) == []
+
+
+def test_the_data_files_are_those_plain_lerobot_writes(tmp_path: Path) -> None:
+    """The writer lets lerobot skip its per-frame image embedding (FABCO schemas hold no
+    images); what it writes is what plain lerobot writes for the same frames, but for the
+    ``datasets`` fingerprint lerobot's embedding step adds to the schema's metadata (a random
+    one, different in every plain-lerobot run)."""
+    import pyarrow.parquet as pq
+
+    from fabco_datasets.schema import DEMO_FEATURES
+    from fabco_datasets.writer import _check_frames
+
+    episodes = [demo_frames(30, seed) for seed in range(3)]
+    with open_demos(tmp_path / "fabco") as writer:
+        writer.write_episodes([(e, "insert the peg", demo_meta(i)) for i, e in enumerate(episodes)])
+    plain = LeRobotDataset.create(
+        "fabco/test-demos", fps=20, features=DEMO_FEATURES, root=tmp_path / "plain",
+        robot_type="fabco_sim", use_videos=False,
+    )  # fmt: skip
+    for frames in episodes:
+        arrays = _check_frames(frames, DEMO_FEATURES, "demonstrations")
+        for t in range(30):
+            plain.add_frame({k: v[t] for k, v in arrays.items()} | {"task": "insert the peg"})
+        plain.save_episode()
+    plain.finalize()
+    ours = sorted((tmp_path / "fabco" / "data").glob("*/*.parquet"))
+    theirs = sorted((tmp_path / "plain" / "data").glob("*/*.parquet"))
+    assert len(ours) == len(theirs) == 1
+    table, expected = pq.read_table(ours[0]), pq.read_table(theirs[0])
+    assert table.equals(expected)
+    ours_meta, theirs_meta = (
+        json.loads(t.schema.metadata[b"huggingface"]) for t in (table, expected)
+    )
+    theirs_meta.pop("fingerprint")
+    assert ours_meta == theirs_meta

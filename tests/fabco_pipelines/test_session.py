@@ -97,6 +97,34 @@ def test_resumed_session_continues_where_it_stopped(tmp_path, peg_dynamics_dir):
     np.testing.assert_array_equal(a[2]["observation.state"], b[2]["observation.state"])
 
 
+def test_one_commit_per_session_and_no_figures_give_the_same_dataset(tmp_path, peg_dynamics_dir):
+    """What a study cell does (the whole session in one commit, no feedback figures: the
+    simulated subject reads its labels) records the demonstrations a per-demonstration
+    commit with figures records, in fewer data files."""
+    each = tmp_path / "each"
+    _session(each, peg_dynamics_dir, "visual", 3)
+    batched, seen = tmp_path / "batched" / "demos", []
+    summaries = _session(
+        batched, peg_dynamics_dir, "visual", 3, figures=False, commit_every=2, on_demo=seen.append
+    )
+    assert seen == summaries and [s.index for s in summaries] == [0, 1, 2]
+    assert all(s.figure is None for s in summaries)
+    assert not (tmp_path / "batched" / "figures").exists()
+    assert len(list((batched / "data").glob("*/*.parquet"))) == 2  # commits of 2 and 1
+    assert validate_dataset(batched) == []
+    for a, b in zip(load_episodes(each), load_episodes(batched), strict=True):
+        for key in ("observation.state", "action", "feasibility", "weight", "haptic.pwm"):
+            np.testing.assert_array_equal(a[key], b[key])
+    assert read_sidecar(each)["episodes"] == read_sidecar(batched)["episodes"]
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True])
+def test_commit_every_must_be_a_positive_integer(tmp_path, peg_dynamics_dir, bad):
+    with pytest.raises(ValueError, match="commit_every"):
+        _session(tmp_path / "demos", peg_dynamics_dir, "none", 1, commit_every=bad)
+    assert not (tmp_path / "demos").exists()
+
+
 def test_replayed_demonstrations_from_csv(tmp_path, peg_dynamics_dir):
     folder = tmp_path / "replay"
     folder.mkdir()

@@ -241,3 +241,15 @@ def test_circle_rollout_is_judged_against_the_demonstrations(circle_dynamics_dir
     path = info["paths"][0]
     assert len(path) == episode["length"] + 1
     assert episode["hausdorff"] == pytest.approx(hausdorff_distance(path, demo))
+
+
+@pytest.mark.parametrize("figures", [True, False])
+def test_rollout_figures_are_drawn_unless_turned_off(tmp_path: Path, figures: bool) -> None:
+    policy = ChunkingPolicy(task=PEG)
+    info = evaluate_policy(policy, PEG, 2, seed=3, output_dir=tmp_path, figures=figures)
+    assert (
+        json.loads((tmp_path / "eval_info.json").read_text())["per_episode"] == info["per_episode"]
+    )
+    pngs = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.png"))
+    expected = ["episodes/episode_000.png", "episodes/episode_001.png", "paths.png"]
+    assert pngs == (expected if figures else [])
