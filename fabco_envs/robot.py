@@ -247,11 +247,28 @@ def limit_twist(
         limits (the result lies between ``previous`` and the capped command), and it differs
         from ``previous`` by at most ``accel * dt`` in each part.
     """
-    speed = np.array([[limits.max_linear_speed], [limits.max_angular_speed]])
-    accel = np.array([[limits.max_linear_accel], [limits.max_angular_accel]]) * dt
-    prev = np.asarray(previous, dtype=np.float64).reshape(2, 3)
-    target = clip_norm(np.asarray(command, dtype=np.float64).reshape(2, 3), speed)
-    return (prev + clip_norm(target - prev, accel)).reshape(6)
+    speed = (limits.max_linear_speed, limits.max_angular_speed)
+    accel = (limits.max_linear_accel * dt, limits.max_angular_accel * dt)
+    prev = np.asarray(previous, dtype=np.float64).tolist()
+    target = _clip_twist_parts(np.asarray(command, dtype=np.float64).tolist(), speed)
+    change = _clip_twist_parts([t - p for t, p in zip(target, prev, strict=True)], accel)
+    return np.array([p + c for p, c in zip(prev, change, strict=True)])
+
+
+def _clip_twist_parts(twist: list[float], limits: tuple[float, float]) -> list[float]:
+    """:func:`clip_norm` of a twist's linear and angular parts (6 floats) to ``limits``.
+
+    The control loop calls this twice per step, mostly with both parts inside their limits:
+    that case is checked on Python floats, with the same operations and order as
+    :func:`clip_norm`'s fast path (so the same result, the twist unchanged); else clip_norm."""
+    for part, limit in ((twist[:3], limits[0]), (twist[3:], limits[1])):
+        if (
+            not math.sqrt(part[0] * part[0] + part[1] * part[1] + part[2] * part[2]) * (1.0 + 1e-12)
+            <= limit
+        ):
+            bounds = np.array(limits)[:, None]
+            return clip_norm(np.array(twist).reshape(2, 3), bounds).reshape(6).tolist()
+    return twist
 
 
 def euler_rate_matrix(euler: np.ndarray) -> np.ndarray:
@@ -283,6 +300,12 @@ def angular_velocity_to_euler_rates(euler: np.ndarray, omega: np.ndarray) -> np.
     """
     euler, omega = np.asarray(euler, dtype=np.float64), np.asarray(omega, dtype=np.float64)
     c, s = np.cos(euler[..., 1:]), np.sin(euler[..., 1:])  # pitch and yaw together
+    if euler.shape == omega.shape == (3,):
+        # One pose (the env's per-step case): the same operations on Python floats.
+        (cp, cy), (sp, sy) = c.tolist(), s.tolist()
+        wx, wy, wz = omega.tolist()
+        roll = (cy * wx + sy * wy) / cp
+        return np.array([roll, cy * wy - sy * wx, wz + sp * roll])
     cp, cy, sp, sy = c[..., 0], c[..., 1], s[..., 0], s[..., 1]
     wx, wy, wz = omega[..., 0], omega[..., 1], omega[..., 2]
     roll_rate = (cy * wx + sy * wy) / cp

@@ -119,6 +119,11 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         self._pixels_renderer: mujoco.Renderer | None = None
         self.observation_space = self._make_observation_space()
         self.action_space = self._make_action_space()
+        self._action_bounds = (
+            self.action_space.low.astype(np.float64),
+            self.action_space.high.astype(np.float64),
+        )
+        self._dt = float(self.dt)  # MujocoEnv's dt reads the model's options each time
         self._needs_reset = True
         self._command = np.zeros(6)
 
@@ -370,7 +375,8 @@ class FabcoTaskEnv(MujocoEnv, ABC):
                 entries = ", ".join(f"{names[i]}={array[i]:.3f}" for i in outside)
                 raise ValueError(f"interface pose is outside the observation volume: {entries}")
             return array
-        return np.clip(array, self.action_space.low, self.action_space.high)
+        low, high = self._action_bounds
+        return np.minimum(np.maximum(array, low), high)  # np.clip's values, at less overhead
 
     def _action_names(self) -> list[str]:
         if self.mode == "demonstration":
@@ -378,23 +384,23 @@ class FabcoTaskEnv(MujocoEnv, ABC):
         return ["vx", "vy", "vz", "wx", "wy", "wz"]
 
     def _robot_step(self, twist: np.ndarray) -> None:
-        self._command = limit_twist(twist, self._command, self.robot_limits, self.dt)
+        self._command = limit_twist(twist, self._command, self.robot_limits, self._dt)
         rates = angular_velocity_to_euler_rates(self._pose[3:], self._command[3:])
-        self.data.ctrl[:3] = self._command[:3]
-        self.data.ctrl[3:] = rates[::-1]  # actuators: yaw, pitch, roll rates
-        substeps = self.frame_skip // CHECKS_PER_STEP
         model, data = self.model, self.data
+        data.ctrl[:] = (*self._command[:3].tolist(), *rates[::-1].tolist())  # yaw, pitch, roll
+        substeps = self.frame_skip // CHECKS_PER_STEP
+        qpos = data.qpos
         for _ in range(CHECKS_PER_STEP):
             mujoco.mj_step(model, data, nstep=substeps)
-            self._violated = self._violated or self.outside_workspace(data.qpos[:3].tolist())
+            self._violated = self._violated or self.outside_workspace(qpos[:3].tolist())
             self._contact = self._contact or self._touching_obstacle()
         self._read_pose()
 
     def _demonstration_step(self, pose: np.ndarray) -> None:
         delta = pose - self._pose
         delta[3:] = wrap_angle(delta[3:])
-        self._set_pose(pose, velocity=delta / self.dt)
-        self.data.time += self.dt
+        self._set_pose(pose, velocity=delta / self._dt)
+        self.data.time += self._dt
         mujoco.mj_forward(self.model, self.data)
         self._violated |= self.outside_workspace(pose[:3])
         self._contact |= self._touching_obstacle()

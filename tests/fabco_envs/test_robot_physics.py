@@ -14,6 +14,7 @@ from fabco_envs.robot import (
     angular_velocity_to_euler_rates,
     clip_norm,
     euler_rates_to_angular_velocity,
+    limit_twist,
 )
 
 DT = 0.05
@@ -182,4 +183,21 @@ def test_euler_rates_invert_the_rate_matrix_one_pose_or_many() -> None:
     )
     back = angular_velocity_to_euler_rates(euler, omega)
     np.testing.assert_allclose(back, rates, atol=1e-12)
-    assert np.array_equal(back[7], angular_velocity_to_euler_rates(euler[7], omega[7]))
+    for i in range(len(euler)):  # one pose takes a path of its own: the same numbers
+        assert np.array_equal(back[i], angular_velocity_to_euler_rates(euler[i], omega[i]))
+
+
+def test_limit_twist_is_the_speed_cap_then_the_acceleration_cap() -> None:
+    """``previous + clip_norm(clip_norm(command, speed) - previous, accel * dt)`` per part,
+    to the last bit, with parts inside, on and past each limit."""
+    limits, dt = RobotLimits(), 0.05
+    speed = np.array([[limits.max_linear_speed], [limits.max_angular_speed]])
+    accel = np.array([[limits.max_linear_accel], [limits.max_angular_accel]]) * dt
+    rng = np.random.default_rng(2)
+    for scale in (0.01, 0.1, 1.0, 10.0):
+        for _ in range(200):
+            command, previous = rng.normal(0.0, scale, (2, 6))
+            target = clip_norm(command.reshape(2, 3), speed)
+            prev = previous.reshape(2, 3)
+            expected = (prev + clip_norm(target - prev, accel)).reshape(6)
+            assert np.array_equal(limit_twist(command, previous, limits, dt), expected)
