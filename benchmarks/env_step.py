@@ -15,16 +15,22 @@ rate limiting, IK, checks, observation; the v0 target is >= 0.7, the v1 target >
 the ratio of the median times per control step (robust to a shared machine's scheduling
 pauses). For v1 also the controller's time per control step (tracking feedback + mink IK +
 scaling; p50/p99)
-and the v1/v0 cost per control step on the same phase. Printed, never asserted.
+and the v1/v0 cost per control step on the same phase. Printed, never asserted, and with
+``--output`` written as JSON (per env and phase; ``targets`` holds the ratio each version
+aims at).
 
-    uv run python benchmarks/env_step.py [--steps 600] [--repeats 3] [--envs v0 v1]
+    uv run python benchmarks/env_step.py [--steps 600] [--repeats 3] [--envs v0 v1] \
+        [--output results/env_step.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import gymnasium as gym
 import mujoco
@@ -34,8 +40,11 @@ import fabco_envs
 from fabco_envs import TrackingPolicy
 from fabco_envs.circle_tracing import feasible_reference as circle_reference
 from fabco_envs.peg_insertion import feasible_reference as peg_reference
+from fabco_pipelines.provenance import provenance
 
 PHASES = ("free", "contact", "task")
+TARGETS = {"v0": 0.7, "v1": 0.5}
+"""The env's physics steps/s over raw ``mj_step``'s that each version aims at."""
 
 
 def _phase_policy(env_id: str, phase: str, rng: np.random.Generator) -> Callable:
@@ -174,12 +183,15 @@ def measure(env_id: str, steps: int) -> tuple[float, float]:
     return len(results) / env_time, len(results) / raw_time
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=600, help="control steps per phase and run")
     parser.add_argument("--repeats", type=int, default=3, help="runs; the best is reported")
     parser.add_argument("--envs", nargs="+", default=["v0", "v1"], choices=["v0", "v1"])
-    args = parser.parse_args()
+    parser.add_argument("--output", type=Path, help="JSON file to write")
+    args = parser.parse_args(argv)
+    if args.output is not None and args.output.is_dir():
+        parser.error(f"--output {args.output} is a folder, not a file")
     ids = {"v0": fabco_envs.ENV_IDS, "v1": fabco_envs.ARM_ENV_IDS}
     print(
         f"{'env':24s} {'phase':8s} {'contact':>7s} {'raw mj_step/s':>14s} {'env physics/s':>14s}"
@@ -187,10 +199,13 @@ def main() -> None:
         f" {'ctrl p99 ms':>11s}"
     )
     step_ms: dict[tuple[str, str], float] = {}
+    envs: dict[str, dict] = {}
     for version in args.envs:
         for env_id in ids[version]:
+            envs[env_id] = {"version": version, "phases": {}}
             for phase in PHASES:
                 r = best_of(env_id, phase, args.steps, args.repeats)
+                envs[env_id]["phases"][phase] = r | {"ratio": r["env"] / r["raw"]}
                 step_ms[(env_id, phase)] = r["step_ms"]
                 ctrl = (
                     f"{r['controller_p50_ms']:11.3f} {r['controller_p99_ms']:11.3f}"
@@ -210,6 +225,16 @@ def main() -> None:
                 for phase in PHASES
             )
             print(f"  {v1_id:24s} {ratios}")
+    if args.output is not None:
+        result = {
+            "steps": args.steps,
+            "repeats": args.repeats,
+            "targets": {v: TARGETS[v] for v in args.envs},
+            "envs": envs,
+            "provenance": provenance(["benchmarks/env_step.py", *(argv or sys.argv[1:])]),
+        }
+        args.output.write_text(json.dumps(result, indent=2) + "\n")
+        print(f"wrote {args.output}")
 
 
 if __name__ == "__main__":

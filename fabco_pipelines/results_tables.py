@@ -536,6 +536,26 @@ def study_throughput(name: str) -> Callable[[], str]:
     return table
 
 
+def env_step() -> str:
+    """Per env and phase: the share of steps in contact, raw ``mj_step`` and env physics
+    steps per second, their ratio against the version's target, and the time per control
+    step, from ``results/env_step.json``."""
+    data = _load("env_step.json")
+    lines = [
+        "| env | phase | contact | raw mj_step/s | env physics/s | ratio | target | ms/step |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for env_id, entry in data["envs"].items():
+        target = data["targets"][entry["version"]]
+        for phase, r in entry["phases"].items():
+            met = "met" if r["ratio"] >= target else "missed"
+            lines.append(
+                f"| `{env_id}` | {phase} | {r['contact_share']:.0%} | {r['raw']:,.0f} | "
+                f"{r['env']:,.0f} | {r['ratio']:.2f} | >= {target} ({met}) | {r['step_ms']:.3f} |"
+            )
+    return "\n".join(lines)
+
+
 def _arm(name: str = ARM_REPLICATES[0]) -> dict:
     return _load(name)["tasks"]
 
@@ -558,6 +578,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "hub-deadline": hub_deadline,
     "ray-cluster": ray_cluster,
     "study-throughput-v0": study_throughput("study_throughput_v0.json"),
+    "env-step": env_step,
 }
 
 
