@@ -1,14 +1,16 @@
 """The LeRobot v3.0 feature schema of FABCO datasets, and the sidecar that travels with them.
 
-Two kinds of dataset:
+Three kinds of dataset:
 
 - *robot data* (``ROBOT_FEATURES``): the robot tracking random reference trajectories, with
   the commanded twist as ``action``; used to train the dynamics models.
 - *demonstrations* (``DEMO_FEATURES``): poses of the demonstration interface, labelled with
   IDM actions, feasibility, training weights and the haptic signal.
+- *scored* (``SCORED_FEATURES``): a LeRobot dataset made elsewhere, with every feature it had,
+  plus the tool pose that was scored and the scores (``fabco-dataset score``).
 
 LeRobot adds its five default columns (``DEFAULT_FEATURES``: ``timestamp``, ``frame_index``,
-``episode_index``, ``index``, ``task_index``) to both. Per-episode facts that LeRobot has no
+``episode_index``, ``index``, ``task_index``) to each. Per-episode facts that LeRobot has no
 column for live in the sidecar ``meta/fabco.json`` (see ``SIDECAR_PATH``). The folder layout's
 paths (``INFO_PATH`` ...) and the default columns are lerobot's own constants, imported here.
 
@@ -35,10 +37,13 @@ __all__ = [
     "POSE_NAMES",
     "ROBOT_FEATURES",
     "SCHEMAS",
+    "SCORED_FEATURES",
+    "SCORE_COLUMNS",
     "SIDECAR_FORMAT_VERSION",
     "SIDECAR_PATH",
     "STATS_PATH",
     "TARGET_NAMES",
+    "TOOL_POSE",
     "TWIST_NAMES",
 ]
 
@@ -80,8 +85,25 @@ DEMO_FEATURES: dict[str, dict] = {
 """Demonstrations: pose, task target, IDM action, f_t in [0, 1], f_{t,d} in [0, 1] (6),
 training weight w_t in {0, 1}, haptic PWM duty s_PWM in [0, 1]."""
 
-SCHEMAS: dict[str, dict[str, dict]] = {"demonstrations": DEMO_FEATURES, "robot": ROBOT_FEATURES}
-"""Sidecar ``kind`` -> the feature schema of that kind of dataset."""
+SCORE_COLUMNS = ("feasibility", "feasibility.pose", "weight", "haptic.pwm")
+"""The feasibility scores of each step: f_t, f_{t,d}, w_t and s_PWM."""
+TOOL_POSE = "fabco.tool_pose"
+"""The tool pose (m, rad) a scored dataset's scores were computed from."""
+
+SCORED_FEATURES: dict[str, dict] = {
+    TOOL_POSE: _vec(POSE_NAMES),
+    **{key: DEMO_FEATURES[key] for key in SCORE_COLUMNS},
+}
+"""What ``fabco-dataset score`` adds to a LeRobot dataset made elsewhere (whose other
+features stay as they are): the tool pose it scored, in the task's frame, and the scores."""
+
+SCHEMAS: dict[str, dict[str, dict]] = {
+    "demonstrations": DEMO_FEATURES,
+    "robot": ROBOT_FEATURES,
+    "scored": SCORED_FEATURES,
+}
+"""Sidecar ``kind`` -> the feature schema of that kind of dataset (a ``scored`` dataset has
+the source's features besides)."""
 
 LABEL_COLUMNS = ("action", "feasibility", "feasibility.pose", "weight", "haptic.pwm")
 """Columns that FABCO labelling adds to demonstration poses."""

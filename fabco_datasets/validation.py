@@ -12,9 +12,10 @@ folder) it is in; an empty list means the dataset is fine, and then it loads in 
   exactly ``info.json``'s features as columns, with the schema's arrow types; ``meta/stats.json``
   absent or a JSON object;
 
-- schema: the columns of ``DEMO_FEATURES`` (sidecar kind ``"demonstrations"``) or
-  ``ROBOT_FEATURES`` (kind ``"robot"``) and LeRobot's default columns are present, with the
-  schema's dtype, shape and names, in ``info.json`` and in the data files;
+- schema: the columns of ``DEMO_FEATURES`` (sidecar kind ``"demonstrations"``),
+  ``ROBOT_FEATURES`` (kind ``"robot"``) or ``SCORED_FEATURES`` (kind ``"scored"``: a dataset
+  made elsewhere, whose other features are not checked) and LeRobot's default columns are
+  present, with the schema's dtype, shape and names, in ``info.json`` and in the data files;
 - values: no nulls, NaN or inf; ``feasibility``, ``feasibility.pose`` and ``haptic.pwm`` in
   [0, 1]; ``weight`` in {0, 1};
 - episodes: at least 2 frames each, ``frame_index`` counting 0, 1, …, timestamps stepping by
@@ -26,7 +27,9 @@ folder) it is in; an empty list means the dataset is fine, and then it loads in 
   demonstrations, each entry's ``condition``, ``subject``, ``demonstration_index``,
   ``sigma_f`` (> 0, a scalar or one per pose component), ``kappa`` and ``tau`` (in [0, 1]),
   ``gamma`` (an integer ≥ 1) and ``dynamics``;
-- consistency (see :func:`_check_consistency`): the task is a FABCO env id whose control rate
+- consistency (see :func:`_check_consistency`): a scored dataset's scores fit together as
+  the demonstrations' do (below), at the source's own rate; otherwise the task is a FABCO
+  env id whose control rate
   is ``info.json``'s fps and whose target is ``observation.environment_state``; states lie in
   the task's observation volume (robot data: in the robot's reachable box) with angles in
   [-π, π] and steps no faster than a person or the robot moves; actions of plausible size;
@@ -58,6 +61,8 @@ from fabco_datasets.schema import (
     EPISODES_DIR,
     INFO_PATH,
     SCHEMAS,
+    SCORE_COLUMNS,
+    SCORED_FEATURES,
     SIDECAR_FORMAT_VERSION,
     SIDECAR_PATH,
     STATS_PATH,
@@ -68,7 +73,7 @@ from fabco_envs.task_env import OBSERVATION_MARGIN
 from fabco_envs.tasks import TASKS, current_task_id
 from fabco_feasibility.scores import haptic_pwm, training_weights
 
-KIND_NAMES = {"demonstrations": "demonstrations", "robot": "robot data"}
+KIND_NAMES = {"demonstrations": "demonstrations", "robot": "robot data", "scored": "scores"}
 UNIT_INTERVAL_COLUMNS = ("feasibility", "feasibility.pose", "haptic.pwm")
 BINARY_COLUMNS = ("weight",)
 DEMO_EPISODE_KEYS = (
@@ -82,6 +87,10 @@ DEMO_EPISODE_KEYS = (
     "dynamics",
 )
 """Keys every demonstration episode's sidecar entry must have."""
+SCORED_EPISODE_KEYS = ("sigma_f", "kappa", "gamma", "tau", "dynamics")
+"""Keys every scored episode's sidecar entry must have (how its scores were computed)."""
+ENTRY_KEYS = {"demonstrations": DEMO_EPISODE_KEYS, "scored": SCORED_EPISODE_KEYS}
+"""Sidecar kind -> the keys of its episode entries, for the kinds with scores."""
 TIMESTAMP_TOLERANCE_S = 1e-4
 """Allowed deviation of a timestamp step from 1/fps (s); LeRobot's default ``tolerance_s``."""
 MIN_EPISODE_LENGTH = 2
@@ -116,7 +125,7 @@ def validate_dataset(root: str | Path) -> list[str]:
     problems += _check_features(features, kind if kind in SCHEMAS else None)
     if any(k not in features for k in DEFAULT_COLUMNS):
         return problems  # without LeRobot's columns the data cannot be read in order
-    table, files, data_problems = _read_data(root, features)
+    table, files, data_problems = _read_data(root, features, SCHEMAS.get(kind, DEMO_FEATURES))
     problems += data_problems
     episodes: dict[int, int] | None = None
     if table is not None:
@@ -255,7 +264,7 @@ def _check_features(features: dict, kind: str | None) -> list[str]:
                 f"{INFO_PATH}: features lack the columns of FABCO {KIND_NAMES[kind]}: "
                 + ", ".join(missing)
             )
-        labels = [k for k in DEMO_FEATURES if k not in SCHEMAS[kind] and k in features]
+        labels = [k for k in SCORE_COLUMNS if k not in SCHEMAS[kind] and k in features]
         if labels:
             problems.append(
                 f"{SIDECAR_PATH}: kind {kind!r}, but the dataset has demonstration columns: "
@@ -271,7 +280,9 @@ def _check_features(features: dict, kind: str | None) -> list[str]:
                 f"{INFO_PATH}: features match neither FABCO schema: "
                 + "; ".join(f"{name} need {', '.join(m)}" for name, m in lacks.items())
             )
-    for key, spec in DEMO_FEATURES.items():  # ROBOT_FEATURES is a subset with the same specs
+    # A scored dataset's other features are the source's own; robot data's are a subset of
+    # the demonstrations' with the same specs.
+    for key, spec in (SCORED_FEATURES if kind == "scored" else DEMO_FEATURES).items():
         if key not in features:
             continue
         found = features[key]
@@ -288,15 +299,17 @@ def _check_features(features: dict, kind: str | None) -> list[str]:
     return problems
 
 
-def _read_data(root: Path, features: dict) -> tuple[pa.Table | None, np.ndarray, list[str]]:
-    """The FABCO and LeRobot columns of every data file, concatenated, with the file of each
-    row (names relative to ``root``), after checking each file's columns against
+def _read_data(
+    root: Path, features: dict, schema: dict
+) -> tuple[pa.Table | None, np.ndarray, list[str]]:
+    """The columns of ``schema`` and LeRobot's of every data file, concatenated, with the
+    file of each row (names relative to ``root``), after checking each file's columns against
     ``info.json`` and their arrow types against the schema (LeRobot casts every file to
     ``info.json``'s features, and the toolkit's reader expects fixed-size lists)."""
     paths = sorted(root.glob(f"{DATA_DIR}/*/*.parquet"))
     if not paths:
         return None, np.array([], dtype=object), [f"{DATA_DIR}/: no parquet files"]
-    checked = [k for k in (*DEMO_FEATURES, *DEFAULT_COLUMNS) if k in features]
+    checked = [k for k in (*schema, *DEFAULT_COLUMNS) if k in features]
     tables, files, problems = [], [], []
     for path in paths:
         rel = path.relative_to(root).as_posix()
@@ -332,7 +345,7 @@ def _read_data(root: Path, features: dict) -> tuple[pa.Table | None, np.ndarray,
     return pa.concat_tables(tables), np.concatenate(files), []
 
 
-_SPECS = {**DEFAULT_FEATURES, **DEMO_FEATURES}
+_SPECS = {**DEFAULT_FEATURES, **DEMO_FEATURES, **SCORED_FEATURES}
 """The schema of every column the checks read (``ROBOT_FEATURES`` is a subset)."""
 
 
@@ -545,10 +558,11 @@ def _check_sidecar(sidecar: dict, info: dict, lengths: dict[int, int] | None) ->
                 f"{where}: episodes has entries for episode(s) not in the dataset: "
                 + ", ".join(extra)
             )
-    if kind == "demonstrations":
+    if kind in ENTRY_KEYS:
         for key, entry in episodes.items():
             length = None if lengths is None or not key.isdigit() else lengths.get(int(key))
-            problems += [f"{where}: episode {key}: {p}" for p in _check_demo_entry(entry, length)]
+            entry_problems = _check_demo_entry(entry, length, ENTRY_KEYS[kind])
+            problems += [f"{where}: episode {key}: {p}" for p in entry_problems]
     return problems
 
 
@@ -578,10 +592,13 @@ def recording_notes(root: str | Path) -> list[str]:
     ]
 
 
-def _check_demo_entry(entry: object, length: int | None = None) -> list[str]:
+def _check_demo_entry(
+    entry: object, length: int | None = None, keys: tuple[str, ...] = DEMO_EPISODE_KEYS
+) -> list[str]:
+    """Problems of one episode's sidecar entry, which must hold ``keys``."""
     if not isinstance(entry, dict):
         return ["must be an object"]
-    missing = [k for k in DEMO_EPISODE_KEYS if k not in entry]
+    missing = [k for k in keys if k not in entry]
     if missing:
         return [f"missing {', '.join(missing)}"]
     problems = []
@@ -623,6 +640,21 @@ def _check_consistency(table: pa.Table, files: np.ndarray, sidecar: dict, info: 
     if task not in TASKS:
         return [f"{SIDECAR_PATH}: task {task!r} is not a FABCO task ({', '.join(sorted(TASKS))})"]
     env = TASKS[task].env_class
+    kind = sidecar.get("kind")
+    if kind == "scored":
+        # The source's rate, states and actions are its own; the scores must fit together.
+        needed = (*SCORE_COLUMNS, "episode_index", "frame_index")
+        if any(key not in table.column_names for key in needed):
+            return []  # reported by _check_features
+        columns = {key: _values(table[key]).astype(np.float64) for key in needed}
+        if not all(np.all(np.isfinite(v)) for v in columns.values()):
+            return []  # reported by _check_values
+        episode = columns["episode_index"][:, 0].astype(int)
+        where = _first_at(files, episode, columns["frame_index"][:, 0].astype(int))
+        entries = sidecar.get("episodes")
+        if not isinstance(entries, dict):
+            return []  # reported by _check_sidecar
+        return _check_labels(columns, episode, entries, where, SCORED_EPISODE_KEYS)
     problems = []
     rate = env.metadata["render_fps"]
     if info["fps"] != rate:
@@ -714,8 +746,9 @@ def _check_states(state, episode, sidecar, env, fps, where) -> list[str]:
     return problems
 
 
-def _check_labels(columns, episode, entries, where) -> list[str]:
-    """f_t against f_{t,d} and the estimator; w_t against f_t, κ, γ; s_PWM against f_t, τ."""
+def _check_labels(columns, episode, entries, where, keys=DEMO_EPISODE_KEYS) -> list[str]:
+    """f_t against f_{t,d} and the estimator; w_t against f_t, κ, γ; s_PWM against f_t, τ
+    (entries holding ``keys``)."""
     needed = ("feasibility", "feasibility.pose", "weight", "haptic.pwm")
     if any(k not in columns for k in needed):
         return []
@@ -730,7 +763,7 @@ def _check_labels(columns, episode, entries, where) -> list[str]:
     bad = {key: np.zeros(len(f_t), dtype=bool) for key in needed[:1] + needed[2:]}
     said: dict[str, str] = {}
     for key, entry in entries.items():
-        if not key.isdigit() or _check_demo_entry(entry):
+        if not key.isdigit() or _check_demo_entry(entry, keys=keys):
             continue  # reported by _check_sidecar
         rows = episode == int(key)
         if not rows.any():

@@ -137,7 +137,7 @@ class FabcoDatasetWriter(Closing):
         written; a folder that is not a FABCO LeRobot dataset is refused the same way. Raises
         ``RuntimeError`` if another writer holds the folder.
         """
-        if kind not in SCHEMAS:
+        if kind not in ("robot", "demonstrations"):
             raise ValueError(f"kind must be 'robot' or 'demonstrations', got {kind!r}")
         if isinstance(robot_limits, RobotLimits):
             robot_limits = robot_limits.to_dict()

@@ -7,6 +7,10 @@ Subcommands (``fabco-dataset SUBCOMMAND --help`` for each one's options)::
                            [--start-poses FILE] ...
     fabco-dataset suggest-starts --env ENV --policy DIR --dynamics DIR --demonstrations ROOT
                            --output FILE.json|FILE.csv [--count N] [--candidates M] ...
+    fabco-dataset score    --root SRC|--repo-id REPO --dynamics DIR_OR_REPO
+                           --pose-key KEY|--joint-positions KEY --output-root OUT
+    fabco-dataset report   ROOT --output-dir DIR [--top N]
+    fabco-dataset filter   ROOT --output-root OUT [--min-mean-f X] [--max-weight-zero-share Y]
     fabco-dataset validate ROOT|REPO [--endpoint URL] [--revision R]
     fabco-dataset inspect  ROOT
     fabco-dataset plot     ROOT --episode N [--output PNG]
@@ -17,6 +21,7 @@ Exit status (:func:`fabco_pipelines.cli_support.run_cli`): 0 success, 1 a proble
 data, the Hub or the files (one line on stderr, or one line per problem for ``validate``;
 ``--debug`` adds the traceback), 2 a usage error (bad arguments, an invalid repo id or
 revision). The commands are thin: the work is done by :mod:`fabco_hub.datasets`,
+:mod:`fabco_pipelines.scoring`,
 :mod:`fabco_datasets.validation`, :mod:`fabco_datasets.episodes`,
 :mod:`fabco_datasets.feedback_figure` and :mod:`fabco_pipelines.recording`; lerobot (slow to
 import) is imported only by the subcommands that talk to a Hub or record.
@@ -34,7 +39,12 @@ from pathlib import Path
 import numpy as np
 
 from fabco_datasets.episodes import read_info, read_sidecar
-from fabco_datasets.validation import load_valid_episodes, recording_notes, validate_dataset
+from fabco_datasets.validation import (
+    check_valid_dataset,
+    load_valid_episodes,
+    recording_notes,
+    validate_dataset,
+)
 from fabco_pipelines.cli_support import (
     EXIT_FAILURE,
     EXIT_OK,
@@ -249,6 +259,93 @@ def _record(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _score(args: argparse.Namespace) -> int:
+    from fabco_pipelines.scoring import ScoreConfig, score_dataset
+
+    if (args.root is None) == (args.repo_id is None):
+        raise UsageError("name the source: exactly one of --root or --repo-id")
+    if (args.pose_key is None) == (args.joint_positions is None):
+        raise UsageError("name the tool pose: exactly one of --pose-key or --joint-positions")
+    if Path(args.output_root).exists():
+        raise UsageError(f"--output-root {args.output_root} exists; name a new folder")
+    config = config_from_args(ScoreConfig, args)
+    with tempfile.TemporaryDirectory(prefix="fabco-score-") as tmp:
+        source = Path(args.root) if args.root is not None else Path(tmp) / "source"
+        if args.repo_id is not None:
+            _check_repo_id(args.repo_id, args.revision)
+            from fabco_hub.datasets import download_dataset_files
+
+            download_dataset_files(args.repo_id, source, args.revision, args.endpoint)
+        elif not source.is_dir():
+            raise UsageError(f"--root {source}: no such folder")
+        scored = score_dataset(
+            source,
+            args.dynamics,
+            args.output_root,
+            pose_key=args.pose_key,
+            joint_positions=args.joint_positions,
+            repo_id=args.new_repo_id,
+            config=config,
+        )
+    if scored.resampled:
+        print(
+            f"resampled from {scored.fps:g} Hz to the models' {scored.scored_at_fps:g} Hz to "
+            "score, and the scores back to the source's frames"
+        )
+    rows = [
+        (index, f"{scored.mean_f[index]:.3f}", f"{scored.weight_zero_share[index]:.0%}")
+        for index in sorted(scored.mean_f, key=lambda i: scored.mean_f[i])
+    ]
+    print(_table(("episode", "mean f_t", "weight 0"), rows))
+    print(f"scored {len(rows)} episode(s) into {scored.root}")
+    return EXIT_OK
+
+
+def _quality(args: argparse.Namespace) -> int:
+    from fabco_datasets.quality_report import (
+        episode_quality,
+        length_control,
+        ranked,
+        write_quality_report,
+    )
+
+    root = _existing_dir(args.root)
+    check_valid_dataset(root)
+    path = write_quality_report(root, args.output_dir, top=args.top)
+    qualities = episode_quality(root)
+    rows = [
+        (q.episode, f"{q.infeasible_share:.0%}", f"{q.mean_f:.3f}", q.worst_component or "-")
+        for q in ranked(qualities)[: args.top]
+    ]
+    print(_table(("episode", "infeasible", "mean f_t", "least feasible"), rows))
+    print(length_control(qualities).sentence())
+    print(f"report: {path}")
+    return EXIT_OK
+
+
+def _filter(args: argparse.Namespace) -> int:
+    from fabco_datasets.episode_filter import filter_episodes
+
+    if args.min_mean_f is None and args.max_weight_zero_share is None:
+        raise UsageError("give a rule: --min-mean-f and/or --max-weight-zero-share")
+    if Path(args.output_root).exists():
+        raise UsageError(f"--output-root {args.output_root} exists; name a new folder")
+    result = filter_episodes(
+        _existing_dir(args.root),
+        args.output_root,
+        min_mean_f=args.min_mean_f,
+        max_weight_zero_share=args.max_weight_zero_share,
+        repo_id=args.repo_id,
+    )
+    for episode, why in sorted(result.dropped.items()):
+        print(f"dropped episode {episode}: {why}")
+    print(
+        f"kept {len(result.kept)} of {len(result.kept) + len(result.dropped)} episodes "
+        f"in {result.root} (LeRobot's delete_episodes; the source untouched)"
+    )
+    return EXIT_OK
+
+
 def _suggest_starts(args: argparse.Namespace) -> int:
     from fabco_dynamics.models import DynamicsModels
     from fabco_envs.start_poses import FORMATS, write_start_poses
@@ -381,7 +478,7 @@ def _table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
 
 # ---------------------------------------------------------------------------- parser
 def build_parser(
-    record_options: bool = True, suggest_options: bool = True
+    record_options: bool = True, suggest_options: bool = True, score_options: bool = True
 ) -> argparse.ArgumentParser:
     """The ``fabco-dataset`` argument parser (each subparser sets ``handler``).
 
@@ -389,7 +486,8 @@ def build_parser(
     whose module imports lerobot (seconds), ``suggest-starts``' from
     :class:`fabco_policies.start_suggestions.SuggestionConfig` (torch);
     ``record_options=False`` / ``suggest_options=False`` leave them out, for parsing the
-    other subcommands fast.
+    other subcommands fast; likewise ``score_options`` for ``score``'s
+    (:class:`fabco_pipelines.scoring.ScoreConfig`).
     """
     parser = argparse.ArgumentParser(
         prog="fabco-dataset",
@@ -461,6 +559,56 @@ def build_parser(
 
         add_config_arguments(p, SessionConfig)
     p = add(
+        "score",
+        _score,
+        "Score a LeRobot dataset made elsewhere for the robot's feasibility: a new dataset "
+        "with the feasibility, weight and PWM columns (the source untouched).",
+    )
+    p.add_argument("--root", help="the source dataset's folder")
+    p.add_argument("--repo-id", help="or the source's Hub dataset repo user/name")
+    p.add_argument("--revision", help="of --repo-id (default: the v3.0 tag)")
+    p.add_argument("--endpoint", help=endpoint_help)
+    p.add_argument("--dynamics", required=True, help="dynamics models: folder or Hub repo id")
+    p.add_argument(
+        "--pose-key", help="feature holding the tool pose x, y, z, roll, pitch, yaw (m, rad)"
+    )
+    p.add_argument(
+        "--joint-positions",
+        help="or a feature holding the Panda's 7 joint positions (rad; arm dynamics models)",
+    )
+    p.add_argument("--output-root", required=True, help="the new dataset's folder (must not exist)")
+    p.add_argument("--new-repo-id", help="the new dataset's name (default: its folder's name)")
+    if score_options:
+        from fabco_pipelines.scoring import ScoreConfig
+
+        add_config_arguments(p, ScoreConfig)
+    p = add(
+        "report",
+        _quality,
+        "Rank a scored dataset's episodes by their share of infeasible steps: report.md with "
+        "a figure per flagged episode (where, which component, how far past which limit).",
+    )
+    p.add_argument("root", metavar="ROOT", help="the scored dataset's folder")
+    p.add_argument("--output-dir", required=True, help="folder of report.md and the PNGs")
+    p.add_argument("--top", type=positive_int, default=10, help="flagged episodes drawn (10)")
+
+    p = add(
+        "filter",
+        _filter,
+        "Keep a scored dataset's feasible episodes in a new dataset (LeRobot's "
+        "delete_episodes); prints what was dropped and why.",
+    )
+    p.add_argument("root", metavar="ROOT", help="the scored dataset's folder")
+    p.add_argument("--output-root", required=True, help="the new dataset's folder (must not exist)")
+    p.add_argument("--min-mean-f", type=float, help="drop episodes whose mean f_t is below this")
+    p.add_argument(
+        "--max-weight-zero-share",
+        type=float,
+        help="drop episodes with a larger share of weight-0 steps (0-1)",
+    )
+    p.add_argument("--repo-id", help="the new dataset's name (default: its folder's name)")
+
+    p = add(
         "suggest-starts",
         _suggest_starts,
         "Suggest where the next demonstrations should start: the start poses from which the "
@@ -485,7 +633,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(
-        record_options=command == "record", suggest_options=command == "suggest-starts"
+        record_options=command == "record",
+        suggest_options=command == "suggest-starts",
+        score_options=command == "score",
     )
     return run_cli(parser, lambda args: args.handler(args), argv)
 

@@ -509,18 +509,22 @@ def ray_cluster() -> str:
     )
 
 
-def study_throughput(name: str) -> Callable[[], str]:
+def study_throughput(name: str, target_min: float) -> Callable[[], str]:
     """One population's wall time per stage, cells per second, summed and longest cell time,
-    and the peak memory, from ``results/<name>``."""
+    and the peak memory, from ``results/<name>``, against a target wall time (min)."""
 
     def table() -> str:
         data = _load(name)
+        minutes = data["wall_s"] / 60
+        verdict = (
+            "met" if minutes <= target_min else f"missed, {minutes / target_min:.1f}x the target"
+        )
         lines = [
             f"`--tasks {','.join(data['tasks'])}`, {data['budgets']} budgets, "
             f"{data['subjects']} subjects, {data['executor']} executor with "
             f"{data['workers']} workers: {data['cells']} cells in "
-            f"{data['wall_s'] / 60:.1f} min; peak resident memory "
-            f"{data['peak_rss_mib']['driver']:.0f} MiB (driver), "
+            f"{minutes:.1f} min (target <= {target_min:g} min: {verdict}); peak resident "
+            f"memory {data['peak_rss_mib']['driver']:.0f} MiB (driver), "
             f"{data['peak_rss_mib']['largest_worker']:.0f} MiB (largest worker).",
             "",
             "| stage | cells | wall (s) | cells/s | cell time summed (s) | longest cell (s) |",
@@ -534,6 +538,30 @@ def study_throughput(name: str) -> Callable[[], str]:
         return "\n".join(lines)
 
     return table
+
+
+def study_profile() -> str:
+    """Per stage of the profiled slice: its wall time, and the functions most often on the
+    stack (inclusive share of the stage's samples) and at its top (self share), from
+    ``results/study_profile_v0.json``."""
+    data = _load("study_profile_v0.json")
+    lines = [
+        f"`--tasks {','.join(data['tasks'])}`, subjects {data['subjects']} (and the dynamics "
+        f"cells), {data['rate_hz']} samples/s.",
+        "",
+        "| stage | wall (s) | on the stack (inclusive) | at the top (self) |",
+        "|---|---|---|---|",
+    ]
+
+    def listed(shares: dict[str, float], count: int) -> str:
+        return "<br>".join(f"{share:.0%} `{name}`" for name, share in list(shares.items())[:count])
+
+    for stage, entry in data["stages"].items():
+        lines.append(
+            f"| {stage} | {data['stage_wall_s'][stage]:.0f} | {listed(entry['inclusive'], 8)} | "
+            f"{listed(entry['self'], 5)} |"
+        )
+    return "\n".join(lines)
 
 
 def env_step() -> str:
@@ -577,8 +605,9 @@ TABLES: dict[str, Callable[[], str]] = {
     "study-against-paper": study_against_paper,
     "hub-deadline": hub_deadline,
     "ray-cluster": ray_cluster,
-    "study-throughput-v0": study_throughput("study_throughput_v0.json"),
+    "study-throughput-v0": study_throughput("study_throughput_v0.json", target_min=5),
     "env-step": env_step,
+    "study-profile-v0": study_profile,
 }
 
 
