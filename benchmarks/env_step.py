@@ -26,8 +26,6 @@ aims at).
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -40,7 +38,7 @@ import fabco_envs
 from fabco_envs import TrackingPolicy
 from fabco_envs.circle_tracing import feasible_reference as circle_reference
 from fabco_envs.peg_insertion import feasible_reference as peg_reference
-from fabco_pipelines.provenance import provenance
+from fabco_pipelines.provenance import write_results
 
 PHASES = ("free", "contact", "task")
 TARGETS = {"v0": 0.7, "v1": 0.5}
@@ -231,10 +229,8 @@ def main(argv: list[str] | None = None) -> None:
             "repeats": args.repeats,
             "targets": {v: TARGETS[v] for v in args.envs},
             "envs": envs,
-            "provenance": provenance(["benchmarks/env_step.py", *(argv or sys.argv[1:])]),
         }
-        args.output.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"wrote {args.output}")
+        write_results(args.output, result, "benchmarks/env_step.py", argv)
 
 
 if __name__ == "__main__":

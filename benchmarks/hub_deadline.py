@@ -25,7 +25,6 @@ process (``in_process``: ``pull_dataset``, ``download_dataset_files``, ``load_mo
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import socket
 import subprocess
@@ -35,7 +34,7 @@ import threading
 import time
 from pathlib import Path
 
-from fabco_pipelines.provenance import REPO, provenance
+from fabco_pipelines.provenance import REPO, write_results
 
 BIN = Path(sys.executable).parent
 DATASET = "someone/demos"
@@ -228,10 +227,8 @@ def main(argv: list[str] | None = None) -> None:
             "deadline_s": args.deadline,
             "runs": rows,
             "in_process": library,
-            "provenance": provenance(["benchmarks/hub_deadline.py", *(argv or sys.argv[1:])]),
         }
-        args.output.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"wrote {args.output}")
+        write_results(args.output, result, "benchmarks/hub_deadline.py", argv)
 
 
 if __name__ == "__main__":

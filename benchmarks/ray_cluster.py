@@ -25,7 +25,7 @@ from typing import Any
 
 from ray.cluster_utils import Cluster
 
-from fabco_pipelines.provenance import provenance
+from fabco_pipelines.provenance import write_results
 
 WALL_TIMES = {"elapsed_s", "timing_s", "train_time_s", "eval_s", "eval_ep_s"}
 """Keys of cell results that hold wall times."""
@@ -109,12 +109,10 @@ def main(argv: list[str] | None = None) -> None:
         "ray_cluster_wall_s": ray_s,
         "process_workers_2_wall_s": local_s,
         **comparison,
-        "provenance": provenance(["benchmarks/ray_cluster.py", *(argv or sys.argv[1:])]),
     }
-    print(json.dumps({k: v for k, v in result.items() if k != "provenance"}, indent=2))
+    print(json.dumps(result, indent=2))
     if args.output is not None:
-        args.output.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"wrote {args.output}")
+        write_results(args.output, result, "benchmarks/ray_cluster.py", argv)
 
 
 if __name__ == "__main__":

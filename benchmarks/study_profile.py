@@ -7,7 +7,9 @@ thread and one BLAS thread, as a pool worker runs them, under the sampling profi
 ``py-spy`` (a development tool, not a dependency: ``uv pip install py-spy``). From its
 samples it records per stage the seconds sampled and, per function (``name (file)``), the
 share of the stage's samples in which the function is on the stack (inclusive) and at the
-top of it (self). Printed and written as JSON (``--output``).
+top of it (self); the inclusive list holds the toolkit's own functions (``fabco_*``
+packages), where a stage's time is spent in the pipeline, and the self list any function,
+where the processor spends it. Printed and written as JSON (``--output``).
 
     python benchmarks/study_profile.py --tasks peg,circle --subjects 0,1 \\
         --output results/study_profile_v0.json
@@ -26,7 +28,7 @@ import time
 from collections import Counter, defaultdict
 from pathlib import Path
 
-from fabco_pipelines.provenance import provenance
+from fabco_pipelines.provenance import write_results
 from fabco_study.cells import STAGES, check_study_folder, run_cell, study_cells
 from fabco_study.config import TASKS, StudyConfig
 
@@ -38,6 +40,8 @@ STAGE_FRAMES = {"_dynamics": "dynamics", "_session": "sessions", "_policy": "pol
 TOP = 15
 """Functions kept per stage and kind (inclusive, self)."""
 _LINE = re.compile(r":\d+\)$")
+_OWN = re.compile(r"\(fabco_\w+/")
+"""A frame of the toolkit's own packages (``name (fabco_x/module.py)``)."""
 
 
 def run_slice(config: StudyConfig, root: Path, subjects: set[int]) -> dict[str, float]:
@@ -89,7 +93,11 @@ def summarise(raw: Path, rate: int = RATE, top: int = TOP) -> dict[str, dict]:
         total = samples[stage]
         # Frames on every sample of the stage (the script, run_cell, the cell function) say
         # nothing about where its time goes.
-        spread = [(f, n / total) for f, n in inclusive[stage].most_common() if n < total]
+        spread = [
+            (f, n / total)
+            for f, n in inclusive[stage].most_common()
+            if n < total and _OWN.search(f)
+        ]
         result[stage] = {
             "sampled_s": total / rate,
             "inclusive": dict(spread[:top]),
@@ -143,10 +151,8 @@ def main(argv: list[str] | None = None) -> None:
             "rate_hz": RATE,
             "stage_wall_s": seconds,
             "stages": stages,
-            "provenance": provenance(["benchmarks/study_profile.py", *(argv or sys.argv[1:])]),
         }
-        args.output.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"wrote {args.output}")
+        write_results(args.output, result, "benchmarks/study_profile.py", argv)
 
 
 if __name__ == "__main__":

@@ -16,15 +16,13 @@ written as JSON (``--output``).
 from __future__ import annotations
 
 import argparse
-import json
 import resource
-import sys
 import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
 
-from fabco_pipelines.provenance import provenance
+from fabco_pipelines.provenance import write_results
 from fabco_study.cells import STAGES, read_result, study_cells
 from fabco_study.config import TASKS, StudyConfig
 from fabco_study.runner import EXECUTORS, run_stages
@@ -110,10 +108,8 @@ def main(argv: list[str] | None = None) -> None:
             "workers": args.workers,
             "executor": args.executor,
             **figures,
-            "provenance": provenance(["benchmarks/study_throughput.py", *(argv or sys.argv[1:])]),
         }
-        args.output.write_text(json.dumps(result, indent=2) + "\n")
-        print(f"wrote {args.output}")
+        write_results(args.output, result, "benchmarks/study_throughput.py", argv)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ line that made it, so a reader can re-run it and compare.
 from __future__ import annotations
 
 import datetime
+import json
 import os
 import platform
 import shlex
@@ -50,3 +51,13 @@ def provenance(argv: list[str] | None = None) -> dict[str, Any]:
         },
         "command": shlex.join(["python", *argv]),
     }
+
+
+def write_results(
+    path: Path, result: dict[str, Any], script: str, argv: list[str] | None = None
+) -> None:
+    """Write ``result`` and its :func:`provenance` (the command: ``script`` with ``argv``,
+    default ``sys.argv[1:]``) as JSON to ``path``, and say so on stdout."""
+    command = [script, *(sys.argv[1:] if argv is None else argv)]
+    path.write_text(json.dumps(result | {"provenance": provenance(command)}, indent=2) + "\n")
+    print(f"wrote {path}")

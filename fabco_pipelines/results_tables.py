@@ -541,15 +541,16 @@ def study_throughput(name: str, target_min: float) -> Callable[[], str]:
 
 
 def study_profile() -> str:
-    """Per stage of the profiled slice: its wall time, and the functions most often on the
-    stack (inclusive share of the stage's samples) and at its top (self share), from
-    ``results/study_profile_v0.json``."""
+    """Per stage of the profiled slice: its wall time, the toolkit's functions most often on
+    the stack (inclusive share of the stage's samples) and the functions most often at its
+    top (self share), from ``results/study_profile_v0.json``."""
     data = _load("study_profile_v0.json")
     lines = [
         f"`--tasks {','.join(data['tasks'])}`, subjects {data['subjects']} (and the dynamics "
         f"cells), {data['rate_hz']} samples/s.",
         "",
-        "| stage | wall (s) | on the stack (inclusive) | at the top (self) |",
+        "| stage | wall (s) | the toolkit's functions on the stack (inclusive) | "
+        "at the top of the stack (self) |",
         "|---|---|---|---|",
     ]
 
@@ -606,6 +607,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "hub-deadline": hub_deadline,
     "ray-cluster": ray_cluster,
     "study-throughput-v0": study_throughput("study_throughput_v0.json", target_min=5),
+    "study-throughput-v1": study_throughput("study_throughput_v1.json", target_min=10),
     "env-step": env_step,
     "study-profile-v0": study_profile,
 }

@@ -6,7 +6,6 @@ six killed at each step of an episode's commit (see ``fabco_datasets.writer``).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import signal
@@ -27,6 +26,8 @@ from fabco_datasets.validation import validate_dataset
 from fabco_datasets.writer import STAGING_DIR, FabcoDatasetWriter
 from fabco_envs import CIRCLE_TRACING_ID, RobotLimits
 
+from support.files import file_hashes
+
 pytestmark = pytest.mark.slow
 
 ENV = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
@@ -44,13 +45,6 @@ def _sidecar_episodes(root: Path) -> int:
 
 def _info_episodes(root: Path) -> int:
     return json.loads((root / "meta/info.json").read_text())["total_episodes"]
-
-
-def _data_hashes(root: Path) -> dict[str, str]:
-    return {
-        p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(root.glob("data/*/*.parquet"))
-    }
 
 
 def test_sigkill_during_recording_keeps_episodes_and_resumes(tmp_path: Path) -> None:
@@ -92,7 +86,7 @@ def test_sigkill_during_recording_keeps_episodes_and_resumes(tmp_path: Path) -> 
     fresh = record_robot_data(
         CIRCLE_TRACING_ID, tmp_path / "fresh", episodes=total, seed=3, progress=False
     )
-    assert _data_hashes(root) == _data_hashes(fresh)
+    assert file_hashes(root, "data/*/*.parquet") == file_hashes(fresh, "data/*/*.parquet")
 
 
 def _frames(length: int, seed: int) -> dict[str, np.ndarray]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
@@ -17,16 +16,9 @@ from fabco_datasets.validation import validate_dataset
 from fabco_envs import CIRCLE_TRACING_ARM_ID, CIRCLE_TRACING_ID, RENAMED_TASK_IDS, CircleTracingEnv
 from fabco_pipelines.workflows import robot_episodes
 
+from support.files import file_hashes
+
 EPISODES = 3
-
-
-def file_hashes(root: Path) -> dict[str, str]:
-    """``{relative path: sha256}`` of the dataset's files."""
-    return {
-        p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(root.rglob("*"))
-        if p.is_file()
-    }
 
 
 def contents(root: Path) -> tuple[dict, list[dict[str, bytes]]]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -20,6 +19,7 @@ from fabco_envs import PEG_INSERTION_ID, PegInsertionEnv, RobotLimits
 from fabco_feasibility.scores import haptic_pwm, training_weights
 
 from support.dataset_factory import make_fabco_dataset, make_plain_dataset
+from support.files import file_hashes
 
 TASK = PEG_INSERTION_ID
 LIMITS = RobotLimits().to_dict()
@@ -65,15 +65,6 @@ def open_demos(root: Path, **overrides: object) -> FabcoDatasetWriter:
     kwargs: dict = {"task": TASK, "robot_limits": LIMITS, "fps": 20} | overrides
     kind = kwargs.pop("kind", "demonstrations")
     return FabcoDatasetWriter.open(root, "fabco/test-demos", kind, **kwargs)
-
-
-def snapshot(root: Path) -> dict[str, str]:
-    """``{relative path: sha256}`` of every file under ``root`` (hidden ones included)."""
-    return {
-        p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(root.rglob("*"))
-        if p.is_file()
-    }
 
 
 @pytest.fixture(scope="module")
@@ -149,10 +140,10 @@ def test_load_episodes_names_missing_label_columns(tmp_path: Path) -> None:
 def test_a_different_dataset_is_refused_and_untouched(
     two_episodes: Path, overrides: dict, message: str
 ) -> None:
-    before = snapshot(two_episodes)
+    before = file_hashes(two_episodes)
     with pytest.raises(ValueError, match=message):
         open_demos(two_episodes, **overrides)
-    assert snapshot(two_episodes) == before
+    assert file_hashes(two_episodes) == before
 
 
 def test_another_schema_or_a_foreign_folder_is_refused(tmp_path: Path) -> None:
@@ -162,10 +153,10 @@ def test_another_schema_or_a_foreign_folder_is_refused(tmp_path: Path) -> None:
     robot = make_fabco_dataset(tmp_path / "robot", kind="robot")
     sidecar = json.loads((robot / SIDECAR_PATH).read_text())
     (robot / SIDECAR_PATH).write_text(json.dumps(sidecar | {"robot_limits": LIMITS}))
-    before = snapshot(robot)
+    before = file_hashes(robot)
     with pytest.raises(ValueError, match=r"features missing: feasibility, feasibility.pose"):
         open_demos(robot)
-    assert snapshot(robot) == before
+    assert file_hashes(robot) == before
     other = tmp_path / "other"
     other.mkdir()
     (other / "notes.txt").write_text("not a dataset")
@@ -191,21 +182,21 @@ def test_another_schema_or_a_foreign_folder_is_refused(tmp_path: Path) -> None:
 def test_a_bad_episode_writes_nothing(two_episodes: Path, edit, message: str) -> None:
     frames = demo_frames(5, 2)
     edit(frames)
-    before = snapshot(two_episodes)
+    before = file_hashes(two_episodes)
     with open_demos(two_episodes) as writer, pytest.raises(ValueError, match=message):
         writer.write_episode(frames, "insert the peg", demo_meta(2))
-    assert snapshot(two_episodes) == before
+    assert file_hashes(two_episodes) == before
 
 
 def test_a_batch_is_written_whole_or_not_at_all(two_episodes: Path, tmp_path: Path) -> None:
     root = shutil.copytree(two_episodes, tmp_path / "demos")
     bad = demo_frames(5, 3)
     bad["weight"] = np.full(5, 0.5)
-    before = snapshot(root)
+    before = file_hashes(root)
     batch = [(demo_frames(6, 2), "insert the peg", demo_meta(2)), (bad, "insert", demo_meta(3))]
     with open_demos(root) as writer, pytest.raises(ValueError, match="weight"):
         writer.write_episodes(batch)
-    assert snapshot(root) == before
+    assert file_hashes(root) == before
     batch[1] = (demo_frames(4, 3), "insert the peg", demo_meta(3))
     with open_demos(root) as writer:
         assert writer.write_episodes(batch) == [2, 3]
@@ -230,10 +221,10 @@ def test_a_batch_is_written_whole_or_not_at_all(two_episodes: Path, tmp_path: Pa
 def test_bad_episode_meta_writes_nothing(
     two_episodes: Path, task_text: str, meta: dict, message: str
 ) -> None:
-    before = snapshot(two_episodes)
+    before = file_hashes(two_episodes)
     with open_demos(two_episodes) as writer, pytest.raises(ValueError, match=message):
         writer.write_episode(demo_frames(5, 2), task_text, meta)
-    assert snapshot(two_episodes) == before
+    assert file_hashes(two_episodes) == before
 
 
 def test_one_writer_at_a_time(tmp_path: Path) -> None:

@@ -10,7 +10,6 @@ bad input is a one-line error before anything is written.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -30,6 +29,8 @@ from fabco_envs.arm import ARM_JOINTS
 from fabco_envs.peg_insertion import feasible_reference
 from fabco_pipelines import dataset_cli, train_cli
 from fabco_pipelines.scoring import ScoringError, score_dataset
+
+from support.files import file_hashes
 
 PEG = fabco_envs.PEG_INSERTION_ID
 PEG_ARM = fabco_envs.PEG_INSERTION_ARM_ID
@@ -76,14 +77,6 @@ POSE_FEATURES = {
 }
 
 
-def _snapshot(root: Path) -> dict[str, str]:
-    return {
-        p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(root.rglob("*"))
-        if p.is_file()
-    }
-
-
 @pytest.fixture(scope="module")
 def pose_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return _write_lerobot(
@@ -94,12 +87,12 @@ def pose_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_a_plain_lerobot_dataset_is_scored_into_a_new_one(
     pose_dataset: Path, peg_dynamics_dir: str, tmp_path: Path
 ) -> None:
-    before = _snapshot(pose_dataset)
+    before = file_hashes(pose_dataset)
     out = tmp_path / "scored"
     argv = ["score", "--root", str(pose_dataset), "--dynamics", peg_dynamics_dir,
             "--pose-key", "observation.state", "--output-root", str(out)]  # fmt: skip
     assert dataset_cli.main(argv) == 0
-    assert _snapshot(pose_dataset) == before  # the source is never modified
+    assert file_hashes(pose_dataset) == before  # the source is never modified
     assert dataset_cli.main(["validate", str(out)]) == 0
     assert validate_dataset(out) == []
     scored = LeRobotDataset("elsewhere/scored", root=out)
@@ -204,7 +197,7 @@ def test_bad_input_is_one_line_before_anything_is_written(
     fps = 7 if edit == "7hz" else 20
     episodes = _pose_episodes(scale=1000.0 if edit == "mm" else 1.0)[:2]
     source = _write_lerobot(tmp_path / "src", fps, POSE_FEATURES, episodes)
-    before = _snapshot(source)
+    before = file_hashes(source)
     out = tmp_path / "out"
     argv = ["score", "--root", str(source), "--dynamics", peg_dynamics_dir, *flags,
             "--output-root", str(out)]  # fmt: skip
@@ -213,7 +206,7 @@ def test_bad_input_is_one_line_before_anything_is_written(
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1, err
     assert not out.exists() and not list(tmp_path.glob(".out*"))
-    assert _snapshot(source) == before
+    assert file_hashes(source) == before
 
 
 def test_a_joint_vector_of_the_wrong_length_is_refused(arm_models: Path, tmp_path: Path) -> None:
@@ -267,13 +260,13 @@ def test_the_report_ranks_the_infeasible_episodes_first(scored: Path, tmp_path: 
 def test_filter_drops_the_infeasible_episodes_with_lerobots_tool(
     scored: Path, tmp_path: Path, capsys
 ) -> None:
-    before = _snapshot(scored)
+    before = file_hashes(scored)
     out = tmp_path / "kept"
     assert dataset_cli.main(["filter", str(scored), "--output-root", str(out),
                              "--max-weight-zero-share", "0.2"]) == 0  # fmt: skip
     printed = capsys.readouterr().out
     assert all(f"dropped episode {e}: weight-0 share" in printed for e in INFEASIBLE)
-    assert _snapshot(scored) == before
+    assert file_hashes(scored) == before
     assert validate_dataset(out) == []
     kept = LeRobotDataset("x/kept", root=out)
     assert kept.meta.total_episodes == len(FEASIBLE)
