@@ -540,29 +540,32 @@ def study_throughput(name: str, target_min: float) -> Callable[[], str]:
     return table
 
 
-def study_profile() -> str:
-    """Per stage of the profiled slice: its wall time, the toolkit's functions most often on
-    the stack (inclusive share of the stage's samples) and the functions most often at its
-    top (self share), from ``results/study_profile_v0.json``."""
-    data = _load("study_profile_v0.json")
-    lines = [
-        f"`--tasks {','.join(data['tasks'])}`, subjects {data['subjects']} (and the dynamics "
-        f"cells), {data['rate_hz']} samples/s.",
-        "",
-        "| stage | wall (s) | the toolkit's functions on the stack (inclusive) | "
-        "at the top of the stack (self) |",
-        "|---|---|---|---|",
-    ]
+def study_profile(name: str) -> Callable[[], str]:
+    """Per stage of a profiled population slice: the toolkit's functions most often on the
+    stack (inclusive share of the stage's samples) and the functions most often at its top
+    (self share), from ``results/<name>``. Shares only: a stage's wall time under the
+    sampler is not a timing (``study_throughput`` measures those)."""
 
-    def listed(shares: dict[str, float], count: int) -> str:
-        return "<br>".join(f"{share:.0%} `{name}`" for name, share in list(shares.items())[:count])
+    def table() -> str:
+        data = _load(name)
+        lines = [
+            f"`--tasks {','.join(data['tasks'])}`, subjects {data['subjects']} (and the "
+            f"dynamics cells), {data['rate_hz']} samples/s.",
+            "",
+            "| stage | the toolkit's functions on the stack (inclusive) | "
+            "at the top of the stack (self) |",
+            "|---|---|---|",
+        ]
 
-    for stage, entry in data["stages"].items():
-        lines.append(
-            f"| {stage} | {data['stage_wall_s'][stage]:.0f} | {listed(entry['inclusive'], 8)} | "
-            f"{listed(entry['self'], 5)} |"
-        )
-    return "\n".join(lines)
+        def listed(shares: dict[str, float], count: int) -> str:
+            return "<br>".join(f"{v:.0%} `{k}`" for k, v in list(shares.items())[:count])
+
+        for stage, entry in data["stages"].items():
+            inclusive, own = listed(entry["inclusive"], 8), listed(entry["self"], 5)
+            lines.append(f"| {stage} | {inclusive} | {own} |")
+        return "\n".join(lines)
+
+    return table
 
 
 def env_step() -> str:
@@ -609,7 +612,8 @@ TABLES: dict[str, Callable[[], str]] = {
     "study-throughput-v0": study_throughput("study_throughput_v0.json", target_min=5),
     "study-throughput-v1": study_throughput("study_throughput_v1.json", target_min=10),
     "env-step": env_step,
-    "study-profile-v0": study_profile,
+    "study-profile-v0": study_profile("study_profile_v0.json"),
+    "study-profile-v1": study_profile("study_profile_v1.json"),
 }
 
 
