@@ -71,8 +71,10 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Literal
 
+import datasets
 import lerobot.datasets.dataset_writer as lerobot_dataset_writer
 import numpy as np
+from datasets.features.features import require_storage_embed
 from lerobot.datasets import LeRobotDataset
 from lerobot.utils.utils import SuppressProgressBars
 
@@ -297,21 +299,25 @@ def _without_image_embedding(features: dict[str, dict]) -> Iterator[None]:
     lerobot 0.6 maps datasets' ``embed_table_storage`` over an episode row by row to embed
     image bytes; on a table without image features it returns every row unchanged, at a
     Python call per frame (most of an episode's write time). The written files are the same
-    either way (``tests/fabco_datasets/test_writer.py``)."""
+    either way (``tests/fabco_datasets/test_writer.py``). The stand-in still embeds any
+    dataset that needs it (``datasets``' own ``require_storage_embed``), so another thread's
+    ``save_episode`` of an image dataset in the meantime is unaffected."""
     if any(f["dtype"] in ("image", "video") for f in features.values()):
         yield
         return
     with _EMBEDDING_LOCK:
         embed = lerobot_dataset_writer.embed_images
-        lerobot_dataset_writer.embed_images = _unchanged
+
+        def embed_where_needed(dataset: datasets.Dataset) -> datasets.Dataset:
+            if any(require_storage_embed(f) for f in dataset.features.values()):
+                return embed(dataset)
+            return dataset
+
+        lerobot_dataset_writer.embed_images = embed_where_needed
         try:
             yield
         finally:
             lerobot_dataset_writer.embed_images = embed
-
-
-def _unchanged(dataset: object) -> object:
-    return dataset
 
 
 def _create(
