@@ -99,15 +99,23 @@ def _pose_key(root: str | Path) -> str:
     return TOOL_POSE if TOOL_POSE in read_info(root)["features"] else "observation.state"
 
 
+def _scored_episodes(root: str | Path) -> tuple[dict, str, list[dict[str, np.ndarray]]]:
+    """The sidecar, the scored pose's feature and the episodes of the dataset at ``root``."""
+    key = _pose_key(root)
+    return read_sidecar(root), key, load_episodes(root, required=(key, *SCORE_COLUMNS))
+
+
 def episode_quality(root: str | Path) -> list[EpisodeQuality]:
     """:class:`EpisodeQuality` of every episode of the scored dataset at ``root``, in order."""
-    sidecar = read_sidecar(root)
+    return _qualities(*_scored_episodes(root))
+
+
+def _qualities(
+    sidecar: dict, key: str, episodes: list[dict[str, np.ndarray]]
+) -> list[EpisodeQuality]:
     limits = RobotLimits.from_dict(sidecar["robot_limits"])
-    spec = task_spec(sidecar["task"])
-    low, high = (np.asarray(v, dtype=float) for v in spec.workspace)
+    low, high = (np.asarray(v, dtype=float) for v in task_spec(sidecar["task"]).workspace)
     fps = float(sidecar["fps"])
-    key = _pose_key(root)
-    episodes = load_episodes(root, required=(key, *SCORE_COLUMNS))
     qualities = []
     for e in episodes:
         index = e["episode_index"]
@@ -197,19 +205,27 @@ def length_control(qualities: list[EpisodeQuality]) -> LengthControl:
     return LengthControl(float(result.statistic), float(result.pvalue))
 
 
-def write_quality_report(root: str | Path, output_dir: str | Path, top: int = 10) -> Path:
+@dataclass(frozen=True)
+class QualityReport:
+    """What :func:`write_quality_report` wrote (``path`` of ``report.md``) and found."""
+
+    path: Path
+    qualities: list[EpisodeQuality]
+    length: LengthControl
+
+
+def write_quality_report(root: str | Path, output_dir: str | Path, top: int = 10) -> QualityReport:
     """Write ``report.md`` and one PNG per flagged episode (at most ``top``, the worst first)
-    into ``output_dir`` for the scored dataset at ``root``; returns the markdown's path."""
+    into ``output_dir`` for the scored dataset at ``root``."""
     root, output_dir = Path(root), Path(output_dir)
-    sidecar = read_sidecar(root)
+    sidecar, key, loaded = _scored_episodes(root)
     spec = task_spec(sidecar["task"])
-    qualities = episode_quality(root)
+    qualities = _qualities(sidecar, key, loaded)
     order = ranked(qualities)
     flagged = [q for q in order if q.flagged][:top]
     control = length_control(qualities)
     output_dir.mkdir(parents=True, exist_ok=True)
-    key = _pose_key(root)
-    episodes = {e["episode_index"]: e for e in load_episodes(root, required=(key, *SCORE_COLUMNS))}
+    episodes = {e["episode_index"]: e for e in loaded}
     figures = {}
     for q in flagged:
         e = episodes[q.episode]
@@ -259,7 +275,7 @@ def write_quality_report(root: str | Path, output_dir: str | Path, top: int = 10
                   f"![episode {q.episode}]({figures[q.episode]})"]  # fmt: skip
     path = output_dir / "report.md"
     path.write_text("\n".join(lines) + "\n")
-    return path
+    return QualityReport(path, qualities, control)
 
 
 def _mean(qualities: list[EpisodeQuality], name: str, total: int) -> float:

@@ -302,24 +302,18 @@ def _score(args: argparse.Namespace) -> int:
 
 
 def _quality(args: argparse.Namespace) -> int:
-    from fabco_datasets.quality_report import (
-        episode_quality,
-        length_control,
-        ranked,
-        write_quality_report,
-    )
+    from fabco_datasets.quality_report import ranked, write_quality_report
 
     root = _existing_dir(args.root)
     check_valid_dataset(root)
-    path = write_quality_report(root, args.output_dir, top=args.top)
-    qualities = episode_quality(root)
+    report = write_quality_report(root, args.output_dir, top=args.top)
     rows = [
         (q.episode, f"{q.infeasible_share:.0%}", f"{q.mean_f:.3f}", q.worst_component or "-")
-        for q in ranked(qualities)[: args.top]
+        for q in ranked(report.qualities)[: args.top]
     ]
     print(_table(("episode", "infeasible", "mean f_t", "least feasible"), rows))
-    print(length_control(qualities).sentence())
-    print(f"report: {path}")
+    print(report.length.sentence())
+    print(f"report: {report.path}")
     return EXIT_OK
 
 
