@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fabco_datasets.episodes import read_sidecar
 from fabco_demonstrators.families import FAMILIES, clean_family, family
 from fabco_demonstrators.scripted import scripted_demonstrations
 from fabco_dynamics.models import DynamicsModels
@@ -148,7 +149,7 @@ def _models(path: str) -> DynamicsModels:
 
 def cmd_variants(args: argparse.Namespace) -> None:
     episodes = robot_episodes(Path(args.robot_data))
-    task = json.loads((Path(args.robot_data) / "meta" / "fabco.json").read_text())["task"]
+    task = read_sidecar(args.robot_data)["task"]
     for name in args.only or list(VARIANTS):
         out = args.output_dir / name
         if (out / "config.json").is_file():

@@ -16,6 +16,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.dataset as pa_ds
 
+from fabco_datasets.episode_records import read_records, sidecar_from_records
 from fabco_datasets.schema import (
     DATA_DIR,
     INFO_PATH,
@@ -29,19 +30,23 @@ NUMERIC_DTYPES = ("float32", "float64", "int32", "int64", "bool")
 
 
 def read_sidecar(root: str | Path) -> dict:
-    """The sidecar ``meta/fabco.json`` of the dataset at ``root`` (format: see ``writer``).
+    """The sidecar ``meta/fabco.json`` of the dataset at ``root`` (format: see ``writer``), or,
+    when the file is gone (a dataset written by LeRobot's own editing tools), the sidecar its
+    ``fabco.episode`` records give (:mod:`fabco_datasets.episode_records`).
 
-    Raises ``FileNotFoundError`` when there is none (not a FABCO dataset) and ``ValueError``
-    when it is not a JSON object of ``format_version`` 1. An old ``task`` id
-    (:data:`fabco_envs.tasks.RENAMED_TASK_IDS`) is read as its new one, with a ``FutureWarning``.
+    Raises ``FileNotFoundError`` when there is neither (not a FABCO dataset) and ``ValueError``
+    when the file is not a JSON object of ``format_version`` 1 or the records do not make one
+    dataset. An old ``task`` id (:data:`fabco_envs.tasks.RENAMED_TASK_IDS`) is read as its new
+    one, with a ``FutureWarning``.
     """
     path = Path(root) / SIDECAR_PATH
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no FABCO sidecar (not a FABCO dataset?)")
-    try:
-        sidecar = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path}: not valid JSON ({err})") from err
+    if path.is_file():
+        try:
+            sidecar = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise ValueError(f"{path}: not valid JSON ({err})") from err
+    else:
+        sidecar = _sidecar_from_data(Path(root), path)
     if not isinstance(sidecar, dict) or sidecar.get("format_version") != SIDECAR_FORMAT_VERSION:
         raise ValueError(f"{path}: expected a JSON object with format_version 1")
     sidecar.setdefault("episodes", {})
@@ -50,6 +55,21 @@ def read_sidecar(root: str | Path) -> dict:
 
         sidecar["task"] = current_task_id(sidecar["task"], stacklevel=3)
     return sidecar
+
+
+def _sidecar_from_data(root: Path, path: Path) -> dict:
+    """The sidecar re-derived from the ``fabco.episode`` records, or ``FileNotFoundError``."""
+    try:
+        info = read_info(root)
+    except FileNotFoundError:
+        info = None
+    try:
+        records = None if info is None else read_records(root, info)
+        if records is None:
+            raise FileNotFoundError(f"{path}: no FABCO sidecar (not a FABCO dataset?)")
+        return sidecar_from_records(records)
+    except ValueError as err:
+        raise ValueError(f"{root}: {err}") from err
 
 
 def read_info(root: str | Path) -> dict:
@@ -112,7 +132,7 @@ def load_episodes(
         return []
     columns = [k for k, ft in features.items() if ft["dtype"] in NUMERIC_DTYPES]
     table = (
-        pa_ds.dataset(files, format="parquet")
+        pa_ds.dataset(files, format="parquet", schema=arrow_schema(features, columns))
         .to_table(columns=columns, filter=pa_ds.field("episode_index") < total)
         .sort_by([("episode_index", "ascending"), ("frame_index", "ascending")])
     )
@@ -130,6 +150,19 @@ def load_episodes(
         {key: values[a:b] for key, values in arrays.items()} | {"episode_index": int(episode[a])}
         for a, b in zip(starts, stops, strict=True)
     ]
+
+
+def arrow_schema(features: dict, columns: list[str]) -> pa.Schema:
+    """The arrow types LeRobot writes ``columns`` of ``features`` (``info.json``) as: a
+    scalar for shape (1,), else a fixed-size list. Files that hold variable-size lists of that
+    width (what ``merge_datasets`` writes) read as the same type."""
+    fields = []
+    for key in columns:
+        spec = features[key]
+        dtype = pa.string() if spec["dtype"] == "string" else pa.from_numpy_dtype(spec["dtype"])
+        width = int(np.prod(spec["shape"]))
+        fields.append((key, dtype if list(spec["shape"]) == [1] else pa.list_(dtype, width)))
+    return pa.schema(fields)
 
 
 def _to_numpy(column: pa.ChunkedArray) -> np.ndarray:

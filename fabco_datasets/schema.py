@@ -11,7 +11,9 @@ Three kinds of dataset:
 
 LeRobot adds its five default columns (``DEFAULT_FEATURES``: ``timestamp``, ``frame_index``,
 ``episode_index``, ``index``, ``task_index``) to each. Per-episode facts that LeRobot has no
-column for live in the sidecar ``meta/fabco.json`` (see ``SIDECAR_PATH``). The folder layout's
+column for live in the sidecar ``meta/fabco.json`` (see ``SIDECAR_PATH``), and again in the
+string column ``fabco.episode`` (``EPISODE_RECORD``): LeRobot's own editing tools carry a
+column, not the sidecar (:mod:`fabco_datasets.episode_records`). The folder layout's
 paths (``INFO_PATH`` ...) and the default columns are lerobot's own constants, imported here.
 
 ``observation.environment_state`` is the task's target position in the world frame (m): the
@@ -32,6 +34,8 @@ __all__ = [
     "DEFAULT_TASKS_PATH",
     "DEMO_FEATURES",
     "EPISODES_DIR",
+    "EPISODE_RECORD",
+    "EPISODE_RECORD_FEATURE",
     "INFO_PATH",
     "LABEL_COLUMNS",
     "POSE_NAMES",
@@ -56,6 +60,11 @@ TARGET_NAMES = ["target_x", "target_y", "target_z"]
 
 SIDECAR_PATH = "meta/fabco.json"
 SIDECAR_FORMAT_VERSION = 1
+
+EPISODE_RECORD = "fabco.episode"
+"""The column whose every frame holds its episode's FABCO record (JSON text, see
+:mod:`fabco_datasets.episode_records`)."""
+EPISODE_RECORD_FEATURE: dict = {"dtype": "string", "shape": (1,), "names": None}
 
 
 def _vec(names: list[str]) -> dict:

@@ -10,7 +10,8 @@ folder) it is in; an empty list means the dataset is fine, and then it loads in 
   major version lerobot reads, ``total_tasks`` the rows of ``meta/tasks.parquet``, features
   with a dtype and a shape) and accepted by lerobot's ``DatasetInfo``; each data file has
   exactly ``info.json``'s features as columns, with the schema's arrow types; ``meta/stats.json``
-  absent or a JSON object;
+  absent or a JSON object; a list column may be a variable-size list type (what LeRobot's
+  ``merge_datasets`` writes) if every list has the feature's width;
 
 - schema: the columns of ``DEMO_FEATURES`` (sidecar kind ``"demonstrations"``),
   ``ROBOT_FEATURES`` (kind ``"robot"``) or ``SCORED_FEATURES`` (kind ``"scored"``: a dataset
@@ -21,12 +22,15 @@ folder) it is in; an empty list means the dataset is fine, and then it loads in 
 - episodes: at least 2 frames each, ``frame_index`` counting 0, 1, …, timestamps stepping by
   1/fps (within LeRobot's default tolerance), ``index`` counting 0 … N-1, totals and episode
   lengths matching ``info.json`` and ``meta/episodes/``;
-- sidecar: present, ``format_version`` 1, a known ``kind`` that fits the columns (robot data
-  have no demonstration columns), a ``task``, ``fps`` equal to ``info.json``'s, exactly one
-  entry per dataset episode (keys are the episode indices as strings) and, for
-  demonstrations, each entry's ``condition``, ``subject``, ``demonstration_index``,
-  ``sigma_f`` (> 0, a scalar or one per pose component), ``kappa`` and ``tau`` (in [0, 1]),
-  ``gamma`` (an integer ≥ 1) and ``dynamics``;
+- sidecar: the file ``meta/fabco.json``, or, where LeRobot's editing tools dropped it, the one
+  the data's ``fabco.episode`` records give (they must agree on task, fps, kind and robot
+  limits; :mod:`fabco_datasets.episode_records`); a file beside records must give their
+  task, fps, kind and robot limits; ``format_version`` 1, a known ``kind`` that fits the
+  columns (robot data have no demonstration columns), a ``task``, ``fps`` equal to
+  ``info.json``'s, exactly one entry per dataset episode (keys are the episode indices as
+  strings) and, for demonstrations, each entry's ``condition``, ``subject``,
+  ``demonstration_index``, ``sigma_f`` (> 0, a scalar or one per pose component), ``kappa``
+  and ``tau`` (in [0, 1]), ``gamma`` (an integer ≥ 1) and ``dynamics``;
 - consistency (see :func:`_check_consistency`): a scored dataset's scores fit together as
   the demonstrations' do (below), at the source's own rate; otherwise the task is a FABCO
   env id whose control rate
@@ -47,17 +51,26 @@ from pathlib import Path
 import numpy as np
 import packaging.version
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 from lerobot.datasets.utils import DatasetInfo
 
-from fabco_datasets.episodes import check_required_columns, load_episodes
+from fabco_datasets.episode_records import AGREED_FIELDS, read_records, sidecar_from_records
+from fabco_datasets.episodes import (
+    arrow_schema,
+    check_required_columns,
+    load_episodes,
+    read_sidecar,
+)
 from fabco_datasets.schema import (
     DATA_DIR,
     DEFAULT_COLUMNS,
     DEFAULT_FEATURES,
     DEFAULT_TASKS_PATH,
     DEMO_FEATURES,
+    EPISODE_RECORD,
+    EPISODE_RECORD_FEATURE,
     EPISODES_DIR,
     INFO_PATH,
     SCHEMAS,
@@ -70,7 +83,7 @@ from fabco_datasets.schema import (
 from fabco_envs.pose_checks import MAX_SPEED
 from fabco_envs.robot import robot_limits_from_file, wrap_angle
 from fabco_envs.task_env import OBSERVATION_MARGIN
-from fabco_envs.tasks import TASKS, current_task_id
+from fabco_envs.tasks import RENAMED_TASK_IDS, TASKS, current_task_id
 from fabco_feasibility.scores import haptic_pwm, training_weights
 
 KIND_NAMES = {"demonstrations": "demonstrations", "robot": "robot data", "scored": "scores"}
@@ -117,7 +130,7 @@ def validate_dataset(root: str | Path) -> list[str]:
         return problems or [f"{INFO_PATH}: must hold a JSON object"]
     if type_problems := _check_info_types(info):
         return problems + type_problems
-    sidecar, sidecar_problems = _read_json(root / SIDECAR_PATH, f"{SIDECAR_PATH} (FABCO sidecar)")
+    sidecar, sidecar_problems = _read_sidecar(root, info)
     problems += sidecar_problems
     problems += _check_stats(root)
     features = info["features"]
@@ -251,6 +264,57 @@ def _read_json(path: Path, what: str) -> tuple[object, list[str]]:
         return None, [f"{what}: not valid JSON ({err})"]
 
 
+def _read_sidecar(root: Path, info: dict) -> tuple[object, list[str]]:
+    """The sidecar (the file, else the one the ``fabco.episode`` records give) and the
+    problems found, among them a file that disagrees with the records in the data."""
+    path = root / SIDECAR_PATH
+    where = f"{SIDECAR_PATH} (FABCO sidecar)"
+    if EPISODE_RECORD in info["features"] and (
+        problem := _column_spec_problem(info["features"][EPISODE_RECORD], EPISODE_RECORD_FEATURE)
+    ):
+        return _read_json(path, where)[0], [f"{INFO_PATH}: {EPISODE_RECORD}: {problem}"]
+    try:
+        records = read_records(root, info)
+    except (ValueError, pa.ArrowException, OSError) as err:
+        return _read_json(path, where)[0], [f"{DATA_DIR}/: {err}"]
+    if records is None or path.is_file():
+        sidecar, problems = _read_json(path, where)
+        if records and isinstance(sidecar, dict) and not problems:
+            problems = _records_disagree(sidecar, records)
+        return sidecar, problems
+    try:
+        return sidecar_from_records(records), []
+    except ValueError as err:
+        return None, [f"{DATA_DIR}/: {err}"]
+
+
+def _records_disagree(sidecar: dict, records: dict[int, dict]) -> list[str]:
+    """The dataset fields (task, fps, kind, robot limits) on which the sidecar file says
+    otherwise than the data's ``fabco.episode`` records. Entries are not compared: while the
+    file is there it is what the toolkit reads, and the paths in it move with the folder
+    (a study cell run on another machine), where the records keep the path they were
+    written with."""
+
+    def field(fields: dict, key: str) -> object:
+        value = fields.get(key)
+        return RENAMED_TASK_IDS.get(value, value) if key == "task" else value
+
+    return [
+        f"{SIDECAR_PATH}: {key} differs from the {EPISODE_RECORD} records in the data"
+        for key in AGREED_FIELDS
+        if any(field(r["dataset"], key) != field(sidecar, key) for r in records.values())
+    ]
+
+
+def _column_spec_problem(found: dict, spec: dict) -> str | None:
+    """How an ``info.json`` feature differs from ``spec`` in dtype or shape, or None."""
+    if found["dtype"] != spec["dtype"]:
+        return f"dtype {found['dtype']}, expected {spec['dtype']}"
+    if list(found["shape"]) != list(spec["shape"]):
+        return f"shape {list(found['shape'])}, expected {list(spec['shape'])}"
+    return None
+
+
 def _check_features(features: dict, kind: str | None) -> list[str]:
     """Columns, dtypes, shapes and names in ``info.json`` against the schema of ``kind``."""
     problems = []
@@ -338,7 +402,7 @@ def _read_data(
         ]
         problems += column_problems
         if not column_problems:
-            tables.append(table.select(checked))
+            tables.append(table.select(checked).cast(arrow_schema(features, checked)))
             files.append(np.full(table.num_rows, rel, dtype=object))
     if problems:
         return None, np.array([], dtype=object), problems
@@ -358,8 +422,13 @@ def _column_problem(column: pa.ChunkedArray, spec: dict) -> str | None:
     found = column.type
     if pa.types.is_fixed_size_list(found):
         found_width, found_dtype = found.list_size, found.value_type
-    elif pa.types.is_list(found):
-        return f"lists of varying length, expected {width} value(s) of {spec['dtype']} per frame"
+    elif pa.types.is_list(found):  # as merge_datasets writes them: fine if all of one width
+        lengths = pc.list_value_length(column).to_numpy(zero_copy_only=False)
+        if np.any(lengths != width):
+            return (
+                f"lists of varying length, expected {width} value(s) of {spec['dtype']} per frame"
+            )
+        found_width, found_dtype = width, found.value_type
     else:
         found_width, found_dtype = 1, found
     if found_dtype != dtype:
@@ -571,8 +640,11 @@ def recording_notes(root: str | Path) -> list[str]:
     episodes that end at the task's completion, recorded under the rule that cut a
     demonstration there rather than keep it whole (``docs/decisions/0001``; a completed
     episode whose sidecar entry has no ``success_frame``)."""
-    sidecar, _ = _read_json(Path(root) / SIDECAR_PATH, SIDECAR_PATH)
-    if not isinstance(sidecar, dict) or sidecar.get("kind") != "demonstrations":
+    try:
+        sidecar = read_sidecar(root)
+    except (FileNotFoundError, ValueError):
+        return []
+    if sidecar.get("kind") != "demonstrations":
         return []
     entries = sidecar.get("episodes")
     if not isinstance(entries, dict):

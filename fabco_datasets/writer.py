@@ -16,6 +16,10 @@ Sidecar ``meta/fabco.json`` (``format_version`` 1)::
     }
 
 Per-episode entries are the ``episode_meta`` given to :meth:`FabcoDatasetWriter.write_episode`.
+Each one is also written, with the fields above but ``episodes``, into every frame of its
+episode as the ``fabco.episode`` record (:mod:`fabco_datasets.episode_records`), so a dataset
+edited by LeRobot's own tools, which drop the sidecar, still has it; a dataset created
+without that column is appended to without it.
 For demonstrations they hold ``condition`` (feedback condition), ``subject``,
 ``demonstrator``, ``demonstration_index``, ``sigma_f``, ``kappa``, ``gamma``, ``tau``,
 ``aggregation`` and ``dynamics`` (path or repo id of the dynamics models); the writer requires
@@ -78,11 +82,14 @@ from datasets.features.features import require_storage_embed
 from lerobot.datasets import LeRobotDataset
 from lerobot.utils.utils import SuppressProgressBars
 
+from fabco_datasets.episode_records import AGREED_FIELDS, episode_record
 from fabco_datasets.episodes import read_sidecar
 from fabco_datasets.schema import (
     DATA_DIR,
     DEFAULT_COLUMNS,
     DEFAULT_TASKS_PATH,
+    EPISODE_RECORD,
+    EPISODE_RECORD_FEATURE,
     EPISODES_DIR,
     INFO_PATH,
     SCHEMAS,
@@ -118,6 +125,8 @@ class FabcoDatasetWriter(Closing):
         self.repo_id = repo_id
         self.kind = kind
         self._lock_fd: int | None = lock_fd
+        # A dataset written before episodes carried their record is appended to as it is.
+        self._records = EPISODE_RECORD in _read_json(root / INFO_PATH)["features"]
 
     @classmethod
     def open(
@@ -154,7 +163,8 @@ class FabcoDatasetWriter(Closing):
                 "robot_limits": limits,
                 "episodes": {},
             }
-            _create(root, repo_id, SCHEMAS[kind], fps, robot_type, sidecar)
+            features = {**SCHEMAS[kind], EPISODE_RECORD: EPISODE_RECORD_FEATURE}
+            _create(root, repo_id, features, fps, robot_type, sidecar)
         else:
             _check_compatible(root, kind, task, fps, limits)
         writer = cls(root, repo_id, kind, _lock(root))
@@ -203,10 +213,15 @@ class FabcoDatasetWriter(Closing):
             checked.append((arrays, task_text))
         self._recover()
         sidecar = read_sidecar(self.root)
+        dataset = {key: sidecar[key] for key in AGREED_FIELDS}
         first = self.num_episodes
         indices = list(range(first, first + len(episodes)))
-        for index, (_, _, episode_meta) in zip(indices, episodes, strict=True):
-            sidecar["episodes"][str(index)] = _json_roundtrip(episode_meta)
+        for index, (arrays, _), (*_, episode_meta) in zip(indices, checked, episodes, strict=True):
+            entry = _json_roundtrip(episode_meta)
+            sidecar["episodes"][str(index)] = entry
+            if self._records:
+                length = len(next(iter(arrays.values())))
+                arrays[EPISODE_RECORD] = np.full(length, episode_record(dataset, entry), object)
         staging = self.root / STAGING_DIR
         try:
             moves = self._stage(staging, checked, sidecar)
@@ -352,10 +367,14 @@ def _check_compatible(root: Path, kind: str, task: str, fps: int, limits: dict) 
     """Raise ``ValueError`` unless ``root`` is a FABCO dataset with these properties."""
     if not (root / INFO_PATH).is_file():
         raise ValueError(f"{root} exists and is not a LeRobot dataset (no {INFO_PATH})")
-    if not (root / SIDECAR_PATH).is_file():
-        raise ValueError(f"{root} is a LeRobot dataset but not a FABCO one (no {SIDECAR_PATH})")
     info = _read_json(root / INFO_PATH)
-    sidecar = read_sidecar(root)
+    try:
+        sidecar = read_sidecar(root)
+    except FileNotFoundError:
+        raise ValueError(
+            f"{root} is a LeRobot dataset but not a FABCO one (no {SIDECAR_PATH}, no "
+            f"{EPISODE_RECORD} column)"
+        ) from None
     differences = []
     for name, found, wanted in (
         ("kind", sidecar.get("kind"), kind),
@@ -366,7 +385,10 @@ def _check_compatible(root: Path, kind: str, task: str, fps: int, limits: dict) 
     ):
         if found != wanted:
             differences.append(f"{name}: dataset has {found!r}, asked for {wanted!r}")
-    differences += _feature_differences(info.get("features", {}), SCHEMAS[kind])
+    schema = SCHEMAS[kind]
+    if EPISODE_RECORD in info.get("features", {}):
+        schema = {**schema, EPISODE_RECORD: EPISODE_RECORD_FEATURE}
+    differences += _feature_differences(info.get("features", {}), schema)
     if differences:
         raise ValueError(f"{root}: existing dataset differs; " + "; ".join(differences))
 

@@ -55,7 +55,8 @@ from huggingface_hub.utils import validate_repo_id
 from lerobot.datasets import LeRobotDataset
 from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
-from fabco_datasets.schema import DATA_DIR, INFO_PATH, SIDECAR_PATH
+from fabco_datasets.episodes import read_sidecar
+from fabco_datasets.schema import DATA_DIR, EPISODE_RECORD, INFO_PATH, SIDECAR_PATH
 from fabco_datasets.validation import validate_dataset
 from fabco_hub.http import (
     DEFAULT_MAX_ATTEMPTS,
@@ -304,7 +305,15 @@ def dataset_card(root: str | Path, repo_id: str, license: str = "apache-2.0") ->
     """
     root = Path(root)
     info = json.loads((root / INFO_PATH).read_text())
-    sidecar = json.loads((root / SIDECAR_PATH).read_text())
+    sidecar = read_sidecar(root)
+    places = []
+    if (root / SIDECAR_PATH).is_file():
+        places.append(f"in the sidecar [`{SIDECAR_PATH}`]({SIDECAR_PATH})")
+    if EPISODE_RECORD in info["features"]:
+        places.append(
+            f"in the `{EPISODE_RECORD}` column (JSON, the same on every frame of an episode)"
+        )
+    where_facts = " and ".join(places)
     kind = sidecar["kind"]
     metadata = DatasetCardData(
         license=license,
@@ -319,7 +328,7 @@ def dataset_card(root: str | Path, repo_id: str, license: str = "apache-2.0") ->
         f"`{sidecar['task']}`: {_summary(root)} "
         f"at {info['fps']} Hz (robot type `{info.get('robot_type')}`), in the LeRobot dataset "
         f"format {info['codebase_version']}. Per-episode facts that LeRobot has no column for are "
-        f"in the sidecar [`{SIDECAR_PATH}`]({SIDECAR_PATH}).",
+        f"{where_facts}.",
         "## Loading\n\n```python\n"
         "from fabco_hub.datasets import pull_dataset\n\n"
         f'ds = pull_dataset("{repo_id}", root="data/{repo_id.split("/")[-1]}")\n\n'
@@ -346,6 +355,9 @@ _MEANINGS = {
     "in [0, 1], one per pose component",
     "weight": "training weight w_t in {0, 1}: the episode's weight times 1[f_t ≥ κ]",
     "haptic.pwm": "vibration duty s_PWM in [0, 1]: 0 if 1 − f_t < τ, else 1 − f_t",
+    "fabco.episode": "the episode's FABCO record (JSON, the same on every frame): the "
+    "dataset's task, rate and robot limits and the episode's sidecar entry, so that LeRobot's "
+    "own editing tools keep them",
     "timestamp": "time since the episode's start (s)",
     "frame_index": "frame number within the episode",
     "episode_index": "episode number",

@@ -387,6 +387,7 @@ def record_session(
     pose_noise: float | None = SessionConfig.pose_noise,
     figures: bool = True,
     commit_every: int = 1,
+    dynamics_label: str | None = None,
 ) -> list[DemoSummary]:
     """Record ``episodes`` demonstrations (in total for this subject, condition and
     demonstrator at ``root``) and return a summary of each one recorded now (defaults:
@@ -400,6 +401,9 @@ def record_session(
         subject: subject id (draws a simulated subject; recorded in the sidecar).
         episodes: demonstrations in the session.
         dynamics: the folder (or Hub repo id) of trained dynamics models.
+        dynamics_label: how each episode's sidecar entry names them (default
+            ``str(dynamics)``); a study names them relative to its folder, so that a session
+            recorded in another folder (a Ray worker's) writes the same bytes.
         root: the dataset folder (created, or resumed when it holds a compatible dataset).
         repo_id: dataset name (default: the folder name).
         haptics: the haptic device spec (``record``, ``serial:PORT[@BAUD]``); used under the
@@ -481,7 +485,7 @@ def record_session(
         "tau": tau,
         "aggregation": models.aggregation,
         "estimator": models.estimator,
-        "dynamics": str(dynamics),
+        "dynamics": str(dynamics) if dynamics_label is None else dynamics_label,
     }
     workspace = spec.workspace
     device = open_haptics(haptics) if condition in HAPTIC_CONDITIONS else None

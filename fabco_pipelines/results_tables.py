@@ -588,6 +588,23 @@ def env_step() -> str:
     return "\n".join(lines)
 
 
+def episode_record_size() -> str:
+    """Per dataset kind: the bytes of its data files with and without the ``fabco.episode``
+    column, from ``results/episode_record_size.json``."""
+    data = _load("episode_record_size.json")
+    lines = [
+        "| dataset | episodes | frames | bytes without the record | with it | ratio |",
+        "|---|---|---|---|---|---|",
+    ]
+    for kind in ("robot", "demonstrations"):
+        r = data[kind]
+        lines.append(
+            f"| {kind} | {data['episodes']} | {r['frames']:,} | {r['without_record']:,} | "
+            f"{r['with_record']:,} | {r['ratio']:.3f} |"
+        )
+    return "\n".join(lines)
+
+
 def _arm(name: str = ARM_REPLICATES[0]) -> dict:
     return _load(name)["tasks"]
 
@@ -612,6 +629,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "study-throughput-v0": study_throughput("study_throughput_v0.json", target_min=5),
     "study-throughput-v1": study_throughput("study_throughput_v1.json", target_min=10),
     "env-step": env_step,
+    "episode-record-size": episode_record_size,
     "study-profile-v0": study_profile("study_profile_v0.json"),
     "study-profile-v1": study_profile("study_profile_v1.json"),
 }

@@ -9,8 +9,8 @@ arm model of the dynamics models' task), scores it with trained dynamics models,
 a **new** dataset with LeRobot's own ``dataset_tools.add_features``: every feature, video
 and episode of the source as it was, plus :data:`fabco_datasets.schema.SCORED_FEATURES`
 (the scored tool pose ``fabco.tool_pose``, ``feasibility`` f_t, ``feasibility.pose``
-f_{t,d}, ``weight`` w_t and ``haptic.pwm`` s_PWM) and the sidecar ``meta/fabco.json`` (kind
-``"scored"``).
+f_{t,d}, ``weight`` w_t and ``haptic.pwm`` s_PWM), each episode's record ``fabco.episode``
+(:mod:`fabco_datasets.episode_records`) and the sidecar ``meta/fabco.json`` (kind ``"scored"``).
 
 The models score poses at their own rate (``models.fps``, 20 Hz). A source at a higher rate
 is resampled to it per episode (linear in time; angles unwrapped first), scored there, and
@@ -38,8 +38,11 @@ from lerobot.datasets import LeRobotDataset
 from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 from lerobot.datasets.dataset_tools import add_features
 
+from fabco_datasets.episode_records import episode_record
 from fabco_datasets.schema import (
     DATA_DIR,
+    EPISODE_RECORD,
+    EPISODE_RECORD_FEATURE,
     POSE_NAMES,
     SCORED_FEATURES,
     SIDECAR_FORMAT_VERSION,
@@ -143,8 +146,10 @@ def score_dataset(
         meta = LeRobotDatasetMetadata(source.name, root=source)
     except (FileNotFoundError, NotADirectoryError, ValueError, KeyError) as err:
         raise ScoringError(f"{source} is not a LeRobot v3.0 dataset ({err})") from None
-    if already := [k for k in SCORED_FEATURES if k in meta.features]:
-        raise ScoringError(f"{source} already has {', '.join(already)}: it is scored")
+    if already := [k for k in (*SCORED_FEATURES, EPISODE_RECORD) if k in meta.features]:
+        raise ScoringError(
+            f"{source} already has {', '.join(already)}: it is scored, or a FABCO dataset"
+        )
     models = load_model(DynamicsModels, str(dynamics)).at_pose_noise(config.pose_noise)
     fps = float(meta.fps)
     if fps < models.fps - 1e-9:
@@ -198,7 +203,11 @@ def score_dataset(
         "scored_at_fps": models.fps,
         "episodes": entries,
     }
-    _write_scored(source, output_root, repo_id or output_root.name, scores, sidecar)
+    dataset_fields = {key: value for key, value in sidecar.items() if key != "episodes"}
+    records = np.empty(len(poses), dtype=object)
+    for index, rows in spans.items():
+        records[order[rows]] = episode_record(dataset_fields, entries[str(index)])
+    _write_scored(source, output_root, repo_id or output_root.name, scores, records, sidecar)
     return ScoredDataset(
         output_root,
         fps,
@@ -291,8 +300,8 @@ def _episode_scores(models: DynamicsModels, poses: np.ndarray, fps: float) -> np
     return np.clip(back, 0.0, 1.0)
 
 
-def _write_scored(source: Path, output_root: Path, repo_id: str,
-                  scores: dict[str, np.ndarray], sidecar: dict) -> None:  # fmt: skip
+def _write_scored(source: Path, output_root: Path, repo_id: str, scores: dict[str, np.ndarray],
+                  records: np.ndarray, sidecar: dict) -> None:  # fmt: skip
     """``add_features`` into a folder beside ``output_root``, the sidecar, then one rename:
     a failure leaves nothing at ``output_root``."""
     output_root.parent.mkdir(parents=True, exist_ok=True)
@@ -301,6 +310,7 @@ def _write_scored(source: Path, output_root: Path, repo_id: str,
         # Nothing is decoded here; naming pyav spares lerobot's probe of torchcodec.
         dataset = LeRobotDataset(source.name, root=source, video_backend="pyav")
         features = {name: (scores[name], SCORED_FEATURES[name]) for name in SCORED_FEATURES}
+        features[EPISODE_RECORD] = (records, EPISODE_RECORD_FEATURE)
         add_features(dataset, features, output_dir=tmp / "dataset", repo_id=repo_id)
         (tmp / "dataset" / SIDECAR_PATH).write_text(json.dumps(sidecar, indent=2))
         os.replace(tmp / "dataset", output_root)

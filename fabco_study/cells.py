@@ -245,6 +245,7 @@ def _session(cell: Cell, config: StudyConfig, root: Path) -> dict[str, Any]:
             subject=cell.subject,
             episodes=config.demonstrations[cell.task],
             dynamics=estimator_folder(config, root, cell.task),
+            dynamics_label=estimator_folder(config, Path(), cell.task).as_posix(),
             root=session.folder(root),
             figures_dir=folder.parent / "figures",
             seed=config.seed + CONDITION_SEEDS[session.condition],

@@ -12,7 +12,6 @@ contiguous, checked here; steps past the episode's end are ``action_is_pad``).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,10 +20,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import torch
 
+from fabco_datasets import episodes
 from fabco_policies.training import weighted_stats
-
-SIDECAR = "meta/fabco.json"
-"""FABCO's sidecar in a dataset root (task, fps, robot limits, per-episode labels)."""
 
 
 @dataclass(frozen=True)
@@ -134,15 +131,12 @@ def normalization_stats(columns: DatasetColumns, fpl: bool) -> dict[str, dict[st
 
 
 def read_sidecar(root: str | Path) -> dict[str, Any]:
-    """The dataset's FABCO sidecar, ``{}`` for a plain LeRobot dataset; an old ``task`` id is
-    read as its new one (:func:`fabco_envs.tasks.current_task_id`)."""
-    from fabco_envs.tasks import current_task_id
-
-    path = Path(root) / SIDECAR
-    sidecar = json.loads(path.read_text()) if path.is_file() else {}
-    if isinstance(sidecar.get("task"), str):
-        sidecar["task"] = current_task_id(sidecar["task"], stacklevel=3)
-    return sidecar
+    """The dataset's FABCO sidecar (:func:`fabco_datasets.episodes.read_sidecar`: the file, or
+    what its ``fabco.episode`` records give), ``{}`` for a plain LeRobot dataset."""
+    try:
+        return episodes.read_sidecar(root)
+    except FileNotFoundError:
+        return {}
 
 
 def batch_chunk_weights(table: torch.Tensor, batch: dict, use_fpl: bool) -> torch.Tensor:

@@ -62,6 +62,11 @@ def _column(key: str, values: Callable[[pa.ChunkedArray], pa.Array], *rels: str)
     return _table(edit, *rels)
 
 
+def _first_list_short(column: pa.ChunkedArray) -> pa.Array:
+    rows = column.to_pylist()
+    return pa.array([rows[0][:-1], *rows[1:]], pa.list_(pa.float32()))
+
+
 def _shifted(by: float, type_: pa.DataType) -> Callable[[pa.ChunkedArray], pa.Array]:
     return lambda column: pa.array(np.asarray(column) + by, type_)
 
@@ -126,8 +131,13 @@ CORRUPTIONS: dict[str, tuple[Corruption, str | None]] = {
         "feasibility",
     ),
     "int32 frame_index": (_column("frame_index", lambda c: c.cast(pa.int32())), "frame_index"),
-    "variable-length state lists": (
+    # What LeRobot's merge_datasets writes: list types, every list of the feature's width.
+    "state lists of one width as list type": (
         _column("observation.state", lambda c: c.cast(pa.list_(pa.float32())), D1),
+        None,
+    ),
+    "a state list one value short": (
+        _column("observation.state", _first_list_short, D1),
         "observation.state",
     ),
     "a null action": (_column("action", _null_first, D1), "action"),

@@ -322,20 +322,28 @@ def test_the_data_files_are_those_plain_lerobot_writes(tmp_path: Path) -> None:
     one, different in every plain-lerobot run)."""
     import pyarrow.parquet as pq
 
-    from fabco_datasets.schema import DEMO_FEATURES
+    from fabco_datasets.episode_records import episode_record
+    from fabco_datasets.schema import DEMO_FEATURES, EPISODE_RECORD, EPISODE_RECORD_FEATURE
     from fabco_datasets.writer import _check_frames
 
     episodes = [demo_frames(30, seed) for seed in range(3)]
     with open_demos(tmp_path / "fabco") as writer:
         writer.write_episodes([(e, "insert the peg", demo_meta(i)) for i, e in enumerate(episodes)])
+    sidecar = read_sidecar(tmp_path / "fabco")
+    dataset_fields = {k: v for k, v in sidecar.items() if k != "episodes"}
+    features = {**DEMO_FEATURES, EPISODE_RECORD: EPISODE_RECORD_FEATURE}
     plain = LeRobotDataset.create(
-        "fabco/test-demos", fps=20, features=DEMO_FEATURES, root=tmp_path / "plain",
+        "fabco/test-demos", fps=20, features=features, root=tmp_path / "plain",
         robot_type="fabco_sim", use_videos=False,
     )  # fmt: skip
-    for frames in episodes:
+    for i, frames in enumerate(episodes):
         arrays = _check_frames(frames, DEMO_FEATURES, "demonstrations")
+        record = episode_record(dataset_fields, sidecar["episodes"][str(i)])
         for t in range(30):
-            plain.add_frame({k: v[t] for k, v in arrays.items()} | {"task": "insert the peg"})
+            plain.add_frame(
+                {k: v[t] for k, v in arrays.items()}
+                | {EPISODE_RECORD: record, "task": "insert the peg"}
+            )
         plain.save_episode()
     plain.finalize()
     ours = sorted((tmp_path / "fabco" / "data").glob("*/*.parquet"))

@@ -18,10 +18,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from lerobot.datasets import LeRobotDataset
+from lerobot.datasets.dataset_tools import merge_datasets, split_dataset
 
 import fabco_envs
+from fabco_datasets.episodes import read_sidecar
 from fabco_datasets.quality_report import episode_quality, ranked
-from fabco_datasets.schema import POSE_NAMES, SCORED_FEATURES, SIDECAR_PATH
+from fabco_datasets.schema import EPISODE_RECORD, POSE_NAMES, SCORED_FEATURES, SIDECAR_PATH
 from fabco_datasets.validation import validate_dataset
 from fabco_demonstrators.scripted import scripted_demonstration
 from fabco_envs import TrackingPolicy
@@ -97,7 +99,8 @@ def test_a_plain_lerobot_dataset_is_scored_into_a_new_one(
     assert validate_dataset(out) == []
     scored = LeRobotDataset("elsewhere/scored", root=out)
     source = LeRobotDataset("elsewhere/demos", root=pose_dataset)
-    assert set(scored.meta.features) == set(source.meta.features) | set(SCORED_FEATURES)
+    added = {*SCORED_FEATURES, EPISODE_RECORD}
+    assert set(scored.meta.features) == set(source.meta.features) | added
     assert scored.meta.total_episodes == 4 and len(scored) == len(source)
     frame, original = scored[10], source[10]
     for key in ("observation.state", "action"):  # the source's features as they were
@@ -306,3 +309,17 @@ def test_validate_checks_a_scored_datasets_scores(scored: Path, tmp_path: Path) 
     problems = validate_dataset(copy)
     assert any("episode 2: missing kappa" in p for p in problems), problems
     assert any("haptic.pwm: not what feasibility and tau 0.05 give" in p for p in problems)
+
+
+def test_a_scored_dataset_survives_lerobots_split_and_merge(scored: Path, tmp_path: Path) -> None:
+    """LeRobot's own split and merge keep a scored dataset a valid one (the records in the
+    ``fabco.episode`` column give back the sidecar they drop)."""
+    source = LeRobotDataset("x/s", root=scored, video_backend="pyav")
+    parts = split_dataset(source, {"a": [1, 3], "b": [0, 2]}, output_dir=tmp_path / "parts")
+    assert all(validate_dataset(part.root) == [] for part in parts.values())
+    merged = tmp_path / "merged"
+    merge_datasets([parts["b"], parts["a"]], "x/merged", output_dir=merged)
+    assert validate_dataset(merged) == []
+    entries, merged_entries = read_sidecar(scored)["episodes"], read_sidecar(merged)["episodes"]
+    assert [merged_entries[str(i)] for i in range(4)] == [entries[str(i)] for i in (0, 2, 1, 3)]
+    assert read_sidecar(merged)["source"] == read_sidecar(scored)["source"]

@@ -245,9 +245,16 @@ def test_sigkill_mid_recording_keeps_saved_episodes_and_resumes(tmp_path, peg_dy
             process.kill()
     saved = LeRobotDataset("local/demos", root=root).meta.total_episodes
     assert saved >= 2
-    summaries = _session(root, peg_dynamics_dir, "haptic", saved + 1, subject=0)
-    assert [s.index for s in summaries] == [saved]
-    assert LeRobotDataset("local/demos", root=root).meta.total_episodes == saved + 1
+    # The kill may land inside a commit whose journal is written: resuming rolls it forward
+    # (one more saved demonstration) rather than recording it again.
+    wanted = saved + 2
+    summaries = _session(root, peg_dynamics_dir, "haptic", wanted, subject=0)
+    recorded = [s.index for s in summaries]
+    assert recorded in ([saved, saved + 1], [saved + 1])
+    assert LeRobotDataset("local/demos", root=root).meta.total_episodes == wanted
+    entries = read_sidecar(root)["episodes"]
+    assert [entries[str(i)]["demonstration_index"] for i in range(wanted)] == list(range(wanted))
+    assert validate_dataset(root) == []
 
 
 @pytest.mark.parametrize(

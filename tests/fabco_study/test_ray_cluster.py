@@ -79,15 +79,14 @@ def _results(root: Path) -> dict[str, Any]:
 
 @pytest.fixture(scope="module")
 def studies(cluster, tmp_path_factory) -> dict[str, Path]:
-    """The same study run inline (one worker), inline drawing every cell's figures, in a
-    pool of two and on the cluster (its address from ``RAY_ADDRESS``, as Ray users set it);
-    the study folders by name."""
+    """The same study run inline (one worker), in a pool of two drawing every cell's
+    figures, and on the cluster (its address from ``RAY_ADDRESS``, as Ray users set it); the
+    study folders by name."""
     root = tmp_path_factory.mktemp("executors")
-    folders = {name: root / name for name in ("inline", "pool", "ray", "figures")}
+    folders = {name: root / name for name in ("inline", "pool", "ray")}
     run_stages(CONFIG, folders["inline"], workers=1, progress=False)
     figures = dataclasses.replace(CONFIG, cell_figures=True)
-    run_stages(figures, folders["figures"], workers=1, progress=False)
-    run_stages(CONFIG, folders["pool"], workers=2, progress=False)
+    run_stages(figures, folders["pool"], workers=2, progress=False)
     with pytest.MonkeyPatch.context() as env:
         env.setenv("RAY_ADDRESS", cluster.address)
         ran = run_stages(CONFIG, folders["ray"], executor="ray", progress=False)
@@ -107,19 +106,19 @@ def test_every_executor_gives_the_inline_results(studies, executor: str) -> None
         assert STUDY_MARKER not in text and "fabco-cell-" not in text, name
         expected = json.dumps(inline_results[name]).replace(str(inline), str(other))
         _assert_close(results[name], json.loads(expected), name)
-    files = {p.relative_to(other) for p in other.rglob("*") if p.is_file()}
+    files = {p.relative_to(other) for p in other.rglob("*") if p.is_file() and p.suffix != ".png"}
     assert files == {p.relative_to(inline) for p in inline.rglob("*") if p.is_file()}
 
 
 def test_cell_figures_change_no_result(studies) -> None:
-    """The figures a simulated subject never opens are drawn only when asked for, and drawing
-    them changes no number."""
-    inline, drawn = studies["inline"], studies["figures"]
+    """The figures a simulated subject never opens are drawn only when asked for (the pool's
+    study asked), and drawing them changes no number (the results are the inline ones)."""
+    inline, drawn = studies["inline"], studies["pool"]
     results = _results(drawn)
     for name, expected in _results(inline).items():
         expected = json.loads(json.dumps(expected).replace(str(inline), str(drawn)))
         _assert_close(results[name], expected, name)
-    assert not list(inline.rglob("*.png"))
+    assert not list(inline.rglob("*.png")) and not list(studies["ray"].rglob("*.png"))
     pngs = {p.name for p in drawn.rglob("*.png")}
     assert {"loss.png", "paths.png"} <= pngs
     assert any(name.endswith("-visual_demo000.png") for name in pngs), pngs
