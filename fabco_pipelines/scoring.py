@@ -33,17 +33,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow.parquet as pq
 from lerobot.datasets import LeRobotDataset
 from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 from lerobot.datasets.dataset_tools import add_features
 
 from fabco_datasets.episode_records import episode_record
 from fabco_datasets.schema import (
-    DATA_DIR,
     EPISODE_RECORD,
     EPISODE_RECORD_FEATURE,
-    POSE_NAMES,
     SCORED_FEATURES,
     SIDECAR_FORMAT_VERSION,
     SIDECAR_PATH,
@@ -51,11 +48,7 @@ from fabco_datasets.schema import (
 )
 from fabco_demonstrators.pose_sources import DEFAULT_CAPTURE_NOISE
 from fabco_dynamics.models import DynamicsModels
-from fabco_envs.arm import ARM_JOINTS
 from fabco_envs.pose_checks import pose_unit_problems
-from fabco_envs.robot_identity import is_arm_task
-from fabco_feasibility.arm_chain import matrix_eulers
-from fabco_feasibility.arm_kinematics import ArmKinematics
 from fabco_feasibility.scores import (
     DEFAULT_GAMMA,
     DEFAULT_KAPPA,
@@ -66,6 +59,7 @@ from fabco_feasibility.scores import (
     wrap_angle,
 )
 from fabco_hub.models import load_model
+from fabco_pipelines.lerobot_features import FeatureError, episode_spans, pose_reader, read_columns
 
 SCORED_KIND = "scored"
 
@@ -159,12 +153,15 @@ def score_dataset(
         )
     key = pose_key if pose_key is not None else joint_positions
     assert key is not None
-    read = _pose_reader(meta.features, pose_key, joint_positions, models)
-    table = _data_table(source, key)
+    try:
+        read = pose_reader(meta.features, models.spec, pose_key, joint_positions)
+        table = read_columns(source, [key])
+    except FeatureError as err:
+        raise ScoringError(str(err)) from None
     episodes = table["episode_index"]
     poses = read(table[key])
     order = np.lexsort((table["frame_index"], episodes))
-    spans = _episode_spans(episodes[order])
+    spans = episode_spans(episodes[order])
     for index, rows in spans.items():
         episode_poses = poses[order[rows]]
         if problems := pose_unit_problems(episode_poses, fps):
@@ -215,73 +212,6 @@ def score_dataset(
         {i: float(scores["feasibility"][order[rows], 0].mean()) for i, rows in spans.items()},
         {i: float(np.mean(scores["weight"][order[rows], 0] == 0)) for i, rows in spans.items()},
     )
-
-
-def _pose_reader(features: dict, pose_key: str | None, joint_positions: str | None,
-                 models: DynamicsModels):  # fmt: skip
-    """A function (N, n) feature values -> (N, 6) tool poses, after checking the feature."""
-    key = pose_key if pose_key is not None else joint_positions
-    if key not in features:
-        numeric = sorted(k for k, f in features.items() if f["dtype"].startswith("float"))
-        raise ScoringError(f"the dataset has no feature {key!r}; its float features: {numeric}")
-    spec = features[key]
-    shape, names = tuple(spec["shape"]), spec.get("names")
-    if isinstance(names, dict):  # lerobot allows {"motors": [...]}
-        names = next(iter(names.values()), None)
-    if pose_key is not None:
-        if names and all(n in names for n in POSE_NAMES) and len(shape) == 1:
-            columns = [names.index(n) for n in POSE_NAMES]
-            return lambda values: values[:, columns]
-        if shape != (6,):
-            raise ScoringError(
-                f"{key} has shape {list(shape)}; a tool pose is 6 numbers {POSE_NAMES} (m, rad), "
-                "or a vector whose names hold those six"
-            )
-        if names and list(names) != POSE_NAMES:
-            raise ScoringError(
-                f"{key} names its components {list(names)}; a tool pose is {POSE_NAMES} (m, rad)"
-            )
-        return lambda values: values
-    if not is_arm_task(models.spec):
-        raise ScoringError(
-            f"--joint-positions needs dynamics models of the arm (a v1 task); {models.task} "
-            "is the floating tool point's"
-        )
-    if shape != (len(ARM_JOINTS),):
-        raise ScoringError(
-            f"{key} has shape {list(shape)}; the Panda's arm has {len(ARM_JOINTS)} joint "
-            "positions (rad)"
-        )
-    kinematics = ArmKinematics(models.spec)
-
-    def forward(values: np.ndarray) -> np.ndarray:
-        chain = kinematics.forward_kinematics(values)
-        return np.concatenate([chain.position, matrix_eulers(chain.rotation)], axis=1)
-
-    return forward
-
-
-def _data_table(source: Path, key: str) -> dict[str, np.ndarray]:
-    """``key``, ``episode_index`` and ``frame_index`` of every row, in the order of the data
-    files (the order ``add_features`` assigns new values in)."""
-    columns = [key, "episode_index", "frame_index"]
-    parts = [pq.read_table(p, columns=columns)
-             for p in sorted((source / DATA_DIR).glob("*/*.parquet"))]  # fmt: skip
-    if not parts:
-        raise ScoringError(f"{source}/{DATA_DIR}: no parquet files")
-    values = np.concatenate([np.asarray(t[key].to_pylist(), dtype=np.float64) for t in parts])
-    return {
-        key: values.reshape(len(values), -1),
-        "episode_index": np.concatenate([t["episode_index"].to_numpy() for t in parts]),
-        "frame_index": np.concatenate([t["frame_index"].to_numpy() for t in parts]),
-    }
-
-
-def _episode_spans(episodes: np.ndarray) -> dict[int, slice]:
-    """Episode index -> its rows in ``episodes`` (sorted)."""
-    starts = np.flatnonzero(np.r_[True, episodes[1:] != episodes[:-1]])
-    ends = np.r_[starts[1:], len(episodes)]
-    return {int(episodes[s]): slice(int(s), int(e)) for s, e in zip(starts, ends, strict=True)}
 
 
 def _episode_scores(models: DynamicsModels, poses: np.ndarray, fps: float) -> np.ndarray:

@@ -18,10 +18,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import fabco_envs
+from fabco_datasets.schema import POSE_NAMES, TWIST_NAMES
 from fabco_dynamics.training import DynamicsTrainingConfig
 from fabco_envs.robot_episodes import RobotDataConfig
 from fabco_hub.datasets import pull_dataset
 from fabco_pipelines.cli_support import add_config_arguments, run_cli
+from fabco_pipelines.plain_robot_data import DEFAULT_POSE_KEY, DEFAULT_TWIST_KEY
 from fabco_pipelines.workflows import (
     EpisodeSelection,
     train_dynamics_models,
@@ -39,6 +41,9 @@ def _dynamics(args: argparse.Namespace) -> None:
         dataset_root=args.dataset_root,
         epochs=args.epochs,
         paper_idm=args.paper_idm,
+        pose_key=args.pose_key,
+        joint_positions=args.joint_positions,
+        twist_key=args.twist_key,
     )
     report = run.report
     errors = report["errors"]
@@ -142,6 +147,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_config_arguments(dynamics, RobotDataConfig, only=("episodes",))
     add_config_arguments(dynamics, DynamicsTrainingConfig, only=("epochs", "seed"))
+    plain = dynamics.add_argument_group(
+        "robot data recorded by plain LeRobot (a --dataset-root without FABCO's sidecar)"
+    )
+    pose = plain.add_mutually_exclusive_group()
+    pose.add_argument(
+        "--pose-key",
+        help=f"feature holding the tool pose {POSE_NAMES} in m, rad (default {DEFAULT_POSE_KEY})",
+    )
+    pose.add_argument(
+        "--joint-positions", help="feature holding the Panda's 7 joint positions (rad; arm tasks)"
+    )
+    plain.add_argument(
+        "--twist-key",
+        help=f"feature holding the commanded twist {TWIST_NAMES} in m/s, rad/s "
+        f"(default {DEFAULT_TWIST_KEY})",
+    )
     dynamics.add_argument(
         "--paper-idm",
         action="store_true",

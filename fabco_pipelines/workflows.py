@@ -35,6 +35,11 @@ from fabco_envs.robot_episodes import RobotDataConfig
 from fabco_envs.tasks import TaskSpec, task_spec
 from fabco_hub.models import load_model
 from fabco_pipelines.cli_support import check_output_dir, follow_link
+from fabco_pipelines.plain_robot_data import (
+    DEFAULT_POSE_KEY,
+    DEFAULT_TWIST_KEY,
+    plain_robot_episodes,
+)
 from fabco_policies.evaluation import EvaluationConfig, evaluate_policy
 from fabco_policies.lerobot_plugin.conversion import (
     lerobot_policy_type,
@@ -96,6 +101,9 @@ def train_dynamics_models(
     robot_limits: RobotLimits | None = None,
     progress: bool = True,
     paper_idm: bool = False,
+    pose_key: str | None = None,
+    joint_positions: str | None = None,
+    twist_key: str | None = None,
 ) -> DynamicsRun:
     """Record (or read) robot data, train and calibrate the dynamics models, write them and
     ``report.json`` to ``output_dir``. Defaults: :class:`RobotDataConfig`,
@@ -113,6 +121,10 @@ def train_dynamics_models(
         progress: tqdm progress bars.
         paper_idm: train the paper's IDM (three raw poses -> commanded twist, no input
             noise) instead of the default (``docs/labels.md``).
+        pose_key, joint_positions, twist_key: where a ``dataset_root`` recorded by plain
+            LeRobot (no FABCO sidecar) holds the tool pose or the Panda's joint positions,
+            and the commanded twist (:func:`~fabco_pipelines.plain_robot_data.plain_robot_episodes`;
+            defaults ``observation.state`` and ``action``). Refused for FABCO robot data.
     """
     if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
         raise ValueError(f"--epochs must be an integer >= 1, got {epochs!r}")
@@ -126,19 +138,22 @@ def train_dynamics_models(
     fresh = not root.exists() or not any(root.iterdir())
     if fresh:
         check_output_dir(root, "--dataset-root")
-    output_dir.mkdir(parents=True, exist_ok=True)
+    plain = _is_plain_robot_data(root, fresh, limits, pose_key or joint_positions or twist_key)
     start = time.perf_counter()
-    if dataset_root is None or fresh:
-        record_robot_data(
-            spec, root, episodes=episodes, seed=seed, robot_limits=limits, progress=progress
+    if plain:  # read (and checked) before anything is written
+        if pose_key is None and joint_positions is None:
+            pose_key = DEFAULT_POSE_KEY
+        twist_key = twist_key or DEFAULT_TWIST_KEY
+        data = plain_robot_episodes(
+            root, spec, pose_key=pose_key, joint_positions=joint_positions, twist_key=twist_key
         )
-    else:
-        recorded = read_sidecar(root).get("robot_limits")
-        if recorded is not None and RobotLimits.from_dict(recorded) != limits:
-            raise ValueError(
-                f"{root} was recorded with robot limits {recorded}, not {limits.to_dict()}"
+    output_dir.mkdir(parents=True, exist_ok=True)
+    if not plain:
+        if dataset_root is None or fresh:
+            record_robot_data(
+                spec, root, episodes=episodes, seed=seed, robot_limits=limits, progress=progress
             )
-    data = robot_episodes(root, spec.env_id)
+        data = robot_episodes(root, spec.env_id)
     collect_s = time.perf_counter() - start
     idm = PAPER_IDM if paper_idm else {}
     # Training and the report's inference on one thread (see torch_threads).
@@ -156,6 +171,9 @@ def train_dynamics_models(
         paper_sigma = paper_sigma_f(result.models, calibration, seed=seed)
         test = [data[i] for i in result.split.test]
         report = dynamics_report(result.models, paper_sigma, test, seed)
+    if plain:
+        named = {"pose_key": pose_key, "joint_positions": joint_positions, "twist_key": twist_key}
+        report["robot_data_features"] = {k: v for k, v in named.items() if v is not None}
     report.update(
         {
             "robot_data": str(root),
@@ -177,6 +195,32 @@ def train_dynamics_models(
     result.models.save_pretrained(output_dir)
     (output_dir / REPORT_FILE).write_text(json.dumps(report, indent=2))
     return DynamicsRun(result.models, report, output_dir)
+
+
+def _is_plain_robot_data(
+    root: Path, fresh: bool, limits: RobotLimits, named_feature: str | None
+) -> bool:
+    """Whether ``root`` holds robot data recorded by plain LeRobot (no FABCO sidecar), after
+    checking that FABCO robot data have ``limits`` and that features are named only for a
+    plain dataset."""
+    plain = False
+    if not fresh:
+        try:
+            recorded = read_sidecar(root).get("robot_limits")
+        except FileNotFoundError:
+            plain = True
+        else:
+            if recorded is not None and RobotLimits.from_dict(recorded) != limits:
+                raise ValueError(
+                    f"{root} was recorded with robot limits {recorded}, not {limits.to_dict()}"
+                )
+    if named_feature is not None and not plain:
+        what = "there is none at" if fresh else "it is FABCO robot data at"
+        raise ValueError(
+            f"--pose-key, --joint-positions and --twist-key read robot data recorded by plain "
+            f"LeRobot; {what} {root}"
+        )
+    return plain
 
 
 @dataclass(frozen=True)

@@ -190,7 +190,7 @@ def test_panda_joint_positions_are_scored_through_the_arm_model(
         ("none", ["--pose-key", "observation.pose"], "no feature 'observation.pose'"),
         ("mm", ["--pose-key", "observation.state"], "in mm"),
         ("none", ["--pose-key", "action"], "action has shape [2]"),
-        ("none", ["--joint-positions", "observation.state"], "needs dynamics models of the arm"),
+        ("none", ["--joint-positions", "observation.state"], "needs an arm task"),
         ("7hz", ["--pose-key", "observation.state"], "7 Hz, below the dynamics models' 20 Hz"),
     ],
 )
