@@ -8,6 +8,9 @@ Three kinds of dataset:
   IDM actions, feasibility, training weights and the haptic signal.
 - *scored* (``SCORED_FEATURES``): a LeRobot dataset made elsewhere, with every feature it had,
   plus the tool pose that was scored and the scores (``fabco-dataset score``).
+- *labels* (``LABELS_FEATURES``): what the policy trainer learns by default from a
+  demonstration dataset, the retimed poses and the commands that trace them
+  (``fabco-dataset training-labels``), for LeRobot's own trainers.
 
 LeRobot adds its five default columns (``DEFAULT_FEATURES``: ``timestamp``, ``frame_index``,
 ``episode_index``, ``index``, ``task_index``) to each. Per-episode facts that LeRobot has no
@@ -37,6 +40,7 @@ __all__ = [
     "EPISODE_RECORD",
     "EPISODE_RECORD_FEATURE",
     "INFO_PATH",
+    "LABELS_FEATURES",
     "LABEL_COLUMNS",
     "POSE_NAMES",
     "ROBOT_FEATURES",
@@ -45,6 +49,7 @@ __all__ = [
     "SCORE_COLUMNS",
     "SIDECAR_FORMAT_VERSION",
     "SIDECAR_PATH",
+    "SOURCE_FRAME",
     "STATS_PATH",
     "TARGET_NAMES",
     "TOOL_POSE",
@@ -106,10 +111,25 @@ SCORED_FEATURES: dict[str, dict] = {
 """What ``fabco-dataset score`` adds to a LeRobot dataset made elsewhere (whose other
 features stay as they are): the tool pose it scored, in the task's frame, and the scores."""
 
+SOURCE_FRAME = "fabco.source_frame"
+"""The frame of the demonstration a retimed pose lies at (fractional index)."""
+
+LABELS_FEATURES: dict[str, dict] = {
+    "observation.state": _vec(POSE_NAMES),
+    "observation.environment_state": _vec(TARGET_NAMES),
+    "action": _vec(TWIST_NAMES),
+    "weight": _scalar(),
+    SOURCE_FRAME: _scalar(),
+}
+"""The trainer's default labels of demonstrations: retimed pose (m, rad), task target (m),
+the command that traces the path at the robot's speed (m/s, rad/s), the training weight of
+the demonstrated step each pose comes from, and that step's fractional index."""
+
 SCHEMAS: dict[str, dict[str, dict]] = {
     "demonstrations": DEMO_FEATURES,
     "robot": ROBOT_FEATURES,
     "scored": SCORED_FEATURES,
+    "labels": LABELS_FEATURES,
 }
 """Sidecar ``kind`` -> the feature schema of that kind of dataset (a ``scored`` dataset has
 the source's features besides)."""

@@ -14,7 +14,8 @@ folder) it is in; an empty list means the dataset is fine, and then it loads in 
   ``merge_datasets`` writes) if every list has the feature's width;
 
 - schema: the columns of ``DEMO_FEATURES`` (sidecar kind ``"demonstrations"``),
-  ``ROBOT_FEATURES`` (kind ``"robot"``) or ``SCORED_FEATURES`` (kind ``"scored"``: a dataset
+  ``ROBOT_FEATURES`` (kind ``"robot"``), ``LABELS_FEATURES`` (kind ``"labels"``, the trainer's
+  labels) or ``SCORED_FEATURES`` (kind ``"scored"``: a dataset
   made elsewhere, whose other features are not checked) and LeRobot's default columns are
   present, with the schema's dtype, shape and names, in ``info.json`` and in the data files;
 - values: no nulls, NaN or inf; ``feasibility``, ``feasibility.pose`` and ``haptic.pwm`` in
@@ -73,6 +74,7 @@ from fabco_datasets.schema import (
     EPISODE_RECORD_FEATURE,
     EPISODES_DIR,
     INFO_PATH,
+    LABELS_FEATURES,
     SCHEMAS,
     SCORE_COLUMNS,
     SCORED_FEATURES,
@@ -86,7 +88,12 @@ from fabco_envs.task_env import OBSERVATION_MARGIN
 from fabco_envs.tasks import RENAMED_TASK_IDS, TASKS, current_task_id
 from fabco_feasibility.scores import haptic_pwm, training_weights
 
-KIND_NAMES = {"demonstrations": "demonstrations", "robot": "robot data", "scored": "scores"}
+KIND_NAMES = {
+    "demonstrations": "demonstrations",
+    "robot": "robot data",
+    "scored": "scores",
+    "labels": "training labels",
+}
 UNIT_INTERVAL_COLUMNS = ("feasibility", "feasibility.pose", "haptic.pwm")
 BINARY_COLUMNS = ("weight",)
 DEMO_EPISODE_KEYS = (
@@ -346,7 +353,7 @@ def _check_features(features: dict, kind: str | None) -> list[str]:
             )
     # A scored dataset's other features are the source's own; robot data's are a subset of
     # the demonstrations' with the same specs.
-    for key, spec in (SCORED_FEATURES if kind == "scored" else DEMO_FEATURES).items():
+    for key, spec in (SCORED_FEATURES if kind == "scored" else _SPECS).items():
         if key not in features:
             continue
         found = features[key]
@@ -398,7 +405,7 @@ def _read_data(
         column_problems = [
             f"{rel}: {key}: {problem}"
             for key in checked
-            if (problem := _column_problem(table[key], _SPECS.get(key, features[key])))
+            if (problem := _column_problem(table[key], _COLUMN_SPECS.get(key, features[key])))
         ]
         problems += column_problems
         if not column_problems:
@@ -409,8 +416,11 @@ def _read_data(
     return pa.concat_tables(tables), np.concatenate(files), []
 
 
-_SPECS = {**DEFAULT_FEATURES, **DEMO_FEATURES, **SCORED_FEATURES}
-"""The schema of every column the checks read (``ROBOT_FEATURES`` is a subset)."""
+_SPECS = {**DEMO_FEATURES, **LABELS_FEATURES, **SCORED_FEATURES}
+"""The schema of every FABCO column the checks read (``ROBOT_FEATURES`` is a subset)."""
+
+
+_COLUMN_SPECS = {**DEFAULT_FEATURES, **_SPECS}
 
 
 def _column_problem(column: pa.ChunkedArray, spec: dict) -> str | None:

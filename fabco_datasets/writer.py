@@ -8,7 +8,7 @@ Sidecar ``meta/fabco.json`` (``format_version`` 1)::
 
     {
       "format_version": 1,
-      "kind": "robot" | "demonstrations",
+      "kind": "robot" | "demonstrations" | "labels",
       "task": "fabco/PegInsertion-v0",          # the env id
       "fps": 20,
       "robot_limits": {...},                     # fabco_envs.RobotLimits.to_dict()
@@ -24,7 +24,9 @@ For demonstrations they hold ``condition`` (feedback condition), ``subject``,
 ``demonstrator``, ``demonstration_index``, ``sigma_f``, ``kappa``, ``gamma``, ``tau``,
 ``aggregation`` and ``dynamics`` (path or repo id of the dynamics models); the writer requires
 the keys :data:`fabco_datasets.validation.DEMO_EPISODE_KEYS` checks. Robot-data entries hold
-what reproduces the episode (see :mod:`fabco_datasets.robot_recording`).
+what reproduces the episode (see :mod:`fabco_datasets.robot_recording`); training-label
+entries, the demonstration's entry and where it came from (see
+:mod:`fabco_pipelines.training_labels`).
 
 Crash safety. lerobot 0.6.1 keeps a ``pyarrow.ParquetWriter`` open on the current data file
 and on the current ``meta/episodes`` file until ``finalize()``; a parquet file without its
@@ -108,7 +110,9 @@ from fabco_envs.robot import RobotLimits
 
 logger = logging.getLogger(__name__)
 
-Kind = Literal["robot", "demonstrations"]
+Kind = Literal["robot", "demonstrations", "labels"]
+KINDS = ("robot", "demonstrations", "labels")
+"""The kinds this writer writes (a ``scored`` dataset is LeRobot's ``add_features``')."""
 STAGING_DIR = ".fabco-staging"
 JOURNAL = "COMMIT.json"
 NO_VIDEO_BACKEND = "pyav"
@@ -148,8 +152,8 @@ class FabcoDatasetWriter(Closing):
         written; a folder that is not a FABCO LeRobot dataset is refused the same way. Raises
         ``RuntimeError`` if another writer holds the folder.
         """
-        if kind not in ("robot", "demonstrations"):
-            raise ValueError(f"kind must be 'robot' or 'demonstrations', got {kind!r}")
+        if kind not in KINDS:
+            raise ValueError(f"kind must be one of {', '.join(map(repr, KINDS))}, got {kind!r}")
         if isinstance(robot_limits, RobotLimits):
             robot_limits = robot_limits.to_dict()
         limits = _json_roundtrip(robot_limits)

@@ -340,6 +340,21 @@ def _filter(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _training_labels(args: argparse.Namespace) -> int:
+    from fabco_pipelines.training_labels import write_training_labels
+
+    if Path(args.output_root).exists():
+        raise UsageError(f"--output-root {args.output_root} exists; name a new folder")
+    result = write_training_labels(_existing_dir(args.root), args.output_root, repo_id=args.repo_id)
+    demonstrated = sum(n for n, _ in result.frames.values())
+    retimed = sum(n for _, n in result.frames.values())
+    print(
+        f"wrote the trainer's labels of {len(result.frames)} episodes to {result.root}: "
+        f"{retimed} retimed frames from {demonstrated} demonstrated (the source untouched)"
+    )
+    return EXIT_OK
+
+
 def _suggest_starts(args: argparse.Namespace) -> int:
     from fabco_dynamics.models import DynamicsModels
     from fabco_envs.start_poses import FORMATS, write_start_poses
@@ -600,6 +615,17 @@ def build_parser(
         type=float,
         help="drop episodes with a larger share of weight-0 steps (0-1)",
     )
+    p.add_argument("--repo-id", help="the new dataset's name (default: its folder's name)")
+
+    p = add(
+        "training-labels",
+        _training_labels,
+        "Write what train.py policy learns by default from a demonstration dataset (poses "
+        "retimed to the robot's speed, the commands that trace them, the weights) as a new "
+        "dataset for lerobot-train.",
+    )
+    p.add_argument("root", metavar="ROOT", help="the demonstration dataset's folder")
+    p.add_argument("--output-root", required=True, help="the new dataset's folder (must not exist)")
     p.add_argument("--repo-id", help="the new dataset's name (default: its folder's name)")
 
     p = add(

@@ -90,6 +90,28 @@ def _task_response_time_constant(spec: TaskSpec | None, limits: RobotLimits) -> 
     return response_time_constant(limits) if own is None else own
 
 
+def command_labels(
+    states: np.ndarray,
+    weights: np.ndarray,
+    task: TaskSpec | None,
+    limits: RobotLimits,
+    fps: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What the trainer learns by default from one demonstration (``labels="commands"``).
+
+    ``states`` (T, 6) are its poses (m, rad) at ``fps`` Hz and ``weights`` (T,) its training
+    weights. Returns the retimed poses (T', 6) the policy learns on, the commands (T', 6,
+    float32; m/s, rad/s) that trace them
+    (:func:`fabco_feasibility.robot_prior.demonstration_commands` with the task's response
+    time constant), each retimed pose's weight (T',), that of the demonstrated step it comes
+    from, and its fractional index into the demonstration (T',).
+    """
+    response = _task_response_time_constant(task, limits)
+    states, actions, source = demonstration_commands(states, limits, 1.0 / fps, response)
+    weights = np.asarray(weights)[np.minimum(source.astype(int), len(weights) - 1)]
+    return states, actions.astype(np.float32), weights, source
+
+
 def _policy_default(name: str) -> Any:
     """The default of a :class:`ChunkingPolicy` constructor argument (its one definition)."""
     return inspect.signature(ChunkingPolicy).parameters[name].default
@@ -322,9 +344,7 @@ def train_policy(
         states = ep["states"]
         w = np.asarray(ep["weights"] if fpl else np.ones(len(states)), dtype=np.float32)
         if labels == "commands":
-            states, actions, source = demonstration_commands(states, limits, 1.0 / fps, response)
-            actions = actions.astype(np.float32)
-            w = w[np.minimum(source.astype(int), len(w) - 1)]
+            states, actions, w, _ = command_labels(states, w, spec, limits, fps)
         else:
             actions = np.asarray(ep["actions"], dtype=np.float32)
         if label_lead > 0 and actions.ndim == 2 and len(actions):
