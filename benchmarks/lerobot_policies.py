@@ -11,6 +11,13 @@ without feedback (``--per-subject`` each), labelled by the dynamics models of
 - ``lerobot-train --policy.type=act_fpl`` (ACT, L1 weighted by FPL),
 - ``lerobot-train --policy.type=act`` (LeRobot's ACT as it is).
 
+What they learn (``--labels``): ``idm``, the dataset's ``action`` column (the IDM's labels)
+on the pose alone, for all four (``train.py policy --history 0 --labels idm``); ``training``,
+what ``train.py policy`` learns by default: it trains on the recording with its defaults
+(the direction of travel, the commands retimed to the robot's speed), and the three
+``lerobot-train`` runs train on ``fabco-dataset training-labels`` of the recording (the
+plugin with its default direction of travel; ACT sees the pose and the target).
+
 All four take the same number of optimiser steps at the same batch size (``--steps``,
 ``--batch-size``; ``train.py policy``'s epochs are set to match). Every checkpoint is rolled
 out by :func:`fabco_policies.evaluation.evaluate_policy` (``--rollouts`` episodes, seeds
@@ -19,7 +26,7 @@ demonstrations; the ``fabco_chunking`` checkpoint is loaded as ``eval.py`` loads
 through their own LeRobot processors (:class:`fabco_policies.lerobot_plugin.rollout.LeRobotRunner`).
 Printed: one row per policy (success %, mean Hausdorff mm, failures, training time).
 
-    python benchmarks/lerobot_policies.py
+    python benchmarks/lerobot_policies.py [--labels idm|training] [--output results/X.json]
 
 A small budget, sized for a shared CPU: LeRobot's data loader reads each sample's 8-step action
 chunk from the dataset, which dominates training time here.
@@ -41,7 +48,9 @@ import numpy as np
 import torch
 from fpl_ablation import _record
 
-from fabco_datasets.episodes import read_sidecar
+from fabco_datasets.episodes import load_episodes, read_sidecar
+from fabco_pipelines.provenance import write_results
+from fabco_pipelines.training_labels import write_training_labels
 from fabco_pipelines.workflows import policy_episodes, reference_paths, train_dynamics_models
 from fabco_policies.evaluation import evaluate_policy
 from fabco_policies.lerobot_plugin.conversion import load_lerobot_chunking_policy
@@ -114,6 +123,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--parallel", action="store_true", help="run the three lerobot-train jobs at once"
     )
+    parser.add_argument("--labels", choices=("idm", "training"), default="idm")
+    parser.add_argument("--output", type=Path, help="also write the rows here (results JSON)")
     args = parser.parse_args(argv)
     torch.set_num_threads(2)
     start = time.perf_counter()
@@ -129,6 +140,16 @@ def main(argv: list[str] | None = None) -> None:
     _record(ENV_ID, root, dynamics, args.scripted, (1, 2), args.per_subject)
     sidecar = read_sidecar(root)
     data = policy_episodes(root)
+    train_root, train_repo = root, repo_id
+    if args.labels == "training":
+        train_root = out / f"{root.name}_labels"
+        train_repo = f"{repo_id}_labels"
+        if not train_root.exists():
+            write_training_labels(root, train_root, repo_id=train_repo)
+    learnt = [
+        {"states": e["observation.state"], "actions": e["action"], "weights": e["weight"]}
+        for e in load_episodes(train_root, required=("action", "weight"))
+    ]
     references = reference_paths(root, ENV_ID)
     n_frames = sum(len(e["states"]) for e in data)
     weight_one = float(np.mean(np.concatenate([e["weights"] for e in data]) > 0))
@@ -139,7 +160,8 @@ def main(argv: list[str] | None = None) -> None:
     def evaluate(name: str, policy, train_s: float) -> None:
         info = evaluate_policy(
             policy, ENV_ID, args.rollouts, seed=1000, reference_paths=references,
-            output_dir=out / ("eval_" + name.split()[1 if name.startswith("lerobot") else 0]),
+            output_dir=out / f"eval_{name.split()[1 if name.startswith('lerobot') else 0]}_"
+            f"{args.labels}",
         )  # fmt: skip
         agg = info["aggregated"]
         row = {
@@ -154,26 +176,28 @@ def main(argv: list[str] | None = None) -> None:
         rows.append(row)
         print(json.dumps(row), flush=True)
 
-    # train.py policy, with its epochs set to take args.steps optimiser steps, and the
-    # plugin's input and labels (the pose alone, the labels as they are).
+    # train.py policy, with its epochs set to take args.steps optimiser steps on the frames
+    # it learns (the retimed ones with its default labels).
     n_samples = sum(
         int((make_chunks(e["states"], e["actions"], e["weights"], 8)[2].sum(1) > 0).sum())
-        for e in data
+        for e in learnt
     )
     epochs = max(1, round(args.steps / math.ceil(n_samples / args.batch_size)))
+    labels = {"history": 0, "label_lead": 0.0, "labels": "idm"} if args.labels == "idm" else {}
     t0 = time.perf_counter()
     policy, history = train_policy(
         data, fpl=True, epochs=epochs, batch_size=args.batch_size, seed=args.seed,
         progress=False, task=sidecar.get("task"), fps=float(sidecar.get("fps", 20.0)),
-        robot_limits=sidecar.get("robot_limits"), history=0, label_lead=0.0, labels="idm",
+        robot_limits=sidecar.get("robot_limits"), **labels,
     )  # fmt: skip
     train_s = time.perf_counter() - t0
     steps = epochs * math.ceil(n_samples / args.batch_size)
     print(f"train.py policy: {epochs} epochs = {steps} steps in {train_s:.0f} s", flush=True)
     evaluate("train.py policy (FPL)", policy, train_s)
 
+    plugin_history = ["--policy.history=0"] if args.labels == "idm" else []
     runs = {
-        "lerobot-train fabco_chunking (FPL)": ["--policy.type=fabco_chunking"],
+        "lerobot-train fabco_chunking (FPL)": ["--policy.type=fabco_chunking", *plugin_history],
         "lerobot-train act_fpl (FPL)": ["--policy.type=act_fpl", *ACT_FLAGS],
         "lerobot-train act (no FPL)": ["--policy.type=act", *ACT_FLAGS],
     }
@@ -186,9 +210,9 @@ def main(argv: list[str] | None = None) -> None:
                 *(ACT_LR if "act" in name else []),
                 f"--policy.discover_packages_path={PLUGIN}",
             ],
-            root,
-            repo_id,
-            out / name.split()[1],
+            train_root,
+            train_repo,
+            out / f"{name.split()[1]}_{args.labels}",
             args.steps,
             args.batch_size,
             args.seed,
@@ -218,8 +242,12 @@ def main(argv: list[str] | None = None) -> None:
         success = f"{r['pc_success']:.0f} % ({n_ok}/{args.rollouts})"
         print(f"| {r['policy']} | {success} | {haus} | {fails} | {r['train_s']:.0f} s |")
     summary = {"args": {k: str(v) for k, v in vars(args).items()}, "rows": rows}
+    summary["dataset"] = {"episodes": len(data), "frames": n_frames, "learnt_frames": sum(
+        len(e["states"]) for e in learnt), "weight_one_share": weight_one}  # fmt: skip
     summary["wall_s"] = time.perf_counter() - start
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / f"summary_{args.labels}.json").write_text(json.dumps(summary, indent=2))
+    if args.output:
+        write_results(args.output, summary, "benchmarks/lerobot_policies.py")
     print(f"\nwall time {summary['wall_s']:.0f} s; results in {out}")
 
 

@@ -3,11 +3,11 @@
 The policy is :class:`fabco_policies.policy.ChunkingPolicy` (a five-layer MLP, pose -> k twists)
 trained with the FPL loss of :mod:`fabco_policies.fpl_loss` and run with FABCO's temporal
 ensembling; the defaults are ``train.py policy``'s (k = 8, width 256, Adam at 1e-3 with a cosine
-decay to 0, batch 256 via ``--batch_size=256``, the corrective augmentation on), on the pose
-alone and the dataset's labels as they are (``train.py policy --history 0 --labels idm``).
-``train.py policy``'s defaults, the direction of travel on the demonstrations' commands
-retimed to the robot's speed (:mod:`fabco_policies.training`), are not in this
-plugin yet.
+decay to 0, batch 256 via ``--batch_size=256``, the corrective augmentation on, the direction
+of travel over ``history`` = 3 steps with its noise), on the dataset's labels as they are:
+``train.py policy --labels idm``, or, on a dataset written by ``fabco-dataset
+training-labels``, what ``train.py policy`` learns by default. ``--policy.history=0`` is the
+paper's input, the pose alone.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig, CosineDecayWithWarmupSchedulerConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-from fabco_policies.training import CORRECTION_GAIN, CORRECTIVE_NOISE
+from fabco_policies.training import CORRECTION_GAIN, CORRECTIVE_NOISE, DIRECTION_NOISE, HISTORY
 
 
 @PreTrainedConfig.register_subclass("fabco_chunking")
@@ -36,6 +36,9 @@ class FabcoChunkingConfig(PreTrainedConfig):
         corrective_noise_position, corrective_noise_rotation: std of the corrective
             augmentation's pose offsets (m, rad); 0 for both turns it off.
         correction_gain: the augmentation's correction (1/s).
+        history: control steps over which the direction of travel is measured (LeRobot hands
+            the policy the ``history`` poses before each one); 0: the pose alone.
+        direction_noise: std of the noise added to the direction of travel in training.
         optimizer_lr: Adam's peak learning rate, decayed to 0 by a cosine over the run.
         task, fps, robot_limits: filled in from the dataset (its FABCO sidecar and fps) when
             the policy is built for training; ``eval.py`` checks them against the env.
@@ -49,6 +52,8 @@ class FabcoChunkingConfig(PreTrainedConfig):
     corrective_noise_position: float = CORRECTIVE_NOISE[0]
     corrective_noise_rotation: float = CORRECTIVE_NOISE[1]
     correction_gain: float = CORRECTION_GAIN
+    history: int = HISTORY
+    direction_noise: float = DIRECTION_NOISE
     optimizer_lr: float = 1e-3
     task: str | None = None
     fps: float | None = None
@@ -72,6 +77,8 @@ class FabcoChunkingConfig(PreTrainedConfig):
             raise ValueError("chunk_size and hidden must be >= 1")
         if min(self.corrective_noise_position, self.corrective_noise_rotation) < 0:
             raise ValueError("the corrective noise std must be >= 0")
+        if self.history < 0 or self.direction_noise < 0:
+            raise ValueError("history and direction_noise must be >= 0")
         if self.n_obs_steps != 1:
             raise ValueError(f"fabco_chunking uses one observation step, got {self.n_obs_steps}")
 
@@ -96,6 +103,10 @@ class FabcoChunkingConfig(PreTrainedConfig):
             raise ValueError(f"fabco_chunking needs a 1-D {OBS_STATE!r} input")
         if action is None or len(action.shape) != 1:
             raise ValueError(f"fabco_chunking needs a 1-D {ACTION!r} output")
+        if self.history and state.shape[0] != 6:
+            raise ValueError(
+                "the direction of travel needs 6-D pose states (set --policy.history=0)"
+            )
         if self.corrective and (state.shape[0] != 6 or action.shape[0] != 6):
             raise ValueError(
                 "the corrective augmentation needs 6-D pose states and twist actions "
@@ -103,8 +114,10 @@ class FabcoChunkingConfig(PreTrainedConfig):
             )
 
     @property
-    def observation_delta_indices(self) -> None:
-        return None
+    def observation_delta_indices(self) -> list[int] | None:
+        """The ``history`` poses before each one, oldest first (LeRobot repeats an episode's
+        first frame before its start: the robot at rest, as ``train.py policy`` pads)."""
+        return list(range(-self.history, 1)) if self.history else None
 
     @property
     def action_delta_indices(self) -> list[int]:

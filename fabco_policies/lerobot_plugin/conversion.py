@@ -72,6 +72,7 @@ def load_lerobot_chunking_policy(
         fps=config["fps"] or 20.0,
         task=config["task"],
         robot_limits=config["robot_limits"],
+        history=config.get("history", 0),  # checkpoints from before the plugin had one
     )
     policy.load_state_dict({k.removeprefix(PREFIX): v for k, v in state.items()}, strict=True)
     policy.eval()

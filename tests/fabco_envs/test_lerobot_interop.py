@@ -152,20 +152,16 @@ def test_lerobot_act_trains_on_a_fabco_dataset(act_checkpoint: Path) -> None:
 
 
 @needs_accelerate
-@pytest.mark.parametrize(
-    ("task", "discover"), [("PegInsertion-v0", True), ("PegInsertionArm-v0", False)]
-)
-def test_lerobot_eval_runs_act_on_a_fabco_env(
-    act_checkpoint: Path, workdir: Path, task: str, discover: bool
-) -> None:
-    """With the discover flag, and without it (lerobot imports ``lerobot_env_fabco``)."""
+def test_lerobot_eval_runs_act_on_a_fabco_env(act_checkpoint: Path, workdir: Path) -> None:
+    """On the arm, without the discover flag (lerobot imports ``lerobot_env_fabco``); the
+    flag and the v0 env are run by ``test_lerobot_train_then_lerobot_eval``."""
+    task = "PegInsertionArm-v0"
     out = workdir / f"eval_{task}"
     lerobot(
         "lerobot-eval",
         [
             f"--policy.path={act_checkpoint}",
             "--env.type=fabco",
-            *(["--env.discover_packages_path=fabco_envs"] if discover else []),
             f"--env.task={task}",
             "--env.episode_length=20",
             "--eval.n_episodes=1",

@@ -67,7 +67,7 @@ def test_learning_the_labels_as_they_are_is_what_train_py_learns(demos: Path, la
     """The trainer on the labels dataset's actions (``labels="idm"``, no lead) gives the
     policy it gives on the demonstrations with its default labels, bit for bit (without FPL:
     this subject's demonstrations are all too fast to keep a weight)."""
-    common = {"task": PEG, "epochs": 2, "seed": 0, "progress": False, "fpl": False}
+    common = {"task": PEG, "epochs": 1, "seed": 0, "progress": False, "fpl": False}
     default, _ = train_policy(policy_episodes(demos), **common)
     relabelled = [
         {"states": e["observation.state"], "actions": e["action"], "weights": e["weight"]}

@@ -226,7 +226,8 @@ def test_act_fpl_with_unit_weights_is_lerobot_act(tmp_path: Path) -> None:
 def test_the_plugin_and_train_py_share_the_loss_and_the_statistics(demos: Path) -> None:
     from fabco_pipelines.workflows import policy_episodes
     from fabco_policies.fpl_loss import weighted_chunk_l1
-    from fabco_policies.training import make_chunks, weighted_stats
+    from fabco_policies.policy import history_features
+    from fabco_policies.training import HISTORY, make_chunks, weighted_stats
 
     policy, preprocessor, dataset = build(
         "fabco_chunking", demos, **POLICY_OVERRIDES["fabco_chunking"]
@@ -237,11 +238,13 @@ def test_the_plugin_and_train_py_share_the_loss_and_the_statistics(demos: Path) 
     torch.testing.assert_close(policy.model.state_mean, torch.from_numpy(s_mean))
     torch.testing.assert_close(policy.model.state_std, torch.from_numpy(s_std))
 
-    # The loss of the LeRobot batch equals train.py's loss on the same frames.
+    # The loss of the LeRobot batch equals train.py's loss on the same frames, with the
+    # direction of travel over the same poses (LeRobot's window, train.py's padding).
     first = episodes[0]
     x, y, m = make_chunks(first["states"], first["actions"], first["weights"], 8)
     model = policy.model
-    x_n = (torch.from_numpy(x) - model.state_mean) / model.state_std
+    assert model.history == HISTORY
+    x_n = model.normalize_features(torch.from_numpy(history_features(x, HISTORY, model.fps)))
     y_n = (torch.from_numpy(y) - model.action_mean) / model.action_std
     expected, _, _ = weighted_chunk_l1(model(x_n), y_n, torch.from_numpy(m))
     batch = batch_of(dataset, list(range(len(x))), preprocessor)
