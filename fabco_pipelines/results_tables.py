@@ -605,6 +605,28 @@ def episode_record_size() -> str:
     return "\n".join(lines)
 
 
+def lerobot_training_labels() -> str:
+    """Per trainer: success, mean Hausdorff distance, failures and training time on the
+    trainer's default labels (``train.py policy`` on the recording, ``lerobot-train`` on its
+    ``fabco-dataset training-labels``), from ``results/lerobot_policies_training_labels.json``."""
+    data = _load("lerobot_policies_training_labels.json")
+    rollouts = int(data["args"]["rollouts"])
+    lines = [
+        "| policy | success | mean Hausdorff | failures | training |",
+        "|---|---|---|---|---|",
+    ]
+    for row in data["rows"]:
+        hausdorff = row["mean_hausdorff_mm"]
+        failures = ", ".join(f"{k} {v}" for k, v in row["failures"].items()) or "-"
+        lines.append(
+            f"| {row['policy']} | {row['pc_success']:.0f} % "
+            f"({round(row['pc_success'] * rollouts / 100)}/{rollouts}) | "
+            f"{'-' if hausdorff is None else f'{hausdorff:.0f} mm'} | {failures} | "
+            f"{row['train_s']:.0f} s |"
+        )
+    return "\n".join(lines)
+
+
 def _arm(name: str = ARM_REPLICATES[0]) -> dict:
     return _load(name)["tasks"]
 
@@ -630,6 +652,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "study-throughput-v1": study_throughput("study_throughput_v1.json", target_min=10),
     "env-step": env_step,
     "episode-record-size": episode_record_size,
+    "lerobot-training-labels": lerobot_training_labels,
     "study-profile-v0": study_profile("study_profile_v0.json"),
     "study-profile-v1": study_profile("study_profile_v1.json"),
 }
