@@ -217,7 +217,7 @@ class FabcoDatasetWriter(Closing):
             checked.append((arrays, task_text))
         self._recover()
         sidecar = read_sidecar(self.root)
-        dataset = {key: sidecar[key] for key in AGREED_FIELDS}
+        dataset = {key: sidecar.get(key) for key in AGREED_FIELDS}
         first = self.num_episodes
         indices = list(range(first, first + len(episodes)))
         for index, (arrays, _), (*_, episode_meta) in zip(indices, checked, episodes, strict=True):

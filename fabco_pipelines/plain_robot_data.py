@@ -97,8 +97,8 @@ def _twist_problem(twists: np.ndarray) -> str | None:
     """Why ``twists`` (T, 6) are not plausible commands in m/s and rad/s, or None."""
     if not np.all(np.isfinite(twists)):
         return "a NaN or infinite command"
-    for part, limit, unit in ((slice(0, 3), MAX_SPEED[0], "m/s"), (slice(3, 6), MAX_SPEED[1],
-                              "rad/s")):  # fmt: skip
+    parts = ((slice(0, 3), MAX_SPEED[0], "m/s"), (slice(3, 6), MAX_SPEED[1], "rad/s"))
+    for part, limit, unit in parts:
         fastest = float(np.linalg.norm(twists[:, part], axis=1).max())
         if fastest > limit:
             return (

@@ -206,7 +206,7 @@ def _drop_dynamics(sidecar: dict) -> None:
         (lambda s: s.update(format_version=2), "format_version 2, expected 1"),
         (
             lambda s: s.update(kind="video"),
-            "kind 'video', expected one of ['demonstrations', 'robot', 'scored']",
+            "kind 'video', expected one of ['demonstrations', 'labels', 'robot', 'scored']",
         ),
         (
             lambda s: s.update(kind="robot"),

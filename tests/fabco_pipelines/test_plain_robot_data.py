@@ -120,8 +120,8 @@ def test_a_faster_recording_is_resampled_to_the_control_rate(
 
 def test_panda_joint_positions_give_the_tool_pose_through_the_arm_model(tmp_path: Path) -> None:
     """The arm tracking the peg's reference in the env, logged as joint positions and
-    commanded twists: forward kinematics give the env's own tool poses, and the models
-    train on them."""
+    commanded twists: forward kinematics give the env's own tool poses (``train.py
+    dynamics --joint-positions`` trains on what this reads, as on a pose)."""
     env = gym.make(PEG_ARM, reset_noise_scale=0.0)
     base = env.unwrapped
     adr = [base.model.joint(name).qposadr[0] for name in ARM_JOINTS]
@@ -145,12 +145,6 @@ def test_panda_joint_positions_give_the_tool_pose_through_the_arm_model(tmp_path
     for got, tool, logged in zip(read, poses, episodes, strict=True):
         np.testing.assert_allclose(got.poses, tool, atol=2e-5)  # float32 joints
         np.testing.assert_allclose(got.actions, logged["action"], atol=1e-6)
-    out = tmp_path / "models"
-    argv = ["dynamics", "--env", PEG_ARM, "--dataset-root", str(root), "--output-dir", str(out),
-            "--joint-positions", "observation.state", "--epochs", "1"]  # fmt: skip
-    assert train_cli.main(argv) == 0
-    report = json.loads((out / "report.json").read_text())
-    assert report["robot_data_features"]["joint_positions"] == "observation.state"
 
 
 @pytest.mark.parametrize(

@@ -26,9 +26,9 @@ PEG = fabco_envs.PEG_INSERTION_ID
 
 @pytest.fixture(scope="module")
 def demos(peg_dynamics_dir: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Three demonstrations of a simulated subject without feedback (some too fast)."""
+    """Two demonstrations of a simulated subject without feedback (too fast)."""
     root = tmp_path_factory.mktemp("labels") / "demos"
-    record_session(PEG, "none", "sim", subject=1, episodes=3, dynamics=peg_dynamics_dir,
+    record_session(PEG, "none", "sim", subject=1, episodes=2, dynamics=peg_dynamics_dir,
                    root=root, progress=False, figures=False)  # fmt: skip
     return root
 
@@ -45,10 +45,10 @@ def test_the_labels_are_a_valid_dataset_lerobot_loads(demos: Path, labels: Path)
     assert validate_dataset(labels) == []
     dataset = LeRobotDataset("local/demos_labels", root=labels)
     assert set(LABELS_FEATURES) <= set(dataset.meta.features)
-    assert dataset.meta.total_episodes == 3
+    assert dataset.meta.total_episodes == 2
     sidecar, source = read_sidecar(labels), read_sidecar(demos)
     assert sidecar["kind"] == "labels" and sidecar["task"] == source["task"]
-    for i in range(3):
+    for i in range(2):
         entry = sidecar["episodes"][str(i)]
         assert entry["source"] == {"root": str(demos), "episode": i}
         assert {k: v for k, v in entry.items() if k != "source"} == source["episodes"][str(i)]

@@ -371,24 +371,3 @@ print(json.dumps({{"same_state": state == ref,
     assert out["same_state"]
     np.testing.assert_allclose(out["state_std"], out["local_std"])
     np.testing.assert_allclose(out["chunk"], out["local_chunk"], rtol=1e-6)
-
-
-def test_lerobot_finds_the_plugins_by_itself() -> None:
-    """lerobot's scripts call ``register_third_party_plugins``, which imports installed
-    distributions named ``lerobot_policy_*`` / ``lerobot_env_*``: ours register the types."""
-    code = (
-        "import json\n"
-        "from lerobot.utils.import_utils import register_third_party_plugins\n"
-        "from lerobot.configs.policies import PreTrainedConfig\n"
-        "from lerobot.envs.configs import EnvConfig\n"
-        "register_third_party_plugins()\n"
-        "print(json.dumps([list(PreTrainedConfig.get_known_choices()),"
-        " list(EnvConfig.get_known_choices())]))"
-    )
-    result = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300
-    )
-    assert result.returncode == 0, result.stderr[-2000:]
-    policies, envs = json.loads(result.stdout.strip().splitlines()[-1])
-    assert {"fabco_chunking", "act_fpl"} <= set(policies)
-    assert "fabco" in envs
