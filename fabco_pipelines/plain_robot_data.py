@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 
+from fabco_demonstrators.pose_sources import resample_poses
 from fabco_envs.pose_checks import MAX_SPEED, pose_unit_problems
-from fabco_envs.robot import wrap_angle
 from fabco_envs.robot_episodes import RobotEpisode
 from fabco_envs.tasks import TaskSpec
 from fabco_pipelines.lerobot_features import (
@@ -112,14 +112,11 @@ def _resample(
     poses: np.ndarray, twists: np.ndarray, fps: float, rate: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """One episode at ``fps`` (T frames) at ``rate`` < ``fps``: poses interpolated at
-    ``k / rate``, each command the average of the source's (held between frames) over its
-    control period."""
+    ``k / rate`` (:func:`fabco_demonstrators.pose_sources.resample_poses`), each command the
+    average of the source's (held between frames) over its control period."""
     source_t = np.arange(len(poses)) / fps
-    steps = np.arange(0.0, source_t[-1] + 1e-9, 1.0 / rate)
-    unwrapped = poses.copy()
-    unwrapped[:, 3:] = np.unwrap(poses[:, 3:], axis=0)
-    resampled = np.stack([np.interp(steps, source_t, unwrapped[:, d]) for d in range(6)], axis=1)
-    resampled[:, 3:] = wrap_angle(resampled[:, 3:])
+    resampled = resample_poses(source_t, poses, rate)
+    steps = np.arange(len(resampled)) / rate
     # The integral of the held commands is piecewise linear in time, through these knots.
     knots = np.append(source_t, source_t[-1] + 1.0 / fps)
     integral = np.vstack([np.zeros(6), np.cumsum(twists / fps, axis=0)])

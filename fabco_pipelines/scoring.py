@@ -46,7 +46,7 @@ from fabco_datasets.schema import (
     SIDECAR_PATH,
     TOOL_POSE,
 )
-from fabco_demonstrators.pose_sources import DEFAULT_CAPTURE_NOISE
+from fabco_demonstrators.pose_sources import DEFAULT_CAPTURE_NOISE, resample_poses
 from fabco_dynamics.models import DynamicsModels
 from fabco_envs.pose_checks import pose_unit_problems
 from fabco_feasibility.scores import (
@@ -56,7 +56,6 @@ from fabco_feasibility.scores import (
     haptic_pwm,
     overall_feasibility,
     training_weights,
-    wrap_angle,
 )
 from fabco_hub.models import load_model
 from fabco_pipelines.lerobot_features import FeatureError, episode_spans, pose_reader, read_columns
@@ -220,11 +219,8 @@ def _episode_scores(models: DynamicsModels, poses: np.ndarray, fps: float) -> np
     if abs(fps - models.fps) < 1e-9:
         return models.feasibility(poses).f_td
     t = np.arange(len(poses)) / fps
-    steps = np.arange(0.0, t[-1] + 1e-12, 1.0 / models.fps)
-    unwrapped = poses.copy()
-    unwrapped[:, 3:] = np.unwrap(poses[:, 3:], axis=0)
-    resampled = np.stack([np.interp(steps, t, unwrapped[:, d]) for d in range(6)], axis=1)
-    resampled[:, 3:] = wrap_angle(resampled[:, 3:])
+    resampled = resample_poses(t, poses, models.fps)
+    steps = np.arange(len(resampled)) / models.fps
     f_td = models.feasibility(resampled).f_td
     back = np.stack([np.interp(t, steps, f_td[:, d]) for d in range(6)], axis=1)
     return np.clip(back, 0.0, 1.0)
